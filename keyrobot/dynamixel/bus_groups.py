@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from keyrobot.dynamixel.control_table import Register
 from keyrobot.dynamixel.joints import ServoJoint
 from keyrobot.dynamixel.records import BusCommError, BusStats, error_byte_meaning
+from keyrobot.dynamixel.stream_frames import decode_columns
 from keyrobot.dynamixel.transport import SUCCESS, Transport, describe_result
 from keyrobot.errors import InputError
 
@@ -30,6 +31,22 @@ class _ReadPlan:
     spans: tuple[tuple[int, int, int], ...]  # (servo id, address, length)
     fields: tuple[tuple[tuple[str, Register, int], ...], ...]  # per joint: (name, register, offset)
     sync: bool  # every joint has the same span: Sync Read; otherwise Bulk Read
+    # when every joint has each register at the same offset, size and plain integer encoding:
+    # (name, offset, size, signed) per name, for decoding a whole block with numpy
+    columns: tuple[tuple[str, int, int, bool], ...] | None
+
+
+@dataclass(frozen=True)
+class _WritePlan:
+    """Per register name: the joints' register records and their ranges as arrays."""
+
+    regs: tuple[Register, ...]
+    low: NDArray[np.int64]  # register range, or the configured tick limits for goal_position
+    high: NDArray[np.int64]
+    register_low: NDArray[np.int64]
+    register_high: NDArray[np.int64]
+    writable: NDArray[np.bool_]
+    sync_size: int | None  # one address and a plain 1/2/4-byte integer for every joint: the fast encoder
 
 
 class GroupIO:
@@ -53,6 +70,7 @@ class GroupIO:
         self._by_name = {j.name: j for j in joints}
         self._index = {j.servo_id: k for k, j in enumerate(joints)}
         self._plans: dict[tuple[str, ...], _ReadPlan] = {}
+        self._write_plans: dict[str, _WritePlan] = {}
 
     # -- lookup -----------------------------------------------------------------------------------
     @property
@@ -150,7 +168,7 @@ class GroupIO:
             spans.append((j.servo_id, start, end - start))
             fields.append(tuple((n, r, r.address - start) for n, r in regs))
         sync = len({(a, n) for _, a, n in spans}) == 1
-        plan = _ReadPlan(tuple(spans), tuple(fields), sync)
+        plan = _ReadPlan(tuple(spans), tuple(fields), sync, _block_columns(names, fields) if sync else None)
         self._plans[names] = plan
         return plan
 
@@ -169,12 +187,20 @@ class GroupIO:
         result = SUCCESS
         for attempt in range(self.retries + 1):
             fast = self.fast_read and attempt == 0
-            if plan.sync:
+            if plan.sync and fast and plan.columns is not None:
+                _, address, length = pending[0]
+                block = t.fast_sync_read_block(address, length, [s[0] for s in pending])
+                self.stats.transactions += 1
+                if block.errors is not None and block.data is not None:
+                    return self._decode_block(what, plan, block.errors, block.data)
+                result, answers = block.result, block.answers
+            elif plan.sync:
                 _, address, length = pending[0]
                 result, answers = t.sync_read(address, length, [s[0] for s in pending], fast=fast)
+                self.stats.transactions += 1
             else:
                 result, answers = t.bulk_read(pending, fast=fast)
-            self.stats.transactions += 1
+                self.stats.transactions += 1
             got.update(answers)
             pending = [s for s in pending if s[0] not in got]
             if not pending:
@@ -200,6 +226,25 @@ class GroupIO:
         self.alerts = frozenset(alerts)
         return out
 
+    def _decode_block(
+        self, what: str, plan: _ReadPlan, errors: NDArray[np.uint8], data: NDArray[np.uint8]
+    ) -> dict[str, NDArray[np.float64]]:
+        """The values of a complete fast-read block (every joint, in order), decoded column-wise."""
+        assert plan.columns is not None
+        flagged = np.flatnonzero(errors)
+        alerts = set()
+        for k in flagged:
+            sid = plan.spans[k][0]
+            if errors[k] & 0x80:
+                alerts.add(sid)
+            if errors[k] & 0x7F:
+                self._check_status(what, sid, int(errors[k]))
+        self.alerts = frozenset(alerts)
+        return {
+            name: decode_columns(data, offset, size, signed).astype(np.float64)
+            for name, offset, size, signed in plan.columns
+        }
+
     def _raise_group_failure(self, what: str, ids: tuple[int, ...], result: int) -> None:
         """Name the servos that did not answer a group read; when several did not, ping each one:
         a servo that is really gone also silences the ones after it in a sync-read chain."""
@@ -218,6 +263,24 @@ class GroupIO:
         )  # fmt: skip
 
     # -- group writes -----------------------------------------------------------------------------
+    def _write_plan(self, name: str) -> _WritePlan:
+        plan = self._write_plans.get(name)
+        if plan is None:
+            regs = tuple(j.model.register(name) for j in self.joints)
+            register_low = np.array([r.low for r in regs], dtype=np.int64)
+            register_high = np.array([r.max_raw for r in regs], dtype=np.int64)
+            low, high = register_low, register_high
+            if name == "goal_position":
+                low = np.maximum(low, [j.tick_low for j in self.joints])
+                high = np.minimum(high, [j.tick_high for j in self.joints])
+            plain = all(r.encoding in ("unsigned", "signed") for r in regs)
+            one_layout = len({(r.address, r.size) for r in regs}) == 1
+            sync_size = regs[0].size if plain and one_layout and regs[0].size in (1, 2, 4) else None
+            writable = np.array([r.writable for r in regs])
+            plan = _WritePlan(regs, low, high, register_low, register_high, writable, sync_size)
+            self._write_plans[name] = plan
+        return plan
+
     def write_group(self, name: str, values: ArrayLike) -> None:
         """Write register ``name`` on every joint (raw values, shape (J,)) in one Sync/Bulk Write.
 
@@ -228,26 +291,53 @@ class GroupIO:
         values = np.asarray(values)
         if values.shape != (len(self.joints),):
             raise InputError(f"{name}: {values.shape} values for {len(self.joints)} joints")
-        regs = [j.model.register(name) for j in self.joints]
-        ints = [int(v) for v in values]
-        if name == "goal_position":
-            for j, v in zip(self.joints, ints, strict=True):
-                if not j.tick_low <= v <= j.tick_high:
-                    raise InputError(
-                        f"{self.label(j.servo_id)}: goal_position={v} ticks outside the configured limits "
-                        f"{j.tick_low}..{j.tick_high}; nothing was sent"
-                    )
-        for j, r, v in zip(self.joints, regs, ints, strict=True):
-            if not r.writable or not r.in_range(v):
+        plan = self._write_plan(name)
+        if not np.all(np.isfinite(values)):
+            j = self.joints[int(np.flatnonzero(~np.isfinite(values))[0])]
+            raise InputError(f"{self.label(j.servo_id)}: {name} value is not finite; nothing was sent")
+        ints = values.astype(np.int64)
+        refused = (ints < plan.low) | (ints > plan.high) | ~plan.writable
+        if refused.any():
+            k = int(np.flatnonzero(refused)[0])
+            j, r, v = self.joints[k], plan.regs[k], int(ints[k])
+            if r.writable and name == "goal_position" and plan.register_low[k] <= v <= plan.register_high[k]:
                 raise InputError(
-                    f"{self.label(j.servo_id)}: cannot write {name}={v} (range {r.low}..{r.max_raw})"
+                    f"{self.label(j.servo_id)}: goal_position={v} ticks outside the configured limits "
+                    f"{j.tick_low}..{j.tick_high}; nothing was sent"
                 )
+            raise InputError(
+                f"{self.label(j.servo_id)}: cannot write {name}={v} (range {r.low}..{r.max_raw})"
+            )
         t = self._transport
-        if len({(r.address, r.size) for r in regs}) == 1:
-            data = {j.servo_id: r.encode(v) for j, r, v in zip(self.joints, regs, ints, strict=True)}
+        regs = plan.regs
+        if plan.sync_size is not None:
+            address, size, ids = regs[0].address, plan.sync_size, self.servo_ids
+            self._retry(f"SYNC_WRITE {name}", (), lambda: t.sync_write_array(address, size, ids, ints))
+        elif len({(r.address, r.size) for r in regs}) == 1:
+            data = {j.servo_id: r.encode(int(v)) for j, r, v in zip(self.joints, regs, ints, strict=True)}
             self._retry(f"SYNC_WRITE {name}", (), lambda: t.sync_write(regs[0].address, regs[0].size, data))
         else:
             items = [
-                (j.servo_id, r.address, r.encode(v)) for j, r, v in zip(self.joints, regs, ints, strict=True)
+                (j.servo_id, r.address, r.encode(int(v)))
+                for j, r, v in zip(self.joints, regs, ints, strict=True)
             ]
             self._retry(f"BULK_WRITE {name}", (), lambda: t.bulk_write(items))
+
+
+def _block_columns(
+    names: tuple[str, ...], fields: list[tuple[tuple[str, Register, int], ...]]
+) -> tuple[tuple[str, int, int, bool], ...] | None:
+    """(name, offset, size, signed) per name when every joint has it at the same place as a plain
+    1/2/4-byte integer, else None (the per-servo decoder handles the rest)."""
+    if any(len(f) != len(names) for f in fields):
+        return None  # some model lacks a register: NaN columns, per-servo path
+    columns = []
+    for k, name in enumerate(names):
+        layouts = {(f[k][2], f[k][1].size, f[k][1].encoding) for f in fields}
+        if len(layouts) != 1:
+            return None
+        ((offset, size, encoding),) = layouts
+        if encoding not in ("unsigned", "signed") or size not in (1, 2, 4):
+            return None
+        columns.append((name, offset, size, encoding == "signed"))
+    return tuple(columns)

@@ -1,7 +1,7 @@
 """Dynamixel Protocol 2.0 packets: CRC, byte stuffing, build and parse (pure, no I/O).
 
-This module is the emulator's wire codec and the tests' reference; the bus itself uses the
-official SDK for its packets. Layout (see the ROBOTIS e-manual, Protocol 2.0)::
+This module is the emulator's wire codec and the tests' reference; the bus uses the official
+SDK for its packets except the two of the streaming loop (:mod:`keyrobot.dynamixel.stream_frames`). Layout (see the ROBOTIS e-manual, Protocol 2.0)::
 
     FF FF FD 00 | ID | LEN_L LEN_H | INST | params... | CRC_L CRC_H      LEN = len(stuffed params) + 3
     status packets: INST = 0x55, the first parameter is the ERR byte.
@@ -15,6 +15,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import IntEnum
+
+from fastcrc.crc16 import umts as _umts
 
 HEADER = b"\xff\xff\xfd\x00"
 BROADCAST_ID = 0xFE
@@ -81,12 +83,19 @@ def _make_crc_table() -> tuple[int, ...]:
 CRC_TABLE = _make_crc_table()
 
 
-def crc16(data: bytes | bytearray, crc: int = 0) -> int:
-    """CRC-16/BUYPASS (poly 0x8005, init 0, no reflection) of ``data``, continuing from ``crc``."""
+def crc16_reference(data: bytes | bytearray, crc: int = 0) -> int:
+    """CRC-16/BUYPASS (poly 0x8005, init 0, no reflection) of ``data``, continuing from ``crc``:
+    the table-driven loop of the Protocol 2.0 specification, kept as the reference for tests."""
     table = CRC_TABLE
     for byte in data:
         crc = ((crc << 8) ^ table[((crc >> 8) ^ byte) & 0xFF]) & 0xFFFF
     return crc
+
+
+def crc16(data: bytes | bytearray | memoryview, crc: int = 0) -> int:
+    """CRC-16/BUYPASS of ``data``, continuing from ``crc`` (fastcrc's compiled ``umts``: the same
+    algorithm, 100x faster than the Python loop, which costs 9 us per 20-servo reply)."""
+    return _umts(data, crc)
 
 
 def stuff(body: bytes | bytearray) -> bytes:

@@ -12,6 +12,8 @@ from hypothesis import strategies as st
 from keyrobot.dynamixel.bus import DynamixelBus
 from keyrobot.dynamixel.emulator import emulated_bus
 from keyrobot.dynamixel.joints import JointSpec
+from keyrobot.dynamixel.protocol import parse_packet
+from keyrobot.dynamixel.stream_frames import SyncWriteFrame
 from keyrobot.errors import InputError
 
 
@@ -25,6 +27,13 @@ class RecordingTransport:
 
     def sync_write(self, address, length, data):
         self.sent.append(dict(data))
+        return 0
+
+    def sync_write_array(self, address, size, ids, raw):
+        """The streaming encoder's path: keep what its packet would put on the wire."""
+        packet = SyncWriteFrame(address, size, ids).encode(raw)
+        params = parse_packet(packet).params
+        self.sent.append({params[k]: params[k + 1 : k + 1 + size] for k in range(4, len(params), size + 1)})
         return 0
 
     def bulk_write(self, items):

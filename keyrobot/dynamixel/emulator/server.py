@@ -85,6 +85,7 @@ class BusServer:
         self.packets = 0
         self.strict_chain = False  # True: a missing servo silences the ones after it in a group read
         self.busy_s = 0.0  # time spent handling packets (includes wire-time pacing when on)
+        self.write_lead_s = 0.0  # running mean of how long writing a reply to the pty takes
         self._by_id: dict[int, EmulatedServo] = {}
 
     # -- dispatch -------------------------------------------------------------------------------
@@ -212,6 +213,20 @@ class BusServer:
             replies.append((last, build_fast_status(blocks)))
         return replies
 
+    def advance(self, until: float, stale_s: float = 0.0005) -> None:
+        """Bring torqued servos' physics up to date, one at a time, while the clock is before ``until``.
+
+        Called while the modelled wire is busy (a reply in flight, a write still arriving), so the
+        next packet finds every servo at most ``stale_s`` behind and its own update is a no-op:
+        the packet path stays short and the replies leave on time.
+        """
+        for servo in self.servos.values():
+            now = time.monotonic()
+            if now >= until:
+                return
+            if servo.present and servo.torque_on and now - servo.last_update >= stale_s:
+                servo.update(now)
+
     # -- wire -----------------------------------------------------------------------------------
     def byte_time(self) -> float:
         """Seconds per byte on the wire (10 bits per byte at the host's baud)."""
@@ -235,15 +250,19 @@ def _u16(data: bytes, offset: int) -> int:
     return data[offset] | (data[offset + 1] << 8)
 
 
+_POLL_AFTER_S = 0.0004  # how long the loop polls for the next packet after handling one
+_SPIN_S = 0.0005  # a sleep here can overshoot by 0.1 ms or more (timer slack, a virtual CPU waking)
+
+
 def _sleep_until(t: float) -> None:
-    """Wait until monotonic time ``t``: sleep while far away, spin only the last 0.2 ms (the host
-    busy-polls the other end, so a spinning emulator would compete with it for CPU)."""
+    """Wait until monotonic time ``t``: sleep while far away, spin the last 0.5 ms (the host waits
+    in ``select`` meanwhile, so the spin does not take CPU from it)."""
     while True:
         left = t - time.monotonic()
         if left <= 0:
             return
-        if left > 0.0003:
-            time.sleep(left - 0.0002)
+        if left > _SPIN_S + 0.0001:
+            time.sleep(left - _SPIN_S)
 
 
 def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: PhysicsOptions | None) -> None:
@@ -261,8 +280,12 @@ def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: Physi
     server.host_baud = None
     conn.send(("ready", os.ttyname(slave)))
     running = True
+    poll_until = 0.0
     while running:
-        ready, _, _ = select.select([master, conn], [], [], 0.01)
+        # right after a reply the host's next packet is typically a few hundred microseconds away:
+        # poll for it instead of sleeping, so its arrival time is not late by a wake-up
+        timeout = 0.0 if time.monotonic() < poll_until else 0.01
+        ready, _, _ = select.select([master, conn], [], [], timeout)
         now = time.monotonic()
         # a control message is answered only after every byte the host wrote before it was handled
         if master in ready or conn in ready:
@@ -272,7 +295,9 @@ def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: Physi
                 data = b""
             if data:
                 _process(server, master, slave, data, now)
-                server.busy_s += time.monotonic() - now
+                done = time.monotonic()
+                server.busy_s += done - now
+                poll_until = done + _POLL_AFTER_S if server.wire_timing else 0.0
         if conn in ready:
             try:
                 message = conn.recv()
@@ -301,6 +326,8 @@ def _process(server: BusServer, master: int, slave: int, data: bytes, now: float
         replies = server.handle(packet, now)
         if not replies:
             server.schedule(len(packet.params) + 10, [], now)
+            if server.wire_timing:
+                server.advance(server.bus_free - 0.0001)  # the packet is still arriving on the wire
             continue
         timed = server.schedule(len(packet.params) + 10, replies, now)
         if faults.corrupt and faults.rng.random() < faults.corrupt:
@@ -316,9 +343,14 @@ def _process(server: BusServer, master: int, slave: int, data: bytes, now: float
             _write(master, b"".join(r for _, r in timed))
             continue
         start = time.monotonic() if not server.wire_timing else 0.0
+        if server.wire_timing:
+            server.advance(timed[0][0] - 0.0002)  # the request and the reply are on the wire
         for t, raw in timed:
-            _sleep_until((t or start) + extra)
+            # start the write early by its own typical duration, so the bytes are there at ``t``
+            _sleep_until((t or start) + extra - server.write_lead_s)
+            began = time.monotonic()
             _write(master, raw)
+            server.write_lead_s += 0.1 * (time.monotonic() - began - server.write_lead_s)
 
 
 def _write(master: int, data: bytes) -> None:

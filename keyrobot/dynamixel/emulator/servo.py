@@ -37,6 +37,7 @@ class EmulatedServo:
         self.physics = physics or PhysicsOptions()
         self.size = max(r.address + r.size for r in model.registers)
         self._starts = {r.address: r for r in model.registers}
+        self._whole = {(r.address, r.size): r for r in model.registers}  # writes of exactly one register
         self._regs = {r.name: r for r in model.registers}
         self.memory = bytearray(self.size)
         self.firmware = model.default_firmware if firmware is None else firmware
@@ -137,6 +138,10 @@ class EmulatedServo:
         end = address + len(data)
         if not data or address < 0 or end > self.size:
             return ErrorNumber.ACCESS, []
+        single = self._whole.get((address, len(data)))
+        if single is not None:  # the streaming case (one Goal Position): no overlap scan needed
+            error, value = self._check_register(single, data)
+            return (error, []) if error else (0, [(single, value)])
         writes: list[tuple[Register, int]] = []
         for a in range(max(0, address - 3), address):  # a register that starts before and overlaps
             before = self._starts.get(a)
@@ -149,21 +154,28 @@ class EmulatedServo:
                 continue
             if r.address + r.size > end:
                 return ErrorNumber.DATA_LENGTH, []  # a register only partly covered
-            if not r.writable:
-                return ErrorNumber.ACCESS, []
-            if r.area == "EEPROM" and self.torque_on:
-                return ErrorNumber.ACCESS, []
-            value = r.decode(data[r.address - address : r.address - address + r.size])
-            if not r.in_range(value) or (r.name == "bus_watchdog" and value < 0):
-                return ErrorNumber.DATA_RANGE, []
-            if r.name in GOAL_REGISTERS and self._watchdog < 0:
-                return ErrorNumber.DATA_RANGE, []  # watchdog tripped: goals refused until cleared
-            if r.name == "goal_position" and not self._goal_in_limits(value):
-                return ErrorNumber.DATA_RANGE, []
-            if r.name == "torque_enable" and value == 1 and self.hardware_error:
-                return ErrorNumber.RESULT_FAIL, []
+            error, value = self._check_register(r, data[r.address - address : r.address - address + r.size])
+            if error:
+                return error, []
             writes.append((r, value))
         return 0, writes
+
+    def _check_register(self, r: Register, raw: bytes) -> tuple[int, int]:
+        """(error number, decoded value) of writing ``raw`` into register ``r``."""
+        if not r.writable:
+            return ErrorNumber.ACCESS, 0
+        if r.area == "EEPROM" and self.torque_on:
+            return ErrorNumber.ACCESS, 0
+        value = r.decode(raw)
+        if not r.in_range(value) or (r.name == "bus_watchdog" and value < 0):
+            return ErrorNumber.DATA_RANGE, 0
+        if r.name in GOAL_REGISTERS and self._watchdog < 0:
+            return ErrorNumber.DATA_RANGE, 0  # watchdog tripped: goals refused until cleared
+        if r.name == "goal_position" and not self._goal_in_limits(value):
+            return ErrorNumber.DATA_RANGE, 0
+        if r.name == "torque_enable" and value == 1 and self.hardware_error:
+            return ErrorNumber.RESULT_FAIL, 0
+        return 0, value
 
     def get_or(self, name: str, default: int) -> int:
         """Register value, or ``default`` when the model lacks the register."""

@@ -1,0 +1,158 @@
+"""The streaming loop's own packet code against the SDK's packets and the general codec."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from dynamixel_sdk import GroupSyncWrite, PacketHandler
+from hypothesis import given
+from hypothesis import strategies as st
+
+from keyrobot.dynamixel.protocol import build_fast_status, crc16, crc16_reference
+from keyrobot.dynamixel.stream_frames import FastReadReply, SyncWriteFrame, decode_columns
+from keyrobot.dynamixel.transport import _parse_fast, _read_until
+
+SDK = PacketHandler(2.0)
+
+
+class CapturePort:
+    """Just enough of the SDK's PortHandler to capture the bytes its packet handler writes."""
+
+    is_using = False
+
+    def __init__(self) -> None:
+        self.written: list[bytes] = []
+
+    def clearPort(self) -> None:
+        pass
+
+    def writePort(self, packet) -> int:
+        self.written.append(bytes(packet))
+        return len(packet)
+
+
+def sdk_sync_write(address: int, size: int, ids: list[int], values: list[int]) -> bytes:
+    port = CapturePort()
+    group = GroupSyncWrite(port, SDK, address, size)
+    for servo_id, value in zip(ids, values, strict=True):
+        group.addParam(servo_id, list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")))
+    group.txPacket()
+    (packet,) = port.written
+    return packet
+
+
+@st.composite
+def sync_writes(draw):
+    size = draw(st.sampled_from([1, 2, 4]))
+    ids = draw(st.lists(st.integers(0, 252), min_size=1, max_size=30, unique=True))
+    bits = 8 * size
+    values = draw(
+        st.lists(st.integers(-(1 << (bits - 1)), (1 << bits) - 1), min_size=len(ids), max_size=len(ids))
+    )
+    return draw(st.integers(0, 700)), size, ids, values
+
+
+def test_crc_is_the_specification_table_loop():
+    assert crc16(b"123456789") == crc16_reference(b"123456789") == 0xFEE8  # CRC-16/BUYPASS check value
+    data = bytes(range(256)) * 3
+    assert crc16(data) == crc16_reference(data)
+    assert crc16(data[100:], crc16(data[:100])) == crc16_reference(data)
+
+
+@given(sync_writes())
+def test_sync_write_frame_is_the_sdk_packet(case):
+    address, size, ids, values = case
+    frame = SyncWriteFrame(address, size, ids)
+    ours = frame.encode(np.array(values))
+    theirs = sdk_sync_write(address, size, ids, values)
+    if ours is None:  # only when the SDK had to stuff: its packet is longer than the layout
+        assert len(theirs) > 14 + len(ids) * (1 + size)
+    else:
+        assert ours == theirs
+
+
+def test_sync_write_frame_reencodes_with_new_values():
+    frame = SyncWriteFrame(116, 4, [1, 2, 3])
+    first = frame.encode(np.array([100, 200, 300]))
+    second = frame.encode(np.array([2048, 0, 4095]))
+    assert first == sdk_sync_write(116, 4, [1, 2, 3], [100, 200, 300])
+    assert second == sdk_sync_write(116, 4, [1, 2, 3], [2048, 0, 4095])
+
+
+def test_sync_write_frame_leaves_stuffing_to_the_general_encoder():
+    # 0xFDFFFF00 little-endian puts FF FF FD ... no: bytes 00 FF FF FD after the ID -> needs stuffing
+    frame = SyncWriteFrame(116, 4, [1])
+    assert frame.encode(np.array([0xFDFFFF00])) is None
+    with pytest.raises(ValueError, match="1, 2 or 4"):
+        SyncWriteFrame(116, 3, [1])
+
+
+@st.composite
+def fast_replies(draw):
+    size = draw(st.sampled_from([1, 2, 4, 6]))
+    ids = draw(st.lists(st.integers(0, 252), min_size=1, max_size=25, unique=True))
+    blocks = [(draw(st.integers(0, 255)), i, draw(st.binary(min_size=size, max_size=size))) for i in ids]
+    return size, ids, blocks
+
+
+@given(fast_replies())
+def test_fast_read_reply_decodes_what_the_general_codec_builds(case):
+    size, ids, blocks = case
+    raw = build_fast_status(blocks)
+    reply = FastReadReply(size, ids)
+    assert reply.nbytes == len(raw)
+    errors, data = reply.decode(raw)
+    assert errors.tolist() == [e for e, _, _ in blocks]
+    assert [bytes(row) for row in data] == [d for _, _, d in blocks]
+    assert _parse_fast(raw, {i: size for i in ids}) == {i: (e, d) for e, i, d in blocks}
+
+
+@given(fast_replies(), st.data())
+def test_fast_read_reply_refuses_any_single_corrupted_byte(case, data):
+    size, ids, blocks = case
+    raw = bytearray(build_fast_status(blocks))
+    k = data.draw(st.integers(0, len(raw) - 1))
+    raw[k] ^= data.draw(st.integers(1, 255))
+    assert FastReadReply(size, ids).decode(bytes(raw)) is None
+
+
+def test_fast_read_reply_refuses_other_shapes():
+    blocks = [(0, 1, b"\x01\x00\x00\x00"), (0, 2, b"\x02\x00\x00\x00")]
+    raw = build_fast_status(blocks)
+    assert FastReadReply(4, [2, 1]).decode(raw) is None  # IDs out of the requested order
+    assert FastReadReply(4, [1, 2, 3]).decode(raw) is None  # a servo missing
+    assert FastReadReply(4, [1, 2]).decode(raw[:-1]) is None  # truncated
+    # the general path still returns what did arrive intact
+    assert _parse_fast(raw, {1: 4, 2: 4, 3: 4}) == {1: (0, b"\x01\x00\x00\x00"), 2: (0, b"\x02\x00\x00\x00")}
+    assert _parse_fast(raw[:-1], {1: 4, 2: 4}) == {}
+
+
+def test_decode_columns_signed_and_unsigned():
+    rows = np.array([[0xFF, 0xFF, 0xFF, 0xFF, 7], [0x10, 0x00, 0x00, 0x00, 8]], dtype=np.uint8)
+    assert decode_columns(rows, 0, 4, signed=True).tolist() == [-1, 16]
+    assert decode_columns(rows, 0, 4, signed=False).tolist() == [0xFFFFFFFF, 16]
+    assert decode_columns(rows, 4, 1, signed=False).tolist() == [7, 8]
+    assert decode_columns(rows, 0, 2, signed=True).tolist() == [-1, 16]
+
+
+class ChunkPort:
+    """A port without a file descriptor (like pyserial's loop:// URL) that delivers in chunks."""
+
+    def __init__(self, chunks: list[bytes], timeout_ms: float = 50.0) -> None:
+        self.chunks = list(chunks)
+        self.packet_timeout = timeout_ms
+        self.packet_start_time = self.getCurrentTime()
+
+    @staticmethod
+    def getCurrentTime() -> float:
+        import time
+
+        return time.monotonic() * 1000.0
+
+    def readPort(self, length: int) -> bytes:
+        return self.chunks.pop(0)[:length] if self.chunks else b""
+
+
+def test_read_until_collects_chunks_and_stops_at_the_timeout():
+    assert _read_until(ChunkPort([b"ab", b"", b"cde", b"fg"]), 5) == b"abcde"
+    assert _read_until(ChunkPort([b"ab"], timeout_ms=5.0), 5) == b"ab"  # gives up after the timeout
