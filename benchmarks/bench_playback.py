@@ -83,16 +83,20 @@ def open_bench_bus(baud: int, servos: int = SERVOS, wire_timing: bool = True) ->
 
 
 def unpaced_rate(baud: int, cycles: int) -> float:
-    """Cycles per second of back-to-back write + read, no deadlines: what the emulated bus and SDK allow."""
+    """Cycles per second of back-to-back goals + position read, no deadlines, the way the playback
+    loop talks to the bus (prepared goals sent with the read request): what the emulated bus allows."""
     with open_bench_bus(baud) as (bus, _config):
         q = np.zeros(SERVOS)
+
+        def cycle() -> None:
+            bus.send_goals(bus.prepare_goals(q), read_positions=True)
+            bus.collect_positions()
+
         for _ in range(20):
-            bus.write_goal_positions(q)
-            bus.read_present_positions()
+            cycle()
         start = time.perf_counter()
         for _ in range(cycles):
-            bus.write_goal_positions(q)
-            bus.read_present_positions()
+            cycle()
         return cycles / (time.perf_counter() - start)
 
 
@@ -181,12 +185,13 @@ def sustained(result: dict[str, Any]) -> bool:
 
 
 def highest_rate(baud: int, seconds: float, steps: int) -> dict[str, Any]:
-    """Search down in 3 % steps from the lower of the wire limit and the unpaced rate."""
+    """Search down in 2 % steps of the wire limit, from the first step at or below the unpaced rate."""
     limit = wire_limit_hz(SERVOS, baud)
     unpaced = unpaced_rate(baud, 400 if seconds < 2 else 1500)
+    first = int(np.ceil(max(0.0, 1.0 - unpaced / limit) / 0.02))
     tried = []
-    for k in range(steps):
-        rate = float(np.floor(min(limit, unpaced) * (1.0 - 0.03 * k)))
+    for k in range(first, first + steps):
+        rate = float(np.floor(limit * (1.0 - 0.02 * k)))
         result = measure(rate, baud, seconds)
         tried.append(result)
         if sustained(result):

@@ -23,7 +23,15 @@ from keyrobot.dynamixel import discovery
 from keyrobot.dynamixel.bus_groups import GroupIO
 from keyrobot.dynamixel.joints import bus_settings, resolve_joints
 from keyrobot.dynamixel.models import STANDARD_BAUDS, model_by_number
-from keyrobot.dynamixel.records import BusCommError, BusStats, Health, JointState, PingResult, ScanResult
+from keyrobot.dynamixel.records import (
+    BusCommError,
+    BusStats,
+    Health,
+    JointState,
+    PingResult,
+    PreparedGoals,
+    ScanResult,
+)
 from keyrobot.dynamixel.transport import SUCCESS, Transport
 from keyrobot.dynamixel.units import JointUnits
 from keyrobot.errors import ConfigError, InputError, KeyrobotError, ServoHardwareError, ServoMismatchError
@@ -69,6 +77,7 @@ class DynamixelBus(GroupIO):
         self.units = JointUnits(joints)
         self.firmware: dict[int, int] = {}
         self._fast_preference = fast_read
+        self._fast_by_firmware: bool | None = None
         self.stats = BusStats()
         self.alerts: frozenset[int] = frozenset()  # servo IDs whose last status had the alert bit
         self._clamp_warned: set[str] = set()
@@ -119,13 +128,13 @@ class DynamixelBus(GroupIO):
         """Whether group reads use Fast Sync/Bulk Read."""
         if self._fast_preference is not None:
             return self._fast_preference
-        if len(self.firmware) < len(self.joints):
-            return False
-        for j in self.joints:
-            need = j.model.fast_read_firmware
-            if need is None or self.firmware.get(j.servo_id, 0) < need:
-                return False
-        return True
+        if self._fast_by_firmware is None:  # decided once per verify(): asked twice a cycle
+            self._fast_by_firmware = len(self.firmware) == len(self.joints) and all(
+                j.model.fast_read_firmware is not None
+                and self.firmware.get(j.servo_id, 0) >= j.model.fast_read_firmware
+                for j in self.joints
+            )
+        return self._fast_by_firmware
 
     # -- single servos ----------------------------------------------------------------------------
     def ping(self, servo_id: int) -> PingResult:
@@ -189,6 +198,7 @@ class DynamixelBus(GroupIO):
                 continue
             found.append(p)
             self.firmware[j.servo_id] = p.firmware
+            self._fast_by_firmware = None
             if p.model_number != j.model.model_number:
                 got = p.model_name or "unknown model"
                 problems.append(
@@ -295,9 +305,24 @@ class DynamixelBus(GroupIO):
         Values outside a joint's configured limits are clamped to the limit and counted in
         ``stats.clamped``; NaN is refused with ``InputError`` (nothing is sent).
         """
+        return self.send_goals(self.prepare_goals(q))
+
+    def prepare_goals(self, q: ArrayLike) -> PreparedGoals:
+        """Clamp, check and encode goal positions ``q`` [rad] without sending them (as
+        :meth:`write_goal_positions`); the playback loop prepares the next cycle's goals while the
+        bus carries this cycle's packets."""
         ticks, clamped = self._guard_goal(q)
-        self.write_group("goal_position", ticks)
-        return clamped
+        return PreparedGoals(ticks, clamped, self.prepare_write("goal_position", ticks))
+
+    def send_goals(self, goals: PreparedGoals, read_positions: bool = False) -> NDArray[np.bool_]:
+        """Send prepared goals; with ``read_positions`` also request the present positions (same
+        port write), to be taken with :meth:`collect_positions`. Returns the clamped mask."""
+        self.send_write(goals.write, ("present_position",) if read_positions else ())
+        return goals.clamped
+
+    def collect_positions(self) -> NDArray[np.float64]:
+        """Present positions [rad] requested by :meth:`send_goals` (``CommError`` as a read)."""
+        return self.units.ticks_to_position(self.collect_read()["present_position"])
 
     def read_present_positions(self) -> NDArray[np.float64]:
         """Present positions [rad], shape (J,), in one (fast) sync read."""

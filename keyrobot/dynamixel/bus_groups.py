@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from keyrobot.dynamixel.control_table import Register
 from keyrobot.dynamixel.joints import ServoJoint
 from keyrobot.dynamixel.records import BusCommError, BusStats, error_byte_meaning
-from keyrobot.dynamixel.stream_frames import decode_columns
+from keyrobot.dynamixel.stream_frames import block_dtype
 from keyrobot.dynamixel.transport import SUCCESS, Transport, describe_result
 from keyrobot.errors import InputError
 
@@ -28,12 +28,29 @@ log = logging.getLogger("keyrobot.dynamixel")
 class _ReadPlan:
     """Per joint: the byte span to read and where each named register sits in it."""
 
+    names: tuple[str, ...]
     spans: tuple[tuple[int, int, int], ...]  # (servo id, address, length)
     fields: tuple[tuple[tuple[str, Register, int], ...], ...]  # per joint: (name, register, offset)
     sync: bool  # every joint has the same span: Sync Read; otherwise Bulk Read
     # when every joint has each register at the same offset, size and plain integer encoding:
     # (name, offset, size, signed) per name, for decoding a whole block with numpy
     columns: tuple[tuple[str, int, int, bool], ...] | None
+    what: str  # how messages name the transaction, e.g. "SYNC_READ present_position"
+    block_dtype: np.dtype | None  # one servo's block of a fast read, when ``columns`` exist
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        """Servo IDs in joint order."""
+        return tuple(s[0] for s in self.spans)
+
+
+@dataclass(frozen=True)
+class PreparedWrite:
+    """A group write checked and encoded ahead of sending (see :meth:`GroupIO.prepare_write`)."""
+
+    name: str
+    values: NDArray[np.int64]  # raw register values in joint order, inside every limit
+    packet: bytes | None  # the encoded Sync Write; None: the SDK encodes it when sent
 
 
 @dataclass(frozen=True)
@@ -47,6 +64,7 @@ class _WritePlan:
     register_high: NDArray[np.int64]
     writable: NDArray[np.bool_]
     sync_size: int | None  # one address and a plain 1/2/4-byte integer for every joint: the fast encoder
+    what: str
 
 
 class GroupIO:
@@ -71,6 +89,7 @@ class GroupIO:
         self._index = {j.servo_id: k for k, j in enumerate(joints)}
         self._plans: dict[tuple[str, ...], _ReadPlan] = {}
         self._write_plans: dict[str, _WritePlan] = {}
+        self._in_flight: tuple[tuple[str, ...], _ReadPlan, bool] | None = None  # a read sent by send_write
 
     # -- lookup -----------------------------------------------------------------------------------
     @property
@@ -168,7 +187,10 @@ class GroupIO:
             spans.append((j.servo_id, start, end - start))
             fields.append(tuple((n, r, r.address - start) for n, r in regs))
         sync = len({(a, n) for _, a, n in spans}) == 1
-        plan = _ReadPlan(tuple(spans), tuple(fields), sync, _block_columns(names, fields) if sync else None)
+        what = f"{'SYNC_READ' if sync else 'BULK_READ'} {'+'.join(names)}"
+        columns = _block_columns(names, fields) if sync else None
+        dtype = block_dtype(spans[0][2], columns) if columns is not None else None
+        plan = _ReadPlan(names, tuple(spans), tuple(fields), sync, columns, what, dtype)
         self._plans[names] = plan
         return plan
 
@@ -180,40 +202,71 @@ class GroupIO:
         """
         names = tuple(names)
         plan = self._plan(names)
+        if not self._uses_block(plan):
+            return self._read_attempts(plan, {}, 0)
+        request, reply = self._block_request(plan)
+        self._retry(plan.what, (), lambda: self._transport.stream.send(request, reply))
+        return self._finish_block(plan)
+
+    def _uses_block(self, plan: _ReadPlan) -> bool:
+        """A Fast Sync Read decoded as one block (the streaming path) serves this plan."""
+        return plan.columns is not None and self.fast_read
+
+    def _block_request(self, plan: _ReadPlan) -> tuple[bytes, Any]:
+        _, address, length = plan.spans[0]
+        return self._transport.stream.read_request(address, length, plan.ids)
+
+    def _finish_block(self, plan: _ReadPlan) -> dict[str, NDArray[np.float64]]:
+        """Collect a block read that was sent; servos missing from it are retried one way or another."""
+        stream = self._transport.stream
+        if not stream.pending:  # settled by another transaction in between: read again
+            return self._read_attempts(plan, {}, 0)
+        block = stream.collect()
+        self.stats.transactions += 1
+        if block.raw is not None:
+            return self._decode_block(plan, block.raw)
+        got = dict(block.answers)
+        pending = [s for s in plan.spans if s[0] not in got]
+        if pending and not self._note_retry(plan.what, pending, 0):
+            self.stats.failures += 1
+            self._raise_group_failure(plan.what, tuple(s[0] for s in pending), block.result)
+        return self._read_attempts(plan, got, 1, block.result)
+
+    def _note_retry(self, what: str, pending: list[tuple[int, int, int]], attempt: int) -> bool:
+        """Count a retry of the silent servos after ``attempt``; False when no attempt is left."""
+        if attempt >= self.retries:
+            return False
+        log.debug("%s: no reply from %s, retrying", what, [s[0] for s in pending])
+        self.stats.retries += 1
+        for sid, _, _ in pending:
+            self.stats.retried_ids[sid] = self.stats.retried_ids.get(sid, 0) + 1
+        return True
+
+    def _read_attempts(
+        self, plan: _ReadPlan, got: dict[int, tuple[int, bytes]], first: int, result: int = SUCCESS
+    ) -> dict[str, NDArray[np.float64]]:
+        """Group reads from attempt ``first`` on until every servo answered, then decode per servo."""
         t = self._transport
-        pending = list(plan.spans)
-        got: dict[int, tuple[int, bytes]] = {}
-        what = f"{'SYNC_READ' if plan.sync else 'BULK_READ'} {'+'.join(names)}"
-        result = SUCCESS
-        for attempt in range(self.retries + 1):
-            fast = self.fast_read and attempt == 0
-            if plan.sync and fast and plan.columns is not None:
-                _, address, length = pending[0]
-                block = t.fast_sync_read_block(address, length, [s[0] for s in pending])
-                self.stats.transactions += 1
-                if block.errors is not None and block.data is not None:
-                    return self._decode_block(what, plan, block.errors, block.data)
-                result, answers = block.result, block.answers
-            elif plan.sync:
-                _, address, length = pending[0]
-                result, answers = t.sync_read(address, length, [s[0] for s in pending], fast=fast)
-                self.stats.transactions += 1
-            else:
-                result, answers = t.bulk_read(pending, fast=fast)
-                self.stats.transactions += 1
-            got.update(answers)
-            pending = [s for s in pending if s[0] not in got]
+        what = plan.what
+        pending = [s for s in plan.spans if s[0] not in got]
+        for attempt in range(first, self.retries + 1):
             if not pending:
                 break
-            if attempt < self.retries:
-                log.debug("%s: no reply from %s, retrying", what, [s[0] for s in pending])
-                self.stats.retries += 1
-                for sid, _, _ in pending:
-                    self.stats.retried_ids[sid] = self.stats.retried_ids.get(sid, 0) + 1
+            fast = self.fast_read and attempt == 0
+            if plan.sync:
+                _, address, length = pending[0]
+                result, answers = t.sync_read(address, length, [s[0] for s in pending], fast=fast)
+            else:
+                result, answers = t.bulk_read(pending, fast=fast)
+            self.stats.transactions += 1
+            got.update(answers)
+            pending = [s for s in pending if s[0] not in got]
+            if pending and not self._note_retry(what, pending, attempt):
+                break
         if pending:
             self.stats.failures += 1
             self._raise_group_failure(what, tuple(s[0] for s in pending), result)
-        out = {n: np.full(len(self.joints), np.nan) for n in names}
+        out = {n: np.full(len(self.joints), np.nan) for n in plan.names}
         alerts = set()
         for k, (sid, _, _) in enumerate(plan.spans):
             error, data = got[sid]
@@ -226,24 +279,22 @@ class GroupIO:
         self.alerts = frozenset(alerts)
         return out
 
-    def _decode_block(
-        self, what: str, plan: _ReadPlan, errors: NDArray[np.uint8], data: NDArray[np.uint8]
-    ) -> dict[str, NDArray[np.float64]]:
-        """The values of a complete fast-read block (every joint, in order), decoded column-wise."""
-        assert plan.columns is not None
-        flagged = np.flatnonzero(errors)
-        alerts = set()
-        for k in flagged:
-            sid = plan.spans[k][0]
-            if errors[k] & 0x80:
-                alerts.add(sid)
-            if errors[k] & 0x7F:
-                self._check_status(what, sid, int(errors[k]))
-        self.alerts = frozenset(alerts)
-        return {
-            name: decode_columns(data, offset, size, signed).astype(np.float64)
-            for name, offset, size, signed in plan.columns
-        }
+    def _decode_block(self, plan: _ReadPlan, raw: bytes) -> dict[str, NDArray[np.float64]]:
+        """The values of a complete fast-read reply (every joint, in order), decoded column-wise."""
+        records = np.frombuffer(raw, plan.block_dtype, count=len(plan.spans), offset=8)
+        errors = records["_err"]
+        if errors.any():
+            alerts = set()
+            for k in np.flatnonzero(errors):
+                sid, error = plan.spans[k][0], int(errors[k])
+                if error & 0x80:
+                    alerts.add(sid)
+                if error & 0x7F:
+                    self._check_status(plan.what, sid, error)
+            self.alerts = frozenset(alerts)
+        elif self.alerts:
+            self.alerts = frozenset()
+        return {name: records[name].astype(np.float64) for name in plan.names}
 
     def _raise_group_failure(self, what: str, ids: tuple[int, ...], result: int) -> None:
         """Name the servos that did not answer a group read; when several did not, ping each one:
@@ -277,7 +328,8 @@ class GroupIO:
             one_layout = len({(r.address, r.size) for r in regs}) == 1
             sync_size = regs[0].size if plain and one_layout and regs[0].size in (1, 2, 4) else None
             writable = np.array([r.writable for r in regs])
-            plan = _WritePlan(regs, low, high, register_low, register_high, writable, sync_size)
+            what = f"{'SYNC_WRITE' if one_layout else 'BULK_WRITE'} {name}"
+            plan = _WritePlan(regs, low, high, register_low, register_high, writable, sync_size, what)
             self._write_plans[name] = plan
         return plan
 
@@ -287,6 +339,14 @@ class GroupIO:
         Every value is checked against the register range, and goal positions against the joints'
         configured limits, before anything is sent (so even a caller that skips the clamp of
         ``write_goal_positions`` cannot send a goal outside them).
+        """
+        self.send_write(self.prepare_write(name, values))
+
+    def prepare_write(self, name: str, values: ArrayLike) -> PreparedWrite:
+        """Check (as :meth:`write_group`) and encode a group write without sending it.
+
+        ``InputError`` names the first joint whose value is not finite, not writable or outside a
+        range; nothing is prepared then.
         """
         values = np.asarray(values)
         if values.shape != (len(self.joints),):
@@ -308,20 +368,55 @@ class GroupIO:
             raise InputError(
                 f"{self.label(j.servo_id)}: cannot write {name}={v} (range {r.low}..{r.max_raw})"
             )
+        packet = None
+        if plan.sync_size is not None:
+            frame = self._transport.stream.write_frame(plan.regs[0].address, plan.sync_size, self.servo_ids)
+            packet = frame.encode(ints)
+        return PreparedWrite(name, ints, packet)
+
+    def send_write(self, prepared: PreparedWrite, then_read: Sequence[str] = ()) -> None:
+        """Send a prepared write; with ``then_read`` also request a group read of those registers
+        (in the same port write when both packets are ready-made), for :meth:`collect_read`."""
+        t = self._transport
+        plan = self._write_plan(prepared.name)
+        read_plan = self._plan(tuple(then_read)) if then_read else None
+        block = read_plan is not None and self._uses_block(read_plan)
+        self._in_flight = None
+        if prepared.packet is not None:
+            packet, reply = prepared.packet, None
+            if block:
+                request, reply = self._block_request(read_plan)
+                packet += request
+            self._retry(plan.what, (), lambda: t.stream.send(packet, reply))
+        else:
+            self._send_general(plan, prepared.values)
+            if block:
+                request, reply = self._block_request(read_plan)
+                self._retry(read_plan.what, (), lambda: t.stream.send(request, reply))
+        if read_plan is not None:
+            self._in_flight = (read_plan.names, read_plan, block)
+
+    def collect_read(self) -> dict[str, NDArray[np.float64]]:
+        """The group read requested by the last :meth:`send_write` (read now if it could not be sent)."""
+        if self._in_flight is None:
+            raise RuntimeError("collect_read() without a read requested by send_write()")
+        names, plan, block = self._in_flight
+        self._in_flight = None
+        return self._finish_block(plan) if block else self.read_group(names)
+
+    def _send_general(self, plan: _WritePlan, ints: NDArray[np.int64]) -> None:
+        """Sync Write (one layout) or Bulk Write (several) through the SDK's own packet code."""
         t = self._transport
         regs = plan.regs
-        if plan.sync_size is not None:
-            address, size, ids = regs[0].address, plan.sync_size, self.servo_ids
-            self._retry(f"SYNC_WRITE {name}", (), lambda: t.sync_write_array(address, size, ids, ints))
-        elif len({(r.address, r.size) for r in regs}) == 1:
+        if plan.what.startswith("SYNC"):
             data = {j.servo_id: r.encode(int(v)) for j, r, v in zip(self.joints, regs, ints, strict=True)}
-            self._retry(f"SYNC_WRITE {name}", (), lambda: t.sync_write(regs[0].address, regs[0].size, data))
+            self._retry(plan.what, (), lambda: t.sync_write(regs[0].address, regs[0].size, data))
         else:
             items = [
                 (j.servo_id, r.address, r.encode(int(v)))
                 for j, r, v in zip(self.joints, regs, ints, strict=True)
             ]
-            self._retry(f"BULK_WRITE {name}", (), lambda: t.bulk_write(items))
+            self._retry(plan.what, (), lambda: t.bulk_write(items))
 
 
 def _block_columns(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,6 +61,15 @@ class JointState:
     current: NDArray[np.float64]
     voltage: NDArray[np.float64]
     temperature: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PreparedGoals:
+    """Goal positions clamped into the limits, checked and encoded, ready to send."""
+
+    ticks: NDArray[np.int64]  # Goal Position values per joint
+    clamped: NDArray[np.bool_]  # joints whose goal was clamped to a limit
+    write: Any  # the bus's PreparedWrite of goal_position
 
 
 @dataclass

@@ -64,26 +64,37 @@ class FastReadReply:
     """
 
     def __init__(self, size: int, ids: Sequence[int]) -> None:
-        self.size, self.count = size, len(ids)
+        self.size, self.ids, self.count = size, tuple(int(i) for i in ids), len(ids)
         length = 1 + self.count * (size + 4)
         self.nbytes = 7 + length
         self._head = HEADER + bytes((BROADCAST_ID, length & 0xFF, length >> 8, STATUS))
-        self._ids = bytes(ids)
+        self._ids = bytes(self.ids)
+
+    def valid(self, raw: bytes) -> bool:
+        """``raw`` is this reply, complete: length, header, instruction, IDs in order and CRC."""
+        return (
+            len(raw) == self.nbytes
+            and raw.startswith(self._head)
+            and crc16(memoryview(raw)[:-2]) == raw[-2] | (raw[-1] << 8)
+            and raw[9 :: self.size + 4] == self._ids
+        )
 
     def decode(self, raw: bytes) -> tuple[NDArray[np.uint8], NDArray[np.uint8]] | None:
         """(ERR bytes (N,), data (N, size)) of a complete, valid reply; ``None`` for anything else."""
-        if len(raw) != self.nbytes or not raw.startswith(self._head):
-            return None
-        if crc16(memoryview(raw)[:-2]) != raw[-2] | (raw[-1] << 8):
-            return None
-        if raw[9 :: self.size + 4] != self._ids:
+        if not self.valid(raw):
             return None
         blocks = np.frombuffer(raw, dtype=np.uint8, offset=8).reshape(self.count, self.size + 4)
         return blocks[:, 0], blocks[:, 2 : 2 + self.size]
 
 
-def decode_columns(data: NDArray[np.uint8], offset: int, size: int, signed: bool) -> NDArray[np.int64]:
-    """Little-endian integers at ``offset`` of each row of ``data`` (N, L): shape (N,)."""
-    kind = _INT_TYPES[size].replace("u", "i") if signed else _INT_TYPES[size]
-    column = np.ascontiguousarray(data[:, offset : offset + size])
-    return column.view(kind).reshape(-1).astype(np.int64)
+def block_dtype(size: int, columns: Sequence[tuple[str, int, int, bool]]) -> np.dtype:
+    """A numpy record of one servo's block ``ERR ID data CRC``: field ``_err`` and one integer field
+    per ``(name, offset, size, signed)`` column of the data, so a valid reply decodes with
+    ``np.frombuffer(raw, dtype, count=N, offset=8)``."""
+    names, formats, offsets = ["_err"], ["u1"], [0]
+    for name, offset, width, signed in columns:
+        kind = _INT_TYPES[width]
+        names.append(name)
+        formats.append(kind.replace("u", "i") if signed else kind)
+        offsets.append(2 + offset)
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": size + 4})

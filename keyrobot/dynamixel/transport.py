@@ -5,9 +5,9 @@ plain Python values: an SDK result code (``0`` = success), the status ERR byte a
 Group reads are sent with the SDK's group classes but their replies are collected here, one
 status packet at a time, so a missing servo is known by ID and each servo's ERR byte is kept
 (the SDK's ``GroupSyncRead`` drops both). The two packets of the streaming loop (Sync Write of
-one register, Fast Sync Read of one block) are encoded and checked by
-:mod:`keyrobot.dynamixel.stream_frames` and go through the SDK's ``PortHandler`` (pyserial)
-unchanged; the SDK's per-byte packet code cost a third of a 4 Mbps wire cycle.
+one register, Fast Sync Read of one block) go through ``self.stream``
+(:mod:`keyrobot.dynamixel.stream_channel`) on the same SDK ``PortHandler``; every other
+transaction here first settles a read it left open.
 """
 
 from __future__ import annotations
@@ -16,21 +16,13 @@ import os
 import select
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import Any
 
 import dynamixel_sdk as sdk  # type: ignore[import-untyped]
-import numpy as np
 from dynamixel_sdk import port_handler as sdk_port  # type: ignore[import-untyped]
-from numpy.typing import NDArray
 
-from keyrobot.dynamixel.protocol import (
-    BROADCAST_ID,
-    Instruction,
-    PacketParser,
-    build_instruction,
-    split_fast_blocks,
-)
-from keyrobot.dynamixel.stream_frames import FastReadReply, SyncWriteFrame
+from keyrobot.dynamixel.protocol import Instruction, PacketParser, split_fast_blocks
+from keyrobot.dynamixel.stream_channel import StreamChannel
 from keyrobot.errors import CommError, InputError
 
 SUCCESS = sdk.COMM_SUCCESS
@@ -65,17 +57,6 @@ def describe_result(result: int) -> str:
     name = RESULT_NAMES.get(result, f"result {result}")
     meaning = RESULT_MEANINGS.get(result)
     return f"{name} ({meaning})" if meaning else name
-
-
-class BlockRead(NamedTuple):
-    """A fast sync read: send result; when every servo answered in order, their ERR bytes (N,) and
-    data (N, length) as arrays (``answers`` empty); otherwise ``errors``/``data`` are None and
-    ``answers`` holds ``{id: (ERR, data)}`` of the servos that did answer."""
-
-    result: int
-    errors: NDArray[np.uint8] | None
-    data: NDArray[np.uint8] | None
-    answers: dict[int, tuple[int, bytes]]
 
 
 class _Port(sdk.PortHandler):
@@ -132,10 +113,8 @@ class Transport:
         self._port = _Port(port, latency_ms)
         self._ph = sdk.PacketHandler(2.0)
         self._sync_reads: dict[tuple[int, int, tuple[int, ...]], sdk.GroupSyncRead] = {}
-        self._write_frames: dict[tuple[int, int, tuple[int, ...]], SyncWriteFrame] = {}
-        self._read_frames: dict[tuple[int, int, tuple[int, ...]], tuple[bytes, FastReadReply]] = {}
         self.is_open = False
-        self._wire_free = 0.0  # when the streaming packets sent so far have left the wire (monotonic s)
+        self.stream = StreamChannel(self._port, lambda: self.baud, self._timeout_ms)
 
     # -- port ---------------------------------------------------------------------------------
     def open(self) -> None:
@@ -145,11 +124,14 @@ class Transport:
         except Exception as error:  # pyserial raises SerialException (an OSError) or ValueError
             raise CommError(f"cannot open port '{self.port_name}': {error}") from None
         self.is_open = True
+        self.stream.reset()
         self.set_baud(self.baud)
 
     def close(self) -> None:
         """Close the port (idempotent)."""
         if self.is_open:
+            self.stream.settle()
+            self.stream.reset()
             self._port.closePort()
             self.is_open = False
 
@@ -168,6 +150,7 @@ class Transport:
     # -- single servo -------------------------------------------------------------------------
     def ping(self, servo_id: int) -> tuple[int, int, int, int]:
         """Ping one servo: (result, ERR, model number, firmware version)."""
+        self.stream.hand_over()
         tx = [0] * 10
         tx[4], tx[5], tx[6], tx[7] = servo_id, 3, 0, Instruction.PING
         rx, result, error = self._ph.txRxPacket(self._port, tx)
@@ -180,11 +163,13 @@ class Transport:
 
     def broadcast_ping(self) -> tuple[int, dict[int, tuple[int, int]]]:
         """Broadcast ping: (result, {id: (model number, firmware)}); waits the SDK's full window."""
+        self.stream.hand_over()
         found, result = self._ph.broadcastPing(self._port)
         return result, {int(k): (int(v[0]), int(v[1])) for k, v in found.items()}
 
     def read(self, servo_id: int, address: int, length: int) -> tuple[int, int, bytes]:
         """Read: (result, ERR, data). A late reply of another length (a stale packet) is ignored."""
+        self.stream.hand_over()
         result = self._ph.readTx(self._port, servo_id, address, length)
         if result != SUCCESS:
             self._port.is_using = False
@@ -197,107 +182,46 @@ class Transport:
 
     def write(self, servo_id: int, address: int, data: bytes) -> tuple[int, int]:
         """Write with a status reply: (result, ERR)."""
+        self.stream.hand_over()
         return self._ph.writeTxRx(self._port, servo_id, address, len(data), list(data))
 
     def reg_write(self, servo_id: int, address: int, data: bytes) -> tuple[int, int]:
         """Reg Write (applied on Action): (result, ERR)."""
+        self.stream.hand_over()
         return self._ph.regWriteTxRx(self._port, servo_id, address, len(data), list(data))
 
     def action(self, servo_id: int = sdk.BROADCAST_ID) -> int:
         """Action: apply registered writes (no status reply is awaited)."""
+        self.stream.hand_over()
         return self._ph.action(self._port, servo_id)
 
     def reboot(self, servo_id: int) -> tuple[int, int]:
         """Reboot: (result, ERR)."""
+        self.stream.hand_over()
         return self._ph.reboot(self._port, servo_id)
 
     def factory_reset(self, servo_id: int, option: int) -> tuple[int, int]:
         """Factory reset (0xFF all, 0x01 keep ID, 0x02 keep ID and baud): (result, ERR)."""
+        self.stream.hand_over()
         return self._ph.factoryReset(self._port, servo_id, option)
 
     def clear_multiturn(self, servo_id: int) -> tuple[int, int]:
         """Clear instruction (multi-turn position reset): (result, ERR)."""
+        self.stream.hand_over()
         return self._ph.clearMultiTurn(self._port, servo_id)
 
     # -- groups -------------------------------------------------------------------------------
     def sync_write(self, address: int, length: int, data: Mapping[int, bytes]) -> int:
         """Sync Write the same register on several servos (no status replies): result."""
+        self.stream.hand_over()
         group = sdk.GroupSyncWrite(self._port, self._ph, address, length)
         for servo_id, raw in data.items():
             group.addParam(servo_id, list(raw))
         return group.txPacket()
 
-    def sync_write_array(self, address: int, size: int, ids: Sequence[int], raw: NDArray[np.integer]) -> int:
-        """Sync Write raw values ``raw`` (N,) of a ``size``-byte register to ``ids``: result.
-
-        Same packet as :meth:`sync_write` (tested byte for byte), encoded by a cached
-        :class:`SyncWriteFrame`; a packet that needs byte stuffing takes the SDK's path.
-        """
-        key = (address, size, tuple(ids))
-        frame = self._write_frames.get(key)
-        if frame is None:
-            frame = self._write_frames[key] = SyncWriteFrame(address, size, ids)
-        packet = frame.encode(raw)
-        if packet is None:
-            values = [int(v) & ((1 << (8 * size)) - 1) for v in raw]
-            return self.sync_write(
-                address, size, {i: v.to_bytes(size, "little") for i, v in zip(ids, values, strict=True)}
-            )
-        port = self._port
-        if port.is_using:
-            return sdk.COMM_PORT_BUSY
-        port.is_using = True
-        try:
-            written = _write_all(port, packet)
-            self._on_wire(len(packet))
-        except OSError:  # the adapter went away (pyserial's SerialException is an OSError)
-            return sdk.COMM_TX_FAIL
-        finally:
-            port.is_using = False
-        return SUCCESS if written == len(packet) else sdk.COMM_TX_FAIL
-
-    def _on_wire(self, nbytes: int) -> float:
-        """Book ``nbytes`` on the half-duplex wire after what is already on it; when they will have passed."""
-        self._wire_free = max(time.monotonic(), self._wire_free) + nbytes * 10.0 / self.baud
-        return self._wire_free
-
-    def fast_sync_read_block(self, address: int, length: int, ids: Sequence[int]) -> BlockRead:
-        """Fast Sync Read of ``length`` bytes at ``address`` from ``ids``, decoded with numpy.
-
-        The instruction is built once; the reply is read in as few system calls as the port
-        allows and checked (header, IDs in order, CRC) by a cached :class:`FastReadReply`. A reply
-        of any other shape (a servo missing, garbage) is parsed by the general codec instead.
-        """
-        key = (address, length, tuple(ids))
-        cached = self._read_frames.get(key)
-        if cached is None:
-            params = bytes((address & 0xFF, address >> 8, length & 0xFF, length >> 8)) + bytes(ids)
-            packet = build_instruction(BROADCAST_ID, Instruction.FAST_SYNC_READ, params)
-            cached = self._read_frames[key] = (packet, FastReadReply(length, ids))
-        packet, reply = cached
-        port = self._port
-        if port.is_using:
-            return BlockRead(sdk.COMM_PORT_BUSY, None, None, {})
-        port.is_using = True
-        try:
-            port.clearPort()
-            if _write_all(port, packet) != len(packet):
-                return BlockRead(sdk.COMM_TX_FAIL, None, None, {})
-            port.setPacketTimeoutMillis(self._timeout_ms(reply.nbytes, len(ids)))
-            due = self._on_wire(len(packet) + reply.nbytes)
-            raw = _read_until(port, reply.nbytes, due)
-            self._wire_free = time.monotonic()
-        except OSError:  # the adapter went away: a failed transaction, for the caller's retry and monitor
-            return BlockRead(sdk.COMM_RX_FAIL, None, None, {})
-        finally:
-            port.is_using = False
-        block = reply.decode(raw)
-        if block is not None:
-            return BlockRead(SUCCESS, block[0], block[1], {})
-        return BlockRead(SUCCESS, None, None, _parse_fast(raw, {i: length for i in ids}))
-
     def bulk_write(self, items: Sequence[tuple[int, int, bytes]]) -> int:
         """Bulk Write ``[(id, address, data)]`` (different registers per servo): result."""
+        self.stream.hand_over()
         group = sdk.GroupBulkWrite(self._port, self._ph)
         for servo_id, address, raw in items:
             group.addParam(servo_id, address, len(raw), list(raw))
@@ -307,6 +231,7 @@ class Transport:
         self, address: int, length: int, ids: Sequence[int], *, fast: bool = False
     ) -> tuple[int, dict[int, tuple[int, bytes]]]:
         """(Fast) Sync Read: (result of the send, {id: (ERR, data)} for every servo that answered)."""
+        self.stream.hand_over()
         key = (address, length, tuple(ids))
         group = self._sync_reads.get(key)
         if group is None:
@@ -329,6 +254,7 @@ class Transport:
         self, items: Sequence[tuple[int, int, int]], *, fast: bool = False
     ) -> tuple[int, dict[int, tuple[int, bytes]]]:
         """(Fast) Bulk Read ``[(id, address, length)]``: (send result, {id: (ERR, data)})."""
+        self.stream.hand_over()
         group = sdk.GroupBulkRead(self._port, self._ph)
         for servo_id, address, length in items:
             group.addParam(servo_id, address, length)
@@ -393,78 +319,6 @@ class Transport:
 
 
 _POLL_S = 0.002
-
-
-def _parse_fast(raw: bytes, sizes: Mapping[int, int]) -> dict[int, tuple[int, bytes]]:
-    """``{id: (ERR, data)}`` from a fast-read reply of unexpected shape (general codec, CRC checked)."""
-    for packet in PacketParser(unstuff_status=False).feed(raw):
-        if packet.is_status and packet.servo_id == BROADCAST_ID:
-            payload = bytes((packet.error or 0,)) + packet.params
-            return {sid: (error, data) for error, sid, data in split_fast_blocks(payload, sizes)}
-    return {}
-
-
-_SPIN_S = 0.0002  # how long a read spins around the reply's expected arrival before it sleeps
-
-
-def _fileno(port: Any) -> int | None:
-    """The port's file descriptor, or None (pyserial's socket:// and loop:// URLs have none)."""
-    try:
-        return int(port.ser.fileno())
-    except (AttributeError, OSError, ValueError):
-        return None
-
-
-def _write_all(port: Any, packet: bytes) -> int:
-    """Write ``packet``; bytes written. One ``os.write`` on the port's descriptor when it takes the
-    whole packet (pyserial's ``write`` adds a ``select`` per call, 20 us on this class of machine),
-    else the rest through ``writePort``."""
-    fd = _fileno(port)
-    done = 0
-    if fd is not None:
-        try:
-            done = os.write(fd, packet)
-        except BlockingIOError:
-            done = 0
-    if done == len(packet):
-        return done
-    return done + port.writePort(packet[done:])
-
-
-def _read_until(port: Any, count: int, due: float = 0.0) -> bytes:
-    """Read until ``count`` bytes arrived or the port's packet timeout passed.
-
-    Sleeps in ``select`` until shortly before the reply is due (``due``, monotonic seconds: when
-    its last byte leaves the wire), then polls for at most ``2 * _SPIN_S`` (waking a sleeping CPU
-    costs tens of microseconds), then sleeps in ``select`` again. On a port with a file descriptor
-    (pyserial opens it non-blocking) each read is one ``os.read`` of what is there; other ports
-    (pyserial URLs) go through ``readPort``.
-    """
-    fd = _fileno(port)
-    spin_from, spin_until = due - _SPIN_S, due + _SPIN_S
-    buf = bytearray()
-    while len(buf) < count:
-        if fd is not None:
-            try:
-                chunk = os.read(fd, count - len(buf))
-            except BlockingIOError:
-                chunk = b""
-        else:
-            chunk = port.readPort(count - len(buf))
-        if chunk:
-            buf += chunk
-            continue
-        left_ms = port.packet_timeout - (port.getCurrentTime() - port.packet_start_time)
-        if left_ms <= 0:
-            break
-        if fd is None:
-            continue
-        now = time.monotonic()
-        if now < spin_from:
-            select.select((fd,), (), (), min(spin_from - now, left_ms / 1000.0, _POLL_S))
-        elif now >= spin_until:
-            select.select((fd,), (), (), min(left_ms / 1000.0, _POLL_S))
-    return bytes(buf)
 
 
 def _readiness_waiter(port: Any) -> Callable[[], None]:

@@ -30,6 +30,8 @@ class JointUnits:
         self.ticks_per_radian = np.array([j.model.ticks_per_radian for j in joints], dtype=float)
         self.tick_low = np.array([j.tick_low for j in joints], dtype=np.int64)
         self.tick_high = np.array([j.tick_high for j in joints], dtype=np.int64)
+        self._radians_per_tick = self.sign / self.ticks_per_radian  # direction included
+        self._tick_low_f, self._tick_high_f = self.tick_low.astype(float), self.tick_high.astype(float)
         self.velocity_unit = _scale(joints, "present_velocity")  # rad/s per raw unit
         self.current_unit = _scale(joints, "present_current")  # A per raw unit (NaN: no sensor)
         self.voltage_unit = _scale(joints, "present_input_voltage")  # V per raw unit
@@ -49,17 +51,16 @@ class JointUnits:
 
     def ticks_to_position(self, ticks: ArrayLike) -> NDArray[np.float64]:
         """Joint positions [rad] of Goal/Present Position values [ticks]."""
-        return (np.asarray(ticks, dtype=float) - self.centre) * self.sign / self.ticks_per_radian
+        return (np.asarray(ticks, dtype=float) - self.centre) * self._radians_per_tick
 
     def clamp_ticks(self, ticks: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         """Round to integer ticks and clamp into the configured limits; returns (ticks, clamped mask).
 
         NaN is not clampable: callers must reject it before (the bus raises ``InputError``).
         """
-        t = np.asarray(ticks, dtype=float)
-        rounded = np.rint(np.clip(t, self.tick_low - 1.0, self.tick_high + 1.0)).astype(np.int64)
-        clamped = (rounded < self.tick_low) | (rounded > self.tick_high)
-        return np.clip(rounded, self.tick_low, self.tick_high), clamped
+        rounded = np.rint(np.asarray(ticks, dtype=float))
+        inside = np.minimum(np.maximum(rounded, self._tick_low_f), self._tick_high_f)
+        return inside.astype(np.int64), inside != rounded
 
     def velocity_to_si(self, raw: ArrayLike) -> NDArray[np.float64]:
         """Present Velocity values → joint velocity [rad/s] (joint direction applied)."""

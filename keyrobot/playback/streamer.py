@@ -5,12 +5,18 @@ every ``read_every`` cycles read present positions (tracking error against the p
 goal), every ``health_every`` cycles read hardware error / temperature / voltage instead. After an
 overrun the clock skips to the latest due slot (the time axis is kept). The loop returns
 a :class:`~keyrobot.playback.monitor.Verdict`; it never applies the stop policy itself.
+
+On a bus that splits its transactions (``DynamixelBus``: ``prepare_goals``, ``send_goals``,
+``collect_positions``) the goals and the position request leave in one port write, and the loop
+uses the time the bus needs to carry them (most of a cycle at the highest rates) to log the cycle
+and prepare the next cycle's goals; the read is still checked before the next goals are sent.
 """
 
 from __future__ import annotations
 
 import signal
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -43,6 +49,31 @@ class LoopSettings:
             raise ValueError("read_every and health_every must be >= 1 cycle")
 
 
+class BusCycle:
+    """The loop's view of the bus: goals prepared ahead, sent with the position request, and the
+    positions collected later, on a bus that supports it; plain write and read otherwise."""
+
+    def __init__(self, bus: ServoBus) -> None:
+        self.bus = bus
+        self.split = all(hasattr(bus, n) for n in ("prepare_goals", "send_goals", "collect_positions"))
+
+    def prepare(self, q: np.ndarray) -> Any:
+        """Goals ready to send (clamped, checked, encoded where the bus can)."""
+        return self.bus.prepare_goals(q) if self.split else q  # type: ignore[attr-defined]
+
+    def send(self, prepared: Any, read: bool) -> np.ndarray:
+        """Send goals (and request positions when ``read``); the clamped mask."""
+        if self.split:
+            return self.bus.send_goals(prepared, read_positions=read)  # type: ignore[attr-defined]
+        return self.bus.write_goal_positions(prepared)
+
+    def collect(self) -> np.ndarray:
+        """Present positions [rad] (requested by :meth:`send` on a splitting bus)."""
+        if self.split:
+            return self.bus.collect_positions()  # type: ignore[attr-defined]
+        return self.bus.read_present_positions()
+
+
 def signal_verdict(flag: StopFlag) -> Verdict:
     """The verdict for the signal recorded in ``flag``."""
     if flag.signum == signal.SIGTERM:
@@ -65,6 +96,8 @@ class Streamer:
         progress: ProgressLine | None = None,
     ) -> None:
         self.bus = bus
+        self.cycle = BusCycle(bus)
+        self._next: tuple[int, Any] | None = None  # (goal row, goals prepared for it)
         self.commands = commands
         self.clock = clock
         self.monitor = monitor
@@ -103,11 +136,17 @@ class Streamer:
                 "watchdog: the servos have stopped on their own (host stalled)",
             )
         row = tel.begin_cycle(index, deadline_ns, woke_ns, skipped, late)
-        goal = self.commands.positions[min(index, self.commands.n - 1)]
+        goal_row = min(index, self.commands.n - 1)
+        goal = self.commands.positions[goal_row]
+        prepared = self._prepared(goal_row)
         reference = self.last_commanded
         failed: str | None = None
+        # A health read (two group reads) takes the place of that cycle's position read, so the
+        # cycle stays inside its period on a slow bus.
+        health_due = row % self.settings.health_every == 0
+        read_due = row % self.settings.read_every == 0 and not health_due
         try:
-            clamped = self.bus.write_goal_positions(goal)
+            clamped = self.cycle.send(prepared, read_due)
             self._last_write_ns = self.clock.now_ns()
             tel.clamped[row] = bool(np.any(clamped))
             self.last_commanded = goal
@@ -117,13 +156,11 @@ class Streamer:
             failed = f"goal write: {error}"
         tel.written_ns[row] = self._last_write_ns if failed is None else self.clock.now_ns()
         tel.commanded[row] = goal
+        self._prepare(goal_row + 1)  # while the bus carries this cycle's packets
         verdict: Verdict | None = None
-        # A health read (two group reads) takes the place of that cycle's position read, so the
-        # cycle stays inside its period on a slow bus.
-        health_due = row % self.settings.health_every == 0
-        if failed is None and row % self.settings.read_every == 0 and not health_due:
+        if failed is None and read_due:
             try:
-                measured = self.bus.read_present_positions()
+                measured = self.cycle.collect()
                 tel.measured[row] = measured
                 error_rad, verdict = self.monitor.tracking(measured, reference)
                 tel.tracking_error[row] = error_rad
@@ -153,6 +190,18 @@ class Streamer:
         if self.progress is not None and self.progress.enabled:
             self._show(index, tel)
         return verdict
+
+    def _prepared(self, goal_row: int) -> Any:
+        """The goals of ``goal_row``, prepared during the previous cycle when it guessed right."""
+        if self._next is None or self._next[0] != goal_row:
+            self._prepare(goal_row)
+        assert self._next is not None
+        return self._next[1]
+
+    def _prepare(self, goal_row: int) -> None:
+        goal_row = min(goal_row, self.commands.n - 1)
+        if self._next is None or self._next[0] != goal_row:
+            self._next = (goal_row, self.cycle.prepare(self.commands.positions[goal_row]))
 
     def _hardware(self, row: int, error: Exception) -> Verdict:
         self.telemetry.commanded[row] = self.last_commanded

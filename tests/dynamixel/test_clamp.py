@@ -29,10 +29,20 @@ class RecordingTransport:
         self.sent.append(dict(data))
         return 0
 
-    def sync_write_array(self, address, size, ids, raw):
-        """The streaming encoder's path: keep what its packet would put on the wire."""
-        packet = SyncWriteFrame(address, size, ids).encode(raw)
+    @property
+    def stream(self):
+        return self
+
+    pending = False
+
+    @staticmethod
+    def write_frame(address, size, ids):
+        return SyncWriteFrame(address, size, ids)
+
+    def send(self, packet, reply=None):
+        """The streaming path: keep what its packet puts on the wire."""
         params = parse_packet(packet).params
+        size = params[2] | params[3] << 8
         self.sent.append({params[k]: params[k + 1 : k + 1 + size] for k in range(4, len(params), size + 1)})
         return 0
 

@@ -9,8 +9,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from keyrobot.dynamixel.protocol import build_fast_status, crc16, crc16_reference
-from keyrobot.dynamixel.stream_frames import FastReadReply, SyncWriteFrame, decode_columns
-from keyrobot.dynamixel.transport import _parse_fast, _read_until
+from keyrobot.dynamixel.stream_channel import _parse_fast, _read_until
+from keyrobot.dynamixel.stream_frames import FastReadReply, SyncWriteFrame, block_dtype
 
 SDK = PacketHandler(2.0)
 
@@ -127,12 +127,15 @@ def test_fast_read_reply_refuses_other_shapes():
     assert _parse_fast(raw[:-1], {1: 4, 2: 4}) == {}
 
 
-def test_decode_columns_signed_and_unsigned():
-    rows = np.array([[0xFF, 0xFF, 0xFF, 0xFF, 7], [0x10, 0x00, 0x00, 0x00, 8]], dtype=np.uint8)
-    assert decode_columns(rows, 0, 4, signed=True).tolist() == [-1, 16]
-    assert decode_columns(rows, 0, 4, signed=False).tolist() == [0xFFFFFFFF, 16]
-    assert decode_columns(rows, 4, 1, signed=False).tolist() == [7, 8]
-    assert decode_columns(rows, 0, 2, signed=True).tolist() == [-1, 16]
+def test_block_dtype_decodes_signed_and_unsigned_columns():
+    blocks = [(0x80, 1, bytes.fromhex("ff ff ff ff 07")), (0, 2, bytes.fromhex("10 00 00 00 08"))]
+    raw = build_fast_status(blocks)
+    dtype = block_dtype(5, [("pos", 0, 4, True), ("low", 0, 2, False), ("temp", 4, 1, False)])
+    records = np.frombuffer(raw, dtype, count=2, offset=8)
+    assert records["_err"].tolist() == [0x80, 0]
+    assert records["pos"].tolist() == [-1, 16]
+    assert records["low"].tolist() == [0xFFFF, 16]
+    assert records["temp"].tolist() == [7, 8]
 
 
 class ChunkPort:

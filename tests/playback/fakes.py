@@ -206,3 +206,29 @@ class InMemoryFakeBus:
 
 def raise_comm(message: str = "no status packet from servo 3") -> None:
     raise CommError(message)
+
+
+class SplitFakeBus(InMemoryFakeBus):
+    """The fake with ``DynamixelBus``'s split streaming calls; ``calls`` records their order."""
+
+    def __init__(self, config: RobotConfig, alpha: float = 1.0, start: np.ndarray | None = None) -> None:
+        super().__init__(config, alpha, start)
+        self.calls: list[str] = []
+        self._read_requested = False
+
+    def prepare_goals(self, q: np.ndarray) -> np.ndarray:
+        self.calls.append("prepare")
+        return np.array(q, float)
+
+    def send_goals(self, goals: np.ndarray, read_positions: bool = False) -> np.ndarray:
+        self.calls.append("send+read" if read_positions else "send")
+        clamped = self.write_goal_positions(goals)
+        self._read_requested = read_positions
+        return clamped
+
+    def collect_positions(self) -> np.ndarray:
+        if not self._read_requested:
+            raise AssertionError("collect_positions() without a read requested by send_goals()")
+        self._read_requested = False
+        self.calls.append("collect")
+        return self.read_present_positions()

@@ -251,11 +251,11 @@ def _u16(data: bytes, offset: int) -> int:
 
 
 _POLL_AFTER_S = 0.0004  # how long the loop polls for the next packet after handling one
-_SPIN_S = 0.0005  # a sleep here can overshoot by 0.1 ms or more (timer slack, a virtual CPU waking)
+_SPIN_S = 0.0003  # a sleep here can overshoot by 0.1 ms or more (timer slack, a virtual CPU waking)
 
 
 def _sleep_until(t: float) -> None:
-    """Wait until monotonic time ``t``: sleep while far away, spin the last 0.5 ms (the host waits
+    """Wait until monotonic time ``t``: sleep while far away, spin the last 0.3 ms (the host waits
     in ``select`` meanwhile, so the spin does not take CPU from it)."""
     while True:
         left = t - time.monotonic()
@@ -280,24 +280,28 @@ def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: Physi
     server.host_baud = None
     conn.send(("ready", os.ttyname(slave)))
     running = True
-    poll_until = 0.0
+    poll_until = last_done = 0.0
     while running:
-        # right after a reply the host's next packet is typically a few hundred microseconds away:
-        # poll for it instead of sleeping, so its arrival time is not late by a wake-up
-        timeout = 0.0 if time.monotonic() < poll_until else 0.01
-        ready, _, _ = select.select([master, conn], [], [], timeout)
+        # When the host sent this packet within a few hundred microseconds of the last reply (a fast
+        # loop), poll for the next one instead of sleeping, so its arrival is not stamped late by a
+        # wake-up; a slow loop (longer gaps) is served from select alone and costs no CPU.
+        data = _poll(master, poll_until)
+        ready: list[Any] = []
+        if not data:
+            ready, _, _ = select.select([master, conn], [], [], 0.01)
+            # a control message is answered only after every byte the host wrote before it was handled
+            if master in ready or conn in ready:
+                try:
+                    data = os.read(master, 65536)
+                except (BlockingIOError, OSError):
+                    data = b""
         now = time.monotonic()
-        # a control message is answered only after every byte the host wrote before it was handled
-        if master in ready or conn in ready:
-            try:
-                data = os.read(master, 65536)
-            except (BlockingIOError, OSError):
-                data = b""
-            if data:
-                _process(server, master, slave, data, now)
-                done = time.monotonic()
-                server.busy_s += done - now
-                poll_until = done + _POLL_AFTER_S if server.wire_timing else 0.0
+        if data:
+            fast = now - last_done < _POLL_AFTER_S
+            _process(server, master, slave, data, now)
+            last_done = time.monotonic()
+            server.busy_s += last_done - now
+            poll_until = last_done + _POLL_AFTER_S if server.wire_timing and fast else 0.0
         if conn in ready:
             try:
                 message = conn.recv()
@@ -311,6 +315,18 @@ def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: Physi
                 servo.update(now)
     os.close(master)
     os.close(slave)
+
+
+def _poll(master: int, until: float) -> bytes:
+    """Read the pty in a tight loop until bytes arrive or ``until`` (monotonic s) passes."""
+    while time.monotonic() < until:
+        try:
+            data = os.read(master, 65536)
+        except (BlockingIOError, OSError):
+            continue
+        if data:
+            return data
+    return b""
 
 
 def _process(server: BusServer, master: int, slave: int, data: bytes, now: float) -> None:
