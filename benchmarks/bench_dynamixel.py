@@ -4,19 +4,24 @@ Through the real SDK, pyserial, a pseudo-terminal and the emulator process:
 - wire timing off: the host-side cost of one cycle (total, and total minus the emulator's own
   packet-handling time = host Python + SDK + syscalls + process wake-ups);
 - wire timing on at 1 and 4 Mbps with return delay 0: the achieved cycle against the wire-time
-  limit of the facts sheet (bytes x 10 / baud).
+  limit of the facts sheet (bytes x 10 / baud);
+- each with the plain calls (write, then read) and, for fast reads, the playback loop's split
+  cycle (goals and read request in one write, the next goals prepared while the bus works).
 
-On a shared 2-core machine the pty figures are bimodal (the host busy-polls one core, the
-emulator needs the other to wake on time); the loopback figure does not depend on scheduling.
+On a shared 2-core machine the pty figures move with the load (each side needs a core to wake on
+time, and the kernel's pty worker a third moment); the loopback figure does not depend on scheduling.
 
 Usage: ``python benchmarks/bench_dynamixel.py [--quick]``.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import statistics
 import sys
 import time
+import tty
 from typing import Any
 
 import numpy as np
@@ -38,21 +43,33 @@ def wire_limit_ms(baud: int, fast: bool) -> float:
     return nbytes * 10 / baud * 1e3
 
 
-def measure(port: str, baud: int, *, fast: bool, cycles: int) -> dict[str, float]:
-    """Run ``cycles`` write+read cycles; per-cycle wall times [ms]."""
+def measure(port: str, baud: int, *, fast: bool, cycles: int, split: bool = False) -> dict[str, float]:
+    """Run ``cycles`` write+read cycles; per-cycle wall times [ms]. ``split``: the playback loop's
+    way (goals prepared ahead, sent with the read request in one write, read collected after)."""
     joints = op3_joints()
     with DynamixelBus(port, joints, baud=baud, fast_read=fast) as bus:
         bus.set_torque(True)
         q = np.zeros(SERVOS)
-        for _ in range(20):  # warm up (caches, first packets)
+
+        def plain() -> None:
             bus.write_goal_positions(q)
             bus.read_present_positions()
+
+        prepared = [bus.prepare_goals(q)]
+
+        def playback_way() -> None:
+            bus.send_goals(prepared[0], read_positions=True)
+            prepared[0] = bus.prepare_goals(q)  # the next cycle's goals, while the bus works
+            bus.collect_positions()
+
+        cycle = playback_way if split else plain
+        for _ in range(20):  # warm up (caches, first packets)
+            cycle()
         times = []
         for k in range(cycles):
             q[:] = 0.2 * np.sin(0.01 * k)
             t0 = time.perf_counter()
-            bus.write_goal_positions(q)
-            bus.read_present_positions()
+            cycle()
             times.append((time.perf_counter() - t0) * 1e3)
         retries = bus.stats.retries
     times.sort()
@@ -122,6 +139,51 @@ def measure_loopback(fast: bool, cycles: int) -> dict[str, float]:
     return {"host_median_ms": statistics.median(times), "host_mean_ms": statistics.fmean(times)}
 
 
+def _echo(master: int, count: int) -> None:
+    """Child process: send every byte that arrives on the pty master straight back (polling)."""
+    echoed = 0
+    while echoed < count:
+        try:
+            data = os.read(master, 64)
+        except BlockingIOError:
+            continue
+        os.write(master, data)
+        echoed += len(data)
+
+
+def pty_round_trip_us(count: int) -> dict[str, float]:
+    """Round trip of one byte through a pseudo-terminal to a second process and back [us], both
+    sides polling: the floor the emulated bus adds to every cycle, whatever the baud."""
+    master, slave = os.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    child = multiprocessing.get_context("fork").Process(target=_echo, args=(master, count))
+    child.start()
+    fd = os.open(os.ttyname(slave), os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    times = []
+    try:
+        for _ in range(count):
+            t0 = time.perf_counter()
+            os.write(fd, b"\x55")
+            while True:
+                try:
+                    if os.read(fd, 1):
+                        break
+                except BlockingIOError:
+                    if time.perf_counter() - t0 > 0.5:
+                        break
+            times.append((time.perf_counter() - t0) * 1e6)
+            time.sleep(0.0005)
+    finally:
+        child.join(timeout=2)
+        if child.is_alive():
+            child.kill()
+        for descriptor in (fd, master, slave):
+            os.close(descriptor)
+    return {"median_us": statistics.median(times), "p90_us": float(np.percentile(times, 90))}
+
+
 def run(quick: bool = False) -> dict[str, Any]:
     """Measure the cycle costs; returns ``{"figures": [...], "details": {...}}``."""
     cycles = 300 if quick else 3000
@@ -135,15 +197,15 @@ def run(quick: bool = False) -> dict[str, Any]:
         figures.append({"name": f"host work per cycle, {label} (loopback, median)", "value": m["host_median_ms"],
                         "unit": "ms", "reference": "goal < 1 ms; bus + SDK + parsing, no pty or second process"})  # fmt: skip
     with emulated_bus(setups, wire_timing=False) as emu:
-        for fast in (False, True):
+        for fast, split in ((False, False), (True, False), (True, True)):
             emu.busy(reset=True)
-            m = measure(emu.port, 1_000_000, fast=fast, cycles=cycles)
+            m = measure(emu.port, 1_000_000, fast=fast, cycles=cycles, split=split)
             busy, _ = emu.busy()
             emulator_ms = busy / (cycles + 20) * 1e3
-            label = "fast sync read" if fast else "sync read"
+            label = ("playback's split cycle" if split else "fast sync read") if fast else "sync read"
             m["emulator_ms"] = emulator_ms
             m["host_ms"] = m["median_ms"] - emulator_ms
-            details[f"no_wire_{'fast' if fast else 'sync'}"] = m
+            details[f"no_wire_{'split' if split else 'fast' if fast else 'sync'}"] = m
             figures.append({"name": f"cycle, wire timing off, {label} (median)", "value": m["median_ms"],
                             "unit": "ms", "reference": f"mean {m['mean_ms']:.3f}, p99 {m['p99_ms']:.3f} ms"})  # fmt: skip
             figures.append({"name": f"cycle minus emulator time, {label} (median)", "value": m["host_ms"],
@@ -151,14 +213,23 @@ def run(quick: bool = False) -> dict[str, Any]:
     for baud in (1_000_000, 4_000_000):
         setups = [ServoSetup(i, baud=baud, return_delay_us=0) for i in range(1, SERVOS + 1)]
         with emulated_bus(setups, wire_timing=True) as emu:
-            for fast in (False, True):
-                m = measure(emu.port, baud, fast=fast, cycles=max(100, cycles // 5))
+            for fast, split in ((False, False), (True, False), (True, True)):
+                m = measure(emu.port, baud, fast=fast, cycles=max(100, cycles // 5), split=split)
                 limit = wire_limit_ms(baud, fast)
-                label = "fast sync read" if fast else "sync read"
-                details[f"wire_{baud}_{'fast' if fast else 'sync'}"] = {**m, "wire_limit_ms": limit}
+                label = ("playback's split cycle" if split else "fast sync read") if fast else "sync read"
+                details[f"wire_{baud}_{'split' if split else 'fast' if fast else 'sync'}"] = {
+                    **m,
+                    "wire_limit_ms": limit,
+                }
                 figures.append({"name": f"cycle at {baud / 1e6:g} Mbps, {label} (median)", "value": m["median_ms"],
                                 "unit": "ms", "reference": f"wire limit {limit:.2f} ms ({1e3 / limit:.0f} Hz); "
                                 f"achieved {1e3 / m['median_ms']:.0f} Hz; mean {m['mean_ms']:.2f} ms"})  # fmt: skip
+    rtt = pty_round_trip_us(200 if quick else 1000)
+    details["pty_round_trip"] = rtt
+    figures.append({"name": "pseudo-terminal round trip, 1 byte, both ends polling (median)",
+                    "value": rtt["median_us"] / 1e3, "unit": "ms",
+                    "reference": f"p90 {rtt['p90_us'] / 1e3:.3f} ms; paid once per cycle on the emulated bus, "
+                    "no wire time in it"})  # fmt: skip
     return {"figures": figures, "details": details}
 
 

@@ -108,7 +108,6 @@ class StreamChannel:
                 port.clearPort()  # a late reply to a failed read must not pass for this one
                 self._unclean = False
             written = _write_all(port, packet, self._fd)
-            os.sched_yield()  # let the kernel's tty worker move the bytes on before this loop goes on
         except OSError:  # the adapter went away (pyserial's SerialException is an OSError)
             port.is_using = False
             return sdk.COMM_TX_FAIL
