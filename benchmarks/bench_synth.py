@@ -15,6 +15,7 @@ import contextlib
 import os
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -28,14 +29,29 @@ GOAL_MS_PER_S = 5.0
 BASELINE_MS_PER_S = 10.0
 
 
-def _pin_one_core() -> None:
-    with contextlib.suppress(AttributeError, OSError):  # not Linux, or not allowed: run unpinned
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+@contextlib.contextmanager
+def _one_core() -> Iterator[None]:
+    """Pin this process to one core for the measurement, and give the others back afterwards
+    (the suites after this one run two processes, host and emulator, that need a core each)."""
+    try:
+        before = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, {min(before)})
+    except (AttributeError, OSError):  # not Linux, or not allowed: run unpinned
+        yield
+        return
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, before)
 
 
 def run(quick: bool = False) -> dict[str, Any]:
     """Measure every shipped scenario; returns ``{"figures": [...], "scenarios": {...}}``."""
-    _pin_one_core()
+    with _one_core():
+        return _measure(quick)
+
+
+def _measure(quick: bool) -> dict[str, Any]:
     repeats = 1 if quick else 9
     figures, rows = [], {}
     total_cpu, total_motion = 0.0, 0.0

@@ -51,6 +51,18 @@ def load_suite(name: str) -> ModuleType:
     return module
 
 
+def _affinity() -> set[int] | None:
+    try:
+        return set(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return None
+
+
+def _set_affinity(cores: set[int] | None) -> None:
+    if cores is not None and _affinity() != cores:
+        os.sched_setaffinity(0, cores)
+
+
 def format_table(results: dict[str, Any]) -> str:
     """The figures as a Markdown table (the README's performance table is pasted from this)."""
     lines = ["| stage | figure | value | reference |", "|---|---|---|---|"]
@@ -81,8 +93,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unknown suite(s) {', '.join(unknown)}; choose from {', '.join(SUITES)}")
     results: dict[str, Any] = {"machine": machine(), "quick": args.quick, "suites": {}}
     started = time.perf_counter()
+    cores = _affinity()
     for name in chosen:
         print(f"[bench] {name} ...", file=sys.stderr, flush=True)
+        _set_affinity(cores)  # every suite starts on every core this run had (a suite may pin itself)
         t0 = time.perf_counter()
         try:
             result = load_suite(name).run(quick=args.quick)
