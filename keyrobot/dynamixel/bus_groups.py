@@ -37,11 +37,7 @@ class _ReadPlan:
     columns: tuple[tuple[str, int, int, bool], ...] | None
     what: str  # how messages name the transaction, e.g. "SYNC_READ present_position"
     block_dtype: np.dtype | None  # one servo's block of a fast read, when ``columns`` exist
-
-    @property
-    def ids(self) -> tuple[int, ...]:
-        """Servo IDs in joint order."""
-        return tuple(s[0] for s in self.spans)
+    ids: tuple[int, ...]  # servo IDs in joint order
 
 
 @dataclass(frozen=True)
@@ -190,7 +186,8 @@ class GroupIO:
         what = f"{'SYNC_READ' if sync else 'BULK_READ'} {'+'.join(names)}"
         columns = _block_columns(names, fields) if sync else None
         dtype = block_dtype(spans[0][2], columns) if columns is not None else None
-        plan = _ReadPlan(names, tuple(spans), tuple(fields), sync, columns, what, dtype)
+        ids = tuple(sid for sid, _, _ in spans)
+        plan = _ReadPlan(names, tuple(spans), tuple(fields), sync, columns, what, dtype, ids)
         self._plans[names] = plan
         return plan
 
@@ -385,9 +382,13 @@ class GroupIO:
         if prepared.packet is not None:
             packet, reply = prepared.packet, None
             if block:
+                assert read_plan is not None
                 request, reply = self._block_request(read_plan)
                 packet += request
-            self._retry(plan.what, (), lambda: t.stream.send(packet, reply))
+            if t.stream.send(packet, reply) != SUCCESS:  # the common case costs one call; retry otherwise
+                self._retry(plan.what, (), lambda: t.stream.send(packet, reply))
+            else:
+                self.stats.transactions += 1
         else:
             self._send_general(plan, prepared.values)
             if block:

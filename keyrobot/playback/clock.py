@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,8 +28,7 @@ _OVERSLEEP_PERCENTILE = 98.0
 _SPIN_MARGIN_NS = 100_000
 
 
-@dataclass(frozen=True)
-class Slot:
+class Slot(NamedTuple):
     """One scheduled cycle: its index on the time axis, deadline and wake-up time [ns]."""
 
     index: int

@@ -74,9 +74,9 @@ class Monitor:
     def tracking(self, measured: np.ndarray, reference: np.ndarray) -> tuple[float, Verdict | None]:
         """Worst |measured - reference| [rad] and a verdict if it exceeds the threshold."""
         error = np.abs(measured - reference)
-        worst_index = int(np.argmax(error))
-        worst = float(error[worst_index])
+        worst = float(error.max())
         if worst > self.limits.max_tracking_error:
+            worst_index = int(np.argmax(error))
             joint = self.joint_names[worst_index]
             return worst, Verdict(
                 StopReason.TRACKING_ERROR,
