@@ -250,6 +250,7 @@ def _u16(data: bytes, offset: int) -> int:
     return data[offset] | (data[offset + 1] << 8)
 
 
+_CONTROL_QUIET_S = 0.002  # no pty bytes for this long before a control message is answered
 _POLL_AFTER_S = 0.0004  # how long the loop polls for the next packet after handling one
 _SPIN_S = 0.0003  # a sleep here can overshoot by 0.1 ms or more (timer slack, a virtual CPU waking)
 
@@ -303,6 +304,16 @@ def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: Physi
             server.busy_s += last_done - now
             poll_until = last_done + _POLL_AFTER_S if server.wire_timing and fast else 0.0
         if conn in ready:
+            # the host's last bytes may still be on their way through the pty (the kernel moves
+            # them in a worker, the control socket is quicker): take what arrives in a short quiet
+            # window first, so a goal record or register read sees every packet sent before it
+            while True:
+                data = _poll(master, time.monotonic() + _CONTROL_QUIET_S)
+                if not data:
+                    break
+                now = time.monotonic()
+                _process(server, master, slave, data, now)
+                last_done = time.monotonic()
             try:
                 message = conn.recv()
             except EOFError:
