@@ -12,6 +12,7 @@ import numpy as np
 
 from keyrobot.errors import CommError, ServoMismatchError
 from keyrobot.motion import Motion, save_motion
+from keyrobot.playback import PlaybackOptions
 from keyrobot.robot_config import RobotConfig, load_robot_config
 
 NAMES = ("r_sho_pitch", "l_sho_pitch", "r_el", "l_el", "r_hip_pitch", "l_hip_pitch")
@@ -232,3 +233,11 @@ class SplitFakeBus(InMemoryFakeBus):
         self._read_requested = False
         self.calls.append("collect")
         return self.read_present_positions()
+
+
+def quiet_options(**kw: Any) -> PlaybackOptions:
+    """Playback options for tests: no output, no prompt, a 0.05 s hold at the end."""
+    kw.setdefault("quiet", True)
+    kw.setdefault("hold_last_s", 0.05)
+    kw.setdefault("out", lambda m: None)
+    return PlaybackOptions(**kw)

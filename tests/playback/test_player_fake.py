@@ -10,10 +10,11 @@ import pytest
 
 from keyrobot.errors import GateRefusedError, InputError, ServoMismatchError
 from keyrobot.motion import load_motion
-from keyrobot.playback import PlaybackOptions, StopReason, play
+from keyrobot.playback import StopReason, play
 from keyrobot.playback.telemetry import load_playlog
 from keyrobot.robot_config import load_robot_config
 from tests.playback.fakes import InMemoryFakeBus, make_played_files, raise_comm
+from tests.playback.fakes import quiet_options as options
 
 
 @pytest.fixture
@@ -23,13 +24,6 @@ def setup(tmp_path):
     config = load_robot_config(config_path)
     first = load_motion(motion_path).joint_positions[0]
     return motion_path, config, InMemoryFakeBus(config, start=first)
-
-
-def options(**kw) -> PlaybackOptions:
-    kw.setdefault("quiet", True)
-    kw.setdefault("hold_last_s", 0.05)
-    kw.setdefault("out", lambda m: None)
-    return PlaybackOptions(**kw)
 
 
 def test_full_play_completes_and_holds(setup):

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from keyrobot.motion import load_motion
-from keyrobot.playback import PlaybackOptions, StopReason, play
+from keyrobot.playback import StopReason, play
 from keyrobot.playback.streamer import BusCycle
 from keyrobot.robot_config import load_robot_config
 from tests.playback.fakes import InMemoryFakeBus, SplitFakeBus, make_played_files
+from tests.playback.fakes import quiet_options as options
 
 
 @pytest.fixture
@@ -19,13 +20,6 @@ def setup(tmp_path):
     config = load_robot_config(config_path)
     first = load_motion(motion_path).joint_positions[0]
     return motion_path, config, first
-
-
-def options(**kw) -> PlaybackOptions:
-    kw.setdefault("quiet", True)
-    kw.setdefault("hold_last_s", 0.05)
-    kw.setdefault("out", lambda m: None)
-    return PlaybackOptions(**kw)
 
 
 def test_the_loop_splits_only_where_the_bus_can(setup):
