@@ -377,13 +377,13 @@ class GroupIO:
         t = self._transport
         plan = self._write_plan(prepared.name)
         read_plan = self._plan(tuple(then_read)) if then_read else None
-        block = read_plan is not None and self._uses_block(read_plan)
+        block_plan = read_plan if read_plan is not None and self._uses_block(read_plan) else None
+        block = block_plan is not None
         self._in_flight = None
         if prepared.packet is not None:
             packet, reply = prepared.packet, None
-            if block:
-                assert read_plan is not None
-                request, reply = self._block_request(read_plan)
+            if block_plan is not None:
+                request, reply = self._block_request(block_plan)
                 packet += request
             if t.stream.send(packet, reply) != SUCCESS:  # the common case costs one call; retry otherwise
                 self._retry(plan.what, (), lambda: t.stream.send(packet, reply))
@@ -391,9 +391,9 @@ class GroupIO:
                 self.stats.transactions += 1
         else:
             self._send_general(plan, prepared.values)
-            if block:
-                request, reply = self._block_request(read_plan)
-                self._retry(read_plan.what, (), lambda: t.stream.send(request, reply))
+            if block_plan is not None:
+                request, reply = self._block_request(block_plan)
+                self._retry(block_plan.what, (), lambda: t.stream.send(request, reply))
         if read_plan is not None:
             self._in_flight = (read_plan.names, read_plan, block)
 

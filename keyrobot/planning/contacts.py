@@ -108,6 +108,7 @@ def support_points(contact: Contact, skeleton: Skeleton, lift: float = 0.0) -> n
         back = -d.heel_back - d.ball_front if (lift < 1e-3 and contact.ref.endswith("foot")) else -0.02
         front = d.toe_length
         local = np.array([[back, -half], [back, half], [front, -half], [front, half]])
+        assert contact.ball is not None  # every foot contact has its ball point
         return contact.ball[:2] + local @ R.T
     if contact.kind == "seat":
         ax, ay = SEAT_HALF

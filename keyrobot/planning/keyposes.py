@@ -120,6 +120,7 @@ class PoseBuilder:
     def ankle(self, c: Contact, lift: float | np.ndarray) -> np.ndarray:
         """Ankle position of a planted foot with heel lift ``lift`` [rad]."""
         d = self.sk.dims
+        assert c.ball is not None  # a planted foot has its ball point
         return ankle_from_ball(c.ball, c.yaw, lift, d.ball_front, d.ankle_height)
 
     def seat_root(self, c: Contact, lean: np.ndarray | float = 0.0) -> np.ndarray:

@@ -11,9 +11,12 @@ from __future__ import annotations
 import hashlib
 import math
 import tomllib
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from keyrobot.character.skeleton import CONTACT_EFFECTORS
 from keyrobot.errors import ConfigError, InputError
@@ -113,7 +116,9 @@ class _Ctx:
     def fail(self, key: str, problem: str) -> ConfigError:
         return ConfigError(f"{self.source}: {key}: {problem}")
 
-    def table(self, data: Any, key: str, allowed: set[str], required: set[str] = frozenset()) -> dict:
+    def table(
+        self, data: Any, key: str, allowed: AbstractSet[str], required: AbstractSet[str] = frozenset()
+    ) -> dict:
         if not isinstance(data, dict):
             raise self.fail(key, f"must be a table, got {type(data).__name__}")
         unknown = sorted(set(data) - allowed)
@@ -195,7 +200,12 @@ def _contact(ctx: _Ctx, data: Any, key: str) -> ContactSpec:
     yaw = None
     if "yaw_deg" in data:
         yaw = math.radians(ctx.number(data["yaw_deg"], f"{key}.yaw_deg", -360.0, 360.0, "deg"))
-    return ContactSpec(eff, target, key, at, offset, yaw)
+    return ContactSpec(eff, target, key, _pair(at) if at is not None else None, _pair(offset), yaw)
+
+
+def _pair(values: Any) -> tuple[float, float]:
+    """Two floats (an x, y pair of a checked vector)."""
+    return float(values[0]), float(values[1])
 
 
 def _pose(ctx: _Ctx, data: Any, key: str, scene: Scene) -> PoseSpec:
@@ -213,7 +223,7 @@ def _pose(ctx: _Ctx, data: Any, key: str, scene: Scene) -> PoseSpec:
         facing += obj.yaw
         moved = []
         for c in contacts:
-            at = None if c.at is None else tuple(float(v) for v in obj.to_world([c.at[0], c.at[1], 0.0])[:2])
+            at = None if c.at is None else _pair(obj.to_world(np.array([c.at[0], c.at[1], 0.0]))[:2])
             yaw = None if c.yaw is None else c.yaw + obj.yaw
             moved.append(ContactSpec(c.effector, c.target, c.where, at, c.offset, yaw))
         contacts = tuple(moved)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import NamedTuple
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,7 +28,8 @@ _OVERSLEEP_PERCENTILE = 98.0
 _SPIN_MARGIN_NS = 100_000
 
 
-class Slot(NamedTuple):
+@dataclass(slots=True)
+class Slot:
     """One scheduled cycle: its index on the time axis, deadline and wake-up time [ns]."""
 
     index: int
@@ -117,7 +118,9 @@ class DeadlineClock:
             woke = self.wait_until(deadline)
             self._last_index = index
             return Slot(index, deadline, woke, 0, False)
-        due = int((now - self.origin_ns) // self.period_ns)  # latest slot whose deadline has passed
+        origin = self.origin_ns
+        assert origin is not None  # deadline_ns() above raised otherwise
+        due = int((now - origin) // self.period_ns)  # latest slot whose deadline has passed
         due = max(due, index)
         self._last_index = due
         return Slot(due, self.deadline_ns(due), now, due - index, True)

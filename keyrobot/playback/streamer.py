@@ -208,6 +208,7 @@ class Streamer:
         return Verdict(StopReason.HARDWARE_ERROR, str(error))
 
     def _show(self, index: int, tel: Telemetry) -> None:
+        assert self.progress is not None
         n = tel.count
         rate = jitter = float("nan")
         if n >= 2:

@@ -188,7 +188,7 @@ class Telemetry:
             "summary": summary,
             **self.extra,
         }
-        arrays = {
+        arrays: dict[str, Any] = {
             "joint_names": np.array(self.joint_names),
             "rate_hz": np.float64(self.rate_hz),
             "slot": self.slot[:n],

@@ -263,8 +263,8 @@ class FrameSolver:
             for task in tasks:
                 jacp, jacr = kin.site_jacobian(task.site)
                 p_site = d.site_xpos[task.site]
-                w = task.weight
-                J[r : r + 3] = w * jacp if np.ndim(w) == 0 else w[:, None] * jacp
+                w = np.asarray(task.weight)
+                J[r : r + 3] = w * jacp if w.ndim == 0 else w[:, None] * jacp
                 e[r : r + 3] = w * (task.p_target_world - p_site)
                 r += 3
                 if task.hard:

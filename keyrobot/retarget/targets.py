@@ -352,8 +352,8 @@ def effector_targets(
         free = np.flatnonzero(~contact)
         keys = np.array([f for f, _ in offsets], dtype=float)
         values = np.array([o for _, o in offsets])
-        for axis in range(3):
-            p[free, axis] += np.interp(free, keys, values[:, axis])
+        for k in range(3):
+            p[free, k] += np.interp(free, keys, values[:, k])
     if mapping.orientation and runs:
         # near a stance the swing orientation turns into the frozen one (no snap at touchdown)
         R_frozen = {start: R[start].copy() for start, _, _ in runs} | {
@@ -370,14 +370,16 @@ def effector_targets(
         # and only over steps: geoms no higher than OBSTACLE_REACH above the higher of the two stances
         bar_swing = np.zeros(T, dtype=bool)
         step_top = np.full(T, -np.inf)
-        previous = (0, None, -np.inf)  # (end frame, was a bar, surface height) of the stance before
-        for start, end, index in [*runs, (T, T, None)]:
-            is_bar = index is not None and bars is not None and motion.target_names[index] in bars
-            height = p[start, 2] if start < T else -np.inf
+        # (end frame, was a bar, surface height) of the stance before; a last stance-less sentinel at T
+        previous: tuple[int, bool, float] = (0, False, -np.inf)
+        stances: list[tuple[int, int, int | None]] = [*runs, (T, T, None)]
+        for first, last, target in stances:
+            is_bar = target is not None and bars is not None and motion.target_names[target] in bars
+            height = p[first, 2] if first < T else -np.inf
             if is_bar or previous[1]:
-                bar_swing[previous[0] : start] = True
-            step_top[previous[0] : start] = max(height, previous[2]) + OBSTACLE_REACH
-            previous = (end, is_bar, p[end - 1, 2] if end > 0 else -np.inf)
+                bar_swing[previous[0] : first] = True
+            step_top[previous[0] : first] = max(height, previous[2]) + OBSTACLE_REACH
+            previous = (last, is_bar, float(p[last - 1, 2]) if last > 0 else -np.inf)
         near = contact_ramp(motion.times, contact, ramp)
         lift = swing_lift(
             p,
