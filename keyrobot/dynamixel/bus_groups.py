@@ -385,10 +385,7 @@ class GroupIO:
             if block_plan is not None:
                 request, reply = self._block_request(block_plan)
                 packet += request
-            if t.stream.send(packet, reply) != SUCCESS:  # the common case costs one call; retry otherwise
-                self._retry(plan.what, (), lambda: t.stream.send(packet, reply))
-            else:
-                self.stats.transactions += 1
+            self._retry(plan.what, (), lambda: t.stream.send(packet, reply))
         else:
             self._send_general(plan, prepared.values)
             if block_plan is not None:
