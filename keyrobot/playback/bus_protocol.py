@@ -3,6 +3,10 @@
 Playback codes against this Protocol so the loop can be tested with an in-memory
 double; the real :class:`keyrobot.dynamixel.bus.DynamixelBus` satisfies it. Radians,
 joint order of the robot configuration; every goal passes the bus's limit clamp.
+
+A bus may also split a cycle (``prepare_goals(q)``, ``send_goals(goals, read_positions)``,
+``collect_positions()``, as ``DynamixelBus`` does); the loop then prepares the next goals while
+the bus carries this cycle's packets (:class:`keyrobot.playback.streamer.BusCycle`).
 """
 
 from __future__ import annotations
