@@ -137,6 +137,7 @@ class Transport:
 
     def set_baud(self, baud: int) -> None:
         """Switch the port's baud rate [bit/s] (one of the SDK's standard rates)."""
+        self.stream.hand_over()  # an open read belongs to the old rate
         if self._port.getCFlagBaud(baud) <= 0:
             raise InputError(f"baud {baud} is not a rate the Dynamixel SDK supports")
         if not self._port.setBaudRate(baud):
