@@ -248,7 +248,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         {"name": "125 Hz, no bus: loop CPU per cycle", "value": loop_only["cpu_ms_per_cycle"], "unit": "ms",
          "reference": f"{100 * loop_only['cpu_fraction']:.1f} % of a core, mostly the spin before each deadline "
          f"(adaptive window, ended at {loop_only['spin_window_ms']:.2f} ms); the rest of the CPU above is "
-         "the SDK busy-polling for replies"}
+         "the bus: encoding, the poll around each reply's due time, decoding"}
     )  # fmt: skip
     figures.append(
         {"name": "125 Hz, emulator without wire timing: jitter p50/p99/max",

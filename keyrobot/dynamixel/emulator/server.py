@@ -1,9 +1,11 @@
 """The emulated bus: servos behind a pseudo-terminal, answering Protocol 2.0 instructions.
 
-Runs in its own process (see :mod:`keyrobot.dynamixel.emulator`), because the SDK busy-polls the
-port and a thread would fight it for the GIL. The loop waits on the pty master and a control
-pipe; each instruction packet is dispatched to the servos, the replies are written back, paced
-by the simulated wire time when ``wire_timing`` is on.
+Runs in its own process (see :mod:`keyrobot.dynamixel.emulator`), because the host polls the port
+around each reply and a thread would fight it for the GIL. The loop waits on the pty master and a
+control pipe; each instruction packet is dispatched to the servos, the replies are written back,
+paced by the simulated wire time when ``wire_timing`` is on: a reply is due when the request and
+the replies before it would have crossed a half-duplex wire at 10 bits per byte, counted from the
+moment the request was seen (the pty's own delivery time, ~30 us each way, comes on top).
 """
 
 from __future__ import annotations
