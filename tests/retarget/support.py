@@ -37,6 +37,16 @@ def squat_motion(
     root[:, 0] -= feet[:, 0] - feet[0, 0]
     root[:, 2] -= feet[:, 2]
     targets = np.zeros((T, 2), dtype=np.int32)  # both feet on "ground"
+    return _feet_motion(
+        skeleton, fps, times, q, root, quat, targets, "test_squat", [[0.0, float(times[-1])]], []
+    )
+
+
+def _feet_motion(
+    skeleton: Skeleton, fps: float, times: np.ndarray, q: np.ndarray, root: np.ndarray, quat: np.ndarray,
+    targets: np.ndarray, scenario: str, quasi_static: list, keyposes: list,
+) -> Motion:  # fmt: skip
+    """A character motion on flat ground with the feet as its contacts (``targets``: 0 = ground, -1 = free)."""
     return Motion(
         kind="character",
         fps=fps,
@@ -48,12 +58,12 @@ def squat_motion(
         contact_names=("l_foot", "r_foot"),
         target_names=("ground",),
         contact_targets=targets,
-        provenance={"scenario": "test_squat"},
+        provenance={"scenario": scenario},
         metadata={
             "character": skeleton.to_metadata(),
             "scene": {"objects": []},
-            "quasi_static": [[0.0, float(times[-1])]],
-            "keyposes": [],
+            "quasi_static": quasi_static,
+            "keyposes": keyposes,
         },
     )
 
@@ -74,43 +84,28 @@ def march_motion(height: float = 1.70, fps: float = 100.0, lift: float = 0.5) ->
     quat = np.tile([1.0, 0, 0, 0], (T, 1))
     targets = np.zeros((T, 2), dtype=np.int32)
     targets[swing, 0] = -1
-    return Motion(
-        kind="character",
-        fps=fps,
-        joint_names=skeleton.joint_names,
-        times=times,
-        joint_positions=q,
-        root_position=root,
-        root_orientation=quat,
-        contact_names=("l_foot", "r_foot"),
-        target_names=("ground",),
-        contact_targets=targets,
-        provenance={"scenario": "test_march"},
-        metadata={
-            "character": skeleton.to_metadata(),
-            "scene": {"objects": []},
-            "quasi_static": [[0.0, 0.9], [2.1, 3.0]],
-            "keyposes": [
-                {
-                    "name": "initial",
-                    "time": 0.0,
-                    "frame": 0,
-                    "transition": 0,
-                    "effector": None,
-                    "target": None,
-                    "quasi_static": True,
-                },
-                {
-                    "name": "touchdown",
-                    "time": 2.0,
-                    "frame": 200,
-                    "transition": 0,
-                    "effector": "l_foot",
-                    "target": "ground",
-                    "quasi_static": False,
-                },
-            ],
+    keyposes = [
+        {
+            "name": "initial",
+            "time": 0.0,
+            "frame": 0,
+            "transition": 0,
+            "effector": None,
+            "target": None,
+            "quasi_static": True,
         },
+        {
+            "name": "touchdown",
+            "time": 2.0,
+            "frame": 200,
+            "transition": 0,
+            "effector": "l_foot",
+            "target": "ground",
+            "quasi_static": False,
+        },
+    ]
+    return _feet_motion(
+        skeleton, fps, times, q, root, quat, targets, "test_march", [[0.0, 0.9], [2.1, 3.0]], keyposes
     )
 
 
