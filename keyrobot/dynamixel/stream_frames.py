@@ -60,7 +60,7 @@ class FastReadReply:
     """The expected reply to a Fast Sync Read of ``size`` bytes from ``ids``, every servo answering.
 
     Layout ``FF FF FD 00 FE LEN LEN 55 | ERR ID data CRC | ...``; the last block's CRC is the packet
-    CRC. :meth:`decode` checks header, length, instruction, the IDs in request order and the CRC.
+    CRC. :meth:`valid` checks header, length, instruction, the IDs in request order and the CRC.
     """
 
     def __init__(self, size: int, ids: Sequence[int]) -> None:
@@ -78,13 +78,6 @@ class FastReadReply:
             and crc16(memoryview(raw)[:-2]) == raw[-2] | (raw[-1] << 8)
             and raw[9 :: self.size + 4] == self._ids
         )
-
-    def decode(self, raw: bytes) -> tuple[NDArray[np.uint8], NDArray[np.uint8]] | None:
-        """(ERR bytes (N,), data (N, size)) of a complete, valid reply; ``None`` for anything else."""
-        if not self.valid(raw):
-            return None
-        blocks = np.frombuffer(raw, dtype=np.uint8, offset=8).reshape(self.count, self.size + 4)
-        return blocks[:, 0], blocks[:, 2 : 2 + self.size]
 
 
 def block_dtype(size: int, columns: Sequence[tuple[str, int, int, bool]]) -> np.dtype:

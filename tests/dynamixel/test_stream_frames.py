@@ -101,7 +101,10 @@ def test_fast_read_reply_decodes_what_the_general_codec_builds(case):
     raw = build_fast_status(blocks)
     reply = FastReadReply(size, ids)
     assert reply.nbytes == len(raw)
-    errors, data = reply.decode(raw)
+    assert reply.valid(raw)
+    records = np.frombuffer(raw, block_dtype(size, [("data", 0, 1, False)]), count=len(ids), offset=8)
+    errors = records["_err"]
+    data = np.frombuffer(raw, np.uint8, offset=8).reshape(len(ids), size + 4)[:, 2 : 2 + size]
     assert errors.tolist() == [e for e, _, _ in blocks]
     assert [bytes(row) for row in data] == [d for _, _, d in blocks]
     assert _parse_fast(raw, {i: size for i in ids}) == {i: (e, d) for e, i, d in blocks}
@@ -113,15 +116,15 @@ def test_fast_read_reply_refuses_any_single_corrupted_byte(case, data):
     raw = bytearray(build_fast_status(blocks))
     k = data.draw(st.integers(0, len(raw) - 1))
     raw[k] ^= data.draw(st.integers(1, 255))
-    assert FastReadReply(size, ids).decode(bytes(raw)) is None
+    assert not FastReadReply(size, ids).valid(bytes(raw))
 
 
 def test_fast_read_reply_refuses_other_shapes():
     blocks = [(0, 1, b"\x01\x00\x00\x00"), (0, 2, b"\x02\x00\x00\x00")]
     raw = build_fast_status(blocks)
-    assert FastReadReply(4, [2, 1]).decode(raw) is None  # IDs out of the requested order
-    assert FastReadReply(4, [1, 2, 3]).decode(raw) is None  # a servo missing
-    assert FastReadReply(4, [1, 2]).decode(raw[:-1]) is None  # truncated
+    assert not FastReadReply(4, [2, 1]).valid(raw)  # IDs out of the requested order
+    assert not FastReadReply(4, [1, 2, 3]).valid(raw)  # a servo missing
+    assert not FastReadReply(4, [1, 2]).valid(raw[:-1])  # truncated
     # the general path still returns what did arrive intact
     assert _parse_fast(raw, {1: 4, 2: 4, 3: 4}) == {1: (0, b"\x01\x00\x00\x00"), 2: (0, b"\x02\x00\x00\x00")}
     assert _parse_fast(raw[:-1], {1: 4, 2: 4}) == {}
