@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import pytest
+
 from keyrobot.dynamixel.emulator.server import BusServer, ServoSetup
-from keyrobot.dynamixel.emulator.servo import PhysicsOptions
+from keyrobot.dynamixel.emulator.servo import PUBLISHED, EmulatedServo, PhysicsOptions
+from keyrobot.dynamixel.models import MODELS
 from keyrobot.dynamixel.protocol import BROADCAST_ID, PacketParser, build_instruction, parse_packet
 
 
@@ -197,3 +200,30 @@ def test_wire_time_schedule():
     replies = srv.handle(packet, 10.0)
     ((t, raw),) = srv.schedule(len(request), replies, 10.0)
     assert abs(t - (10.0 + (len(request) + len(raw)) * 10e-6)) < 1e-9
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
+def test_every_published_register_shows_the_physical_state_when_read(model):
+    # The present-value registers are written lazily, in runs of adjacent registers: each one
+    # must still land at its own address with its own width, for every model's layout.
+    servo = EmulatedServo(1, model, now=0.0)
+    servo.position, servo.velocity, servo.temperature, servo.effort = 700.0, 0.0, 41.4, 0.0
+    servo.update(5.0)  # torque off: the model holds position and cools a little
+    expected = {"present_position": 700, "present_velocity": 0, "moving": 0}
+    for name, value in expected.items():
+        if model.has(name):
+            assert servo.get(name) == value, name
+    if model.has("present_temperature"):
+        assert servo.get("present_temperature") == round(servo.temperature)
+    if model.has("realtime_tick"):
+        assert servo.get("realtime_tick") == 5000
+    reg = model.register("present_position")
+    error, raw = servo.read(reg.address, reg.size, 5.0)
+    assert error == 0 and reg.decode(raw) == 700
+    # nothing outside the published registers changed
+    published = {(r.address + k) for r in model.registers if r.name in PUBLISHED for k in range(r.size)}
+    fresh = EmulatedServo(1, model, now=0.0)
+    fresh.update(5.0)
+    fresh.get("id")
+    differs = {a for a in range(servo.size) if servo.memory[a] != fresh.memory[a]}
+    assert differs <= published

@@ -100,7 +100,7 @@ class BusServer:
     def _baud_matches(self, servo: EmulatedServo) -> bool:
         if self.host_baud is None:
             return True
-        return servo.model.baud_rates.get(servo.get("baud_rate")) == self.host_baud
+        return servo.model.baud_rates.get(servo.baud_value) == self.host_baud
 
     def _all_listening(self) -> list[EmulatedServo]:
         found = [s for s in self.servos.values() if s.present and self._baud_matches(s)]
@@ -119,7 +119,7 @@ class BusServer:
         def reply(servo: EmulatedServo, error: int, data: bytes = b"", level: int = 2, sid: int = -1) -> None:
             if pid == BROADCAST_ID and inst != Instruction.PING:
                 return
-            if inst != Instruction.PING and servo.get("status_return_level") < level:
+            if inst != Instruction.PING and servo.status_level < level:
                 return
             sid = servo.servo_id if sid < 0 else sid
             replies.append((servo, build_status(sid, servo.status_error(error), data)))
@@ -204,7 +204,7 @@ class BusServer:
                 continue
             s.last_instruction = now
             error, data = s.read(address, length, now)
-            if s.get("status_return_level") < 1:
+            if s.status_level < 1:
                 continue
             if fast:
                 blocks.append((s.status_error(error), sid, data if not error else bytes(length)))

@@ -7,13 +7,36 @@ Pure Python (no numpy) so the emulator process starts fast. Times are seconds on
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
+from typing import Any
 
 from keyrobot.dynamixel.control_table import Register, ServoModel
 from keyrobot.dynamixel.protocol import ALERT_BIT, ErrorNumber
 
 AMBIENT_C = 25.0
 GOAL_REGISTERS = ("goal_position", "goal_velocity", "goal_current", "goal_pwm", "moving_speed")
+# the registers the physical model writes, in the order _publish computes them
+PUBLISHED = ("present_position", "present_velocity", "present_current", "present_load", "position_trajectory",
+             "present_input_voltage", "present_temperature", "moving", "realtime_tick")  # fmt: skip
+_FORMATS = {1: "B", 2: "H", 4: "I"}
+
+
+def _publish_runs(model: ServoModel) -> list[tuple[int, Any, tuple[tuple[int, int], ...]]]:
+    """The model's published registers as runs of adjacent registers, one struct write per run:
+    (start address, pack_into, ((index in PUBLISHED, mask), ...))."""
+    regs = sorted((r for r in model.registers if r.name in PUBLISHED), key=lambda r: r.address)
+    runs: list[list[Register]] = []
+    for r in regs:
+        if runs and runs[-1][-1].address + runs[-1][-1].size == r.address:
+            runs[-1].append(r)
+        else:
+            runs.append([r])
+    return [
+        (run[0].address, struct.Struct("<" + "".join(_FORMATS[r.size] for r in run)).pack_into,
+         tuple((PUBLISHED.index(r.name), (1 << (8 * r.size)) - 1) for r in run))
+        for run in runs
+    ]  # fmt: skip
 
 
 @dataclass
@@ -55,13 +78,8 @@ class EmulatedServo:
         self.last_instruction = now
         self.boot = now
         self._dirty = True
-        self._published = [
-            (r.name, r.address, r.size, (1 << (8 * r.size)) - 1)
-            for r in model.registers
-            if r.name in ("present_position", "present_velocity", "present_current", "present_load",
-                          "position_trajectory", "present_input_voltage", "present_temperature", "moving",
-                          "realtime_tick")
-        ]  # fmt: skip
+        self._unpublished = False  # the physical state moved on since it was last written to memory
+        self._published = _publish_runs(model)
         self._velocity_unit = model.register("present_velocity").scale * model.ticks_per_radian
         self._voltage_raw = round(model.nominal_voltage / model.register("present_input_voltage").scale)
         self._factory_defaults()
@@ -74,6 +92,8 @@ class EmulatedServo:
     # -- memory -------------------------------------------------------------------------------
     def get(self, name: str) -> int:
         """Decoded value of a register."""
+        if self._unpublished:
+            self._publish(self.last_update)
         r = self._regs.get(name) or self.model.register(name)
         return r.decode(self.memory[r.address : r.address + r.size])
 
@@ -117,7 +137,23 @@ class EmulatedServo:
     @property
     def hardware_error(self) -> int:
         """Hardware Error Status register."""
-        return self.get("hardware_error_status")
+        if self._dirty:
+            self._refresh()
+        return self._hardware_error
+
+    @property
+    def status_level(self) -> int:
+        """Status Return Level register: 0 answers pings only, 1 reads too, 2 every instruction."""
+        if self._dirty:
+            self._refresh()
+        return self._status_level
+
+    @property
+    def baud_value(self) -> int:
+        """Baud Rate register (the model's code for the rate it listens at)."""
+        if self._dirty:
+            self._refresh()
+        return self._baud_value
 
     def status_error(self, number: int = 0) -> int:
         """The ERR byte of a status packet: error number plus the alert bit while a hardware error is latched."""
@@ -127,6 +163,8 @@ class EmulatedServo:
     def read(self, address: int, length: int, now: float) -> tuple[int, bytes]:
         """Read ``length`` bytes from ``address``: (error number, data)."""
         self.update(now)
+        if self._unpublished:
+            self._publish(self.last_update)
         if length < 1 or address < 0 or address + length > self.size:
             return ErrorNumber.ACCESS, b""
         return 0, bytes(self.memory[address : address + length])
@@ -281,10 +319,14 @@ class EmulatedServo:
         self._position_mode = self.get(m.position_mode_register) == m.position_mode_value
         self._min_limit = self.get("min_position_limit")
         self._max_limit = self.get("max_position_limit")
+        self._hardware_error = self.get("hardware_error_status")
+        self._baud_value = self.get("baud_rate")
+        self._status_level = self.get("status_return_level")
         self._dirty = False
 
     def update(self, now: float) -> None:
-        """Advance the physical model to ``now`` in steps of at most 2 ms (1 ms resolution)."""
+        """Advance the physical model to ``now`` in steps of at most 2 ms (1 ms resolution); the
+        present-value registers follow when the memory is next read."""
         dt_total = now - self.last_update
         if dt_total < 0.001:
             return
@@ -296,7 +338,7 @@ class EmulatedServo:
         for _ in range(steps):
             self._step(dt)
         self.last_update = now
-        self._publish(now)
+        self._unpublished = True
 
     def _check_watchdog(self, now: float) -> None:
         w = self._watchdog
@@ -351,20 +393,21 @@ class EmulatedServo:
 
     def _publish(self, now: float) -> None:
         """Write the physical state into the present-value registers."""
+        self._unpublished = False
         if self._dirty:
             self._refresh()
         mem = self.memory
         velocity_unit = self._velocity_unit
-        values = {
-            "present_position": round(self.position),
-            "present_velocity": round(self.velocity / velocity_unit),
-            "present_current": round(math.copysign(self.effort * self._current_limit, self.velocity or 1.0)),
-            "present_load": round(self.effort * 1000),
-            "position_trajectory": round(self._goal),
-            "present_input_voltage": self._voltage_raw,
-            "present_temperature": max(0, min(255, round(self.temperature))),
-            "moving": int(abs(self.velocity) > 1.0),
-            "realtime_tick": int((now - self.boot) * 1000) % 32768,
-        }
-        for name, address, size, mask in self._published:
-            mem[address : address + size] = (values[name] & mask).to_bytes(size, "little")
+        values = (  # in the order of PUBLISHED
+            round(self.position),
+            round(self.velocity / velocity_unit),
+            round(math.copysign(self.effort * self._current_limit, self.velocity or 1.0)),
+            round(self.effort * 1000),
+            round(self._goal),
+            self._voltage_raw,
+            max(0, min(255, round(self.temperature))),
+            int(abs(self.velocity) > 1.0),
+            int((now - self.boot) * 1000) % 32768,
+        )
+        for address, pack_into, fields in self._published:
+            pack_into(mem, address, *[values[k] & mask for k, mask in fields])
