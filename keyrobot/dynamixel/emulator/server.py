@@ -89,6 +89,7 @@ class BusServer:
         self.busy_s = 0.0  # time spent handling packets (includes wire-time pacing when on)
         self.write_lead_s = 0.0  # running mean of how long writing a reply to the pty takes
         self._by_id: dict[int, EmulatedServo] = {}
+        self._heard: dict[int, EmulatedServo] = {}
 
     # -- dispatch -------------------------------------------------------------------------------
     def _listening(self, servo_id: int) -> EmulatedServo | None:
@@ -112,6 +113,7 @@ class BusServer:
         self._by_id = {s.sid: s for s in self.servos.values()}
         inst, pid, params = packet.instruction, packet.servo_id, packet.params
         targets = self._all_listening() if pid == BROADCAST_ID else [s for s in [self._listening(pid)] if s]
+        heard = self._heard = {s.sid: s for s in targets}  # who hears a broadcast, by ID
         for s in targets:
             s.last_instruction = now
         replies: list[tuple[EmulatedServo | None, bytes]] = []
@@ -168,7 +170,7 @@ class BusServer:
         elif inst == Instruction.SYNC_WRITE and pid == BROADCAST_ID:
             address, length = _u16(params, 0), _u16(params, 2)
             for k in range(4, len(params) - length, length + 1):
-                target = self._listening(params[k])
+                target = heard.get(params[k])
                 if target:
                     target.last_instruction = now
                     target.write(address, params[k + 1 : k + 1 + length], now)
@@ -176,7 +178,7 @@ class BusServer:
             k = 0
             while k + 5 <= len(params):
                 sid, address, length = params[k], _u16(params, k + 1), _u16(params, k + 3)
-                target = self._listening(sid)
+                target = heard.get(sid)
                 if target:
                     target.last_instruction = now
                     target.write(address, params[k + 5 : k + 5 + length], now)
@@ -197,7 +199,7 @@ class BusServer:
         replies: list[tuple[EmulatedServo | None, bytes]] = []
         last: EmulatedServo | None = None
         for sid, address, length in requests:
-            s = self._listening(sid)
+            s = self._heard.get(sid)
             if s is None:
                 if self.strict_chain:
                     break  # each servo waits for the previous one's reply: the chain stops here
