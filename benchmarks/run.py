@@ -37,7 +37,41 @@ def machine() -> dict[str, Any]:
         "cores": os.cpu_count(),
         "python": platform.python_version(),
         "os": platform.platform(),
+        "python_loop_ms": round(python_speed_ms(), 2),
     }
+
+
+def python_speed_ms() -> float:
+    """A fixed pure-Python loop's best time of five [ms]: compares machines (and one machine across days)."""
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        sum(i * i for i in range(200_000))
+        best = min(best, time.perf_counter() - t0)
+    return 1e3 * best
+
+
+def cpu_ticks(stat: str | None = None) -> list[int] | None:
+    """The machine's cumulative CPU ticks from ``/proc/stat`` (user, nice, system, idle, iowait, irq,
+    softirq, steal, ...), or None where there is no such file."""
+    try:
+        text = Path("/proc/stat").read_text() if stat is None else stat
+    except OSError:
+        return None
+    fields = text.splitlines()[0].split()
+    if not fields or fields[0] != "cpu":
+        return None
+    return [int(v) for v in fields[1:9]]
+
+
+def stolen_fraction(before: list[int] | None, after: list[int] | None) -> float | None:
+    """Share of the machine's CPU time the hypervisor gave to others between two :func:`cpu_ticks`
+    readings (steal): on a shared VM the timing figures of a suite are only as good as this is small."""
+    if before is None or after is None:
+        return None
+    delta = [b - a for a, b in zip(before, after, strict=True)]
+    total = sum(delta)
+    return delta[7] / total if total > 0 else 0.0
 
 
 def load_suite(name: str) -> ModuleType:
@@ -97,18 +131,26 @@ def main(argv: list[str] | None = None) -> int:
     for name in chosen:
         print(f"[bench] {name} ...", file=sys.stderr, flush=True)
         _set_affinity(cores)  # every suite starts on every core this run had (a suite may pin itself)
-        t0 = time.perf_counter()
+        t0, ticks = time.perf_counter(), cpu_ticks()
         try:
             result = load_suite(name).run(quick=args.quick)
         except Exception as error:  # a failing suite must not hide the others' figures
             result = {"error": f"{type(error).__name__}: {error}"}
         result["seconds"] = round(time.perf_counter() - t0, 2)
+        stolen = stolen_fraction(ticks, cpu_ticks())
+        if stolen is not None and "figures" in result:
+            result["stolen_cpu_fraction"] = round(stolen, 4)
+            result["figures"].append(
+                {"name": "CPU time stolen by the hypervisor during this suite", "value": 100 * stolen, "unit": "%",
+                 "reference": "steal in /proc/stat; above a few % the timing figures of the suite are the host's, not ours"}
+            )  # fmt: skip
         results["suites"][name] = result
     results["seconds"] = round(time.perf_counter() - started, 2)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
+    m = results["machine"]
     print(
-        f"Machine: {results['machine']['cpu']}, {results['machine']['cores']} cores, Python {results['machine']['python']}"
+        f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, reference loop {m['python_loop_ms']} ms"
     )
     print(format_table(results))
     print(f"(total {results['seconds']} s; JSON in {args.out})")
