@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,11 +21,22 @@ GOAL_REGISTERS = ("goal_position", "goal_velocity", "goal_current", "goal_pwm", 
 PUBLISHED = ("present_position", "present_velocity", "present_current", "present_load", "position_trajectory",
              "present_input_voltage", "present_temperature", "moving", "realtime_tick")  # fmt: skip
 _FORMATS = {1: "B", 2: "H", 4: "I"}
+_VALUES: tuple[Callable[[EmulatedServo, float], int], ...] = (  # (servo, now) -> raw value, as PUBLISHED
+    lambda s, now: round(s.position),
+    lambda s, now: round(s.velocity / s._velocity_unit),
+    lambda s, now: round(math.copysign(s.effort * s._current_limit, s.velocity or 1.0)),
+    lambda s, now: round(s.effort * 1000),
+    lambda s, now: round(s._goal),
+    lambda s, now: s._voltage_raw,
+    lambda s, now: max(0, min(255, round(s.temperature))),
+    lambda s, now: int(abs(s.velocity) > 1.0),
+    lambda s, now: int((now - s.boot) * 1000) % 32768,
+)
 
 
-def _publish_runs(model: ServoModel) -> list[tuple[int, Any, tuple[tuple[int, int], ...]]]:
+def _publish_runs(model: ServoModel) -> list[tuple[int, int, Any, tuple[tuple[int, int], ...]]]:
     """The model's published registers as runs of adjacent registers, one struct write per run:
-    (start address, pack_into, ((index in PUBLISHED, mask), ...))."""
+    (start address, end address, pack_into, ((index in PUBLISHED, mask), ...))."""
     regs = sorted((r for r in model.registers if r.name in PUBLISHED), key=lambda r: r.address)
     runs: list[list[Register]] = []
     for r in regs:
@@ -33,7 +45,8 @@ def _publish_runs(model: ServoModel) -> list[tuple[int, Any, tuple[tuple[int, in
         else:
             runs.append([r])
     return [
-        (run[0].address, struct.Struct("<" + "".join(_FORMATS[r.size] for r in run)).pack_into,
+        (run[0].address, run[-1].address + run[-1].size,
+         struct.Struct("<" + "".join(_FORMATS[r.size] for r in run)).pack_into,
          tuple((PUBLISHED.index(r.name), (1 << (8 * r.size)) - 1) for r in run))
         for run in runs
     ]  # fmt: skip
@@ -78,7 +91,7 @@ class EmulatedServo:
         self.last_instruction = now
         self.boot = now
         self._dirty = True
-        self._unpublished = False  # the physical state moved on since it was last written to memory
+        self._unpublished = 0  # bit i: run i of the present registers is behind the physical state
         self._published = _publish_runs(model)
         self._velocity_unit = model.register("present_velocity").scale * model.ticks_per_radian
         self._voltage_raw = round(model.nominal_voltage / model.register("present_input_voltage").scale)
@@ -92,9 +105,9 @@ class EmulatedServo:
     # -- memory -------------------------------------------------------------------------------
     def get(self, name: str) -> int:
         """Decoded value of a register."""
-        if self._unpublished:
-            self._publish(self.last_update)
         r = self._regs.get(name) or self.model.register(name)
+        if self._unpublished:
+            self._publish(self.last_update, r.address, r.size)
         return r.decode(self.memory[r.address : r.address + r.size])
 
     def set(self, name: str, value: int) -> None:
@@ -164,7 +177,7 @@ class EmulatedServo:
         """Read ``length`` bytes from ``address``: (error number, data)."""
         self.update(now)
         if self._unpublished:
-            self._publish(self.last_update)
+            self._publish(self.last_update, address, length)
         if length < 1 or address < 0 or address + length > self.size:
             return ErrorNumber.ACCESS, b""
         return 0, bytes(self.memory[address : address + length])
@@ -338,7 +351,7 @@ class EmulatedServo:
         for _ in range(steps):
             self._step(dt)
         self.last_update = now
-        self._unpublished = True
+        self._unpublished = (1 << len(self._published)) - 1
 
     def _check_watchdog(self, now: float) -> None:
         w = self._watchdog
@@ -391,23 +404,19 @@ class EmulatedServo:
             if self._shutdown & (1 << hot) and not self.hardware_error & (1 << hot):
                 self._latch(hot)
 
-    def _publish(self, now: float) -> None:
-        """Write the physical state into the present-value registers."""
-        self._unpublished = False
+    def _publish(self, now: float, address: int | None = None, length: int = 0) -> None:
+        """Write the physical state (as of ``now``) into the present-value registers: all of them, or
+        with ``address`` the stale ones in ``address .. address + length`` (a read of Present
+        Position computes only its own run of registers, not temperature or the realtime tick)."""
+        mem, stale = self.memory, self._unpublished
+        self._unpublished = 0  # (the refresh below reads registers through get())
         if self._dirty:
             self._refresh()
-        mem = self.memory
-        velocity_unit = self._velocity_unit
-        values = (  # in the order of PUBLISHED
-            round(self.position),
-            round(self.velocity / velocity_unit),
-            round(math.copysign(self.effort * self._current_limit, self.velocity or 1.0)),
-            round(self.effort * 1000),
-            round(self._goal),
-            self._voltage_raw,
-            max(0, min(255, round(self.temperature))),
-            int(abs(self.velocity) > 1.0),
-            int((now - self.boot) * 1000) % 32768,
-        )
-        for address, pack_into, fields in self._published:
-            pack_into(mem, address, *[values[k] & mask for k, mask in fields])
+        if address is None:
+            address, length, stale = 0, self.size, (1 << len(self._published)) - 1
+        end = address + length
+        for i, (start, stop, pack_into, fields) in enumerate(self._published):
+            if (stale >> i) & 1 and start < end and address < stop:
+                pack_into(mem, start, *[_VALUES[k](self, now) & mask for k, mask in fields])
+                stale &= ~(1 << i)
+        self._unpublished |= stale
