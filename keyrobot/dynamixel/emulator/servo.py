@@ -21,17 +21,6 @@ GOAL_REGISTERS = ("goal_position", "goal_velocity", "goal_current", "goal_pwm", 
 PUBLISHED = ("present_position", "present_velocity", "present_current", "present_load", "position_trajectory",
              "present_input_voltage", "present_temperature", "moving", "realtime_tick")  # fmt: skip
 _FORMATS = {1: "B", 2: "H", 4: "I"}
-_VALUES: tuple[Callable[[EmulatedServo, float], int], ...] = (  # (servo, now) -> raw value, as PUBLISHED
-    lambda s, now: round(s.position),
-    lambda s, now: round(s.velocity / s._velocity_unit),
-    lambda s, now: round(math.copysign(s.effort * s._current_limit, s.velocity or 1.0)),
-    lambda s, now: round(s.effort * 1000),
-    lambda s, now: round(s._goal),
-    lambda s, now: s._voltage_raw,
-    lambda s, now: max(0, min(255, round(s.temperature))),
-    lambda s, now: int(abs(s.velocity) > 1.0),
-    lambda s, now: int((now - s.boot) * 1000) % 32768,
-)
 
 
 def _publish_runs(model: ServoModel) -> list[tuple[int, int, Any, tuple[tuple[int, int], ...]]]:
@@ -420,3 +409,16 @@ class EmulatedServo:
                 pack_into(mem, start, *[_VALUES[k](self, now) & mask for k, mask in fields])
                 stale &= ~(1 << i)
         self._unpublished |= stale
+
+
+_VALUES: tuple[Callable[[EmulatedServo, float], int], ...] = (  # (servo, now) -> raw value, as PUBLISHED
+    lambda s, now: round(s.position),
+    lambda s, now: round(s.velocity / s._velocity_unit),
+    lambda s, now: round(math.copysign(s.effort * s._current_limit, s.velocity or 1.0)),
+    lambda s, now: round(s.effort * 1000),
+    lambda s, now: round(s._goal),
+    lambda s, now: s._voltage_raw,
+    lambda s, now: max(0, min(255, round(s.temperature))),
+    lambda s, now: int(abs(s.velocity) > 1.0),
+    lambda s, now: int((now - s.boot) * 1000) % 32768,
+)
