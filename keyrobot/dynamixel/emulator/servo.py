@@ -82,6 +82,7 @@ class EmulatedServo:
         self._dirty = True
         self._unpublished = 0  # bit i: run i of the present registers is behind the physical state
         self._published = _publish_runs(model)
+        self._all_runs = (1 << len(self._published)) - 1
         self._velocity_unit = model.register("present_velocity").scale * model.ticks_per_radian
         self._voltage_raw = round(model.nominal_voltage / model.register("present_input_voltage").scale)
         self._factory_defaults()
@@ -340,7 +341,7 @@ class EmulatedServo:
         for _ in range(steps):
             self._step(dt)
         self.last_update = now
-        self._unpublished = (1 << len(self._published)) - 1
+        self._unpublished = self._all_runs
 
     def _check_watchdog(self, now: float) -> None:
         w = self._watchdog
@@ -402,7 +403,7 @@ class EmulatedServo:
         if self._dirty:
             self._refresh()
         if address is None:
-            address, length, stale = 0, self.size, (1 << len(self._published)) - 1
+            address, length, stale = 0, self.size, self._all_runs
         end = address + length
         for i, (start, stop, pack_into, fields) in enumerate(self._published):
             if (stale >> i) & 1 and start < end and address < stop:
