@@ -114,7 +114,7 @@ class BusServer:
         inst, pid, params = packet.instruction, packet.servo_id, packet.params
         targets = self._all_listening() if pid == BROADCAST_ID else [s for s in [self._listening(pid)] if s]
         heard = self._heard = {s.sid: s for s in targets}  # who hears a broadcast, by ID
-        for s in targets:
+        for s in targets:  # every servo that hears a packet feeds its watchdog, whatever its block
             s.last_instruction = now
         replies: list[tuple[EmulatedServo | None, bytes]] = []
 
@@ -172,7 +172,6 @@ class BusServer:
             for k in range(4, len(params) - length, length + 1):
                 target = heard.get(params[k])
                 if target:
-                    target.last_instruction = now
                     target.write(address, params[k + 1 : k + 1 + length], now)
         elif inst == Instruction.BULK_WRITE and pid == BROADCAST_ID:
             k = 0
@@ -180,7 +179,6 @@ class BusServer:
                 sid, address, length = params[k], _u16(params, k + 1), _u16(params, k + 3)
                 target = heard.get(sid)
                 if target:
-                    target.last_instruction = now
                     target.write(address, params[k + 5 : k + 5 + length], now)
                 k += 5 + length
         else:
@@ -204,7 +202,6 @@ class BusServer:
                 if self.strict_chain:
                     break  # each servo waits for the previous one's reply: the chain stops here
                 continue
-            s.last_instruction = now
             error, data = s.read(address, length, now)
             if s.status_level < 1:
                 continue
