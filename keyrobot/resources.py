@@ -18,7 +18,8 @@ SCENARIOS_DIR = CONFIGS_DIR / "scenarios"
 
 
 def _shipped(directory: Path) -> list[str]:
-    return sorted(p.stem for p in directory.glob("*.toml"))
+    """Shipped names: file stems, and ``folder/stem`` for the files one folder down (``op3/chair_sit``)."""
+    return sorted(p.relative_to(directory).with_suffix("").as_posix() for p in directory.glob("**/*.toml"))
 
 
 def _resolve(spec: str | Path, directory: Path, what: str) -> Path:
@@ -26,6 +27,9 @@ def _resolve(spec: str | Path, directory: Path, what: str) -> Path:
     path = Path(spec)
     if path.is_file():
         return path
+    shipped = directory / (path.as_posix() if path.suffix == ".toml" else f"{path.as_posix()}.toml")
+    if not path.is_absolute() and ".." not in path.parts and shipped.is_file():
+        return shipped  # a shipped name, possibly in a folder: "op3/chair_sit"
     # A path that names a shipped file (e.g. "configs/robots/op3.toml" run from
     # elsewhere) or a bare name ("op3") resolves to the packaged copy.
     tail = directory.relative_to(PACKAGE_DIR).parts  # ("configs", "robots")

@@ -35,6 +35,7 @@ The root (``root_position``) is the midpoint of the two hip joint centres.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -44,6 +45,7 @@ from keyrobot.character.anthropometry import (
     DEFAULT_HEIGHT,
     dimensions,
 )
+from keyrobot.character.body import MODEL, CharacterBody, body_from_metadata
 from keyrobot.character.rotations import quat_to_matrix
 from keyrobot.character.segments import Segment, build_segments, joint_limit
 from keyrobot.errors import InputError
@@ -61,6 +63,20 @@ CONTACT_EFFECTORS: tuple[str, ...] = ("l_foot", "r_foot", "l_hand", "r_hand", "p
 """Effectors that may make contact (docs/interfaces.md)."""
 
 _HEIGHT_RANGE = (1.0, 2.5)
+
+
+def _body_segments(body: CharacterBody) -> tuple[Segment, ...]:
+    """The segment table of ``body.dims`` with the body's own segment masses and centres of mass."""
+    segments = build_segments(body.dims)
+    names = {s.name for s in segments}
+    missing = sorted(names - set(body.segment_masses)) + sorted(names - set(body.segment_coms))
+    if missing:
+        raise InputError(f"character body lacks the mass or centre of mass of segments: {', '.join(missing)}")
+    total = body.mass
+    return tuple(
+        replace(s, mass_fraction=body.segment_masses[s.name] / total, com=np.asarray(body.segment_coms[s.name], float))
+        for s in segments
+    )
 
 
 class SegmentTransforms(NamedTuple):
@@ -89,17 +105,26 @@ class Skeleton:
     DOFs, in the motion file's column order), ``lower``/``upper`` (J,) joint limits [rad].
     """
 
-    def __init__(self, height: float = DEFAULT_HEIGHT, mass: float | None = None) -> None:
-        height = float(height)
-        if not (_HEIGHT_RANGE[0] <= height <= _HEIGHT_RANGE[1]) or not np.isfinite(height):
-            raise InputError(
-                f"character height {height} m is outside the allowed range "
-                f"[{_HEIGHT_RANGE[0]}, {_HEIGHT_RANGE[1]}] m"
-            )
-        self.height = height
-        self.mass = float(mass) if mass is not None else BODY_MASS_INDEX * height**2
-        self.dims = dimensions(height)
-        self.segments = build_segments(self.dims)
+    def __init__(
+        self, height: float = DEFAULT_HEIGHT, mass: float | None = None, body: CharacterBody | None = None
+    ) -> None:
+        self.body = body
+        if body is None:
+            height = float(height)
+            if not (_HEIGHT_RANGE[0] <= height <= _HEIGHT_RANGE[1]) or not np.isfinite(height):
+                raise InputError(
+                    f"character height {height} m is outside the allowed range "
+                    f"[{_HEIGHT_RANGE[0]}, {_HEIGHT_RANGE[1]}] m"
+                )
+            self.height = height
+            self.mass = float(mass) if mass is not None else BODY_MASS_INDEX * height**2
+            self.dims = dimensions(height)
+            self.segments = build_segments(self.dims)
+        else:
+            self.height = float(body.dims.height)
+            self.mass = body.mass
+            self.dims = body.dims
+            self.segments = _body_segments(body)
         self.segment_names = tuple(s.name for s in self.segments)
         self.joint_names = tuple(dof for s in self.segments for dof in s.dofs)
         self._seg_index = {n: i for i, n in enumerate(self.segment_names)}
@@ -109,8 +134,15 @@ class Skeleton:
         for s in self.segments:
             self._dof_slices.append((k, k + len(s.dofs)))
             k += len(s.dofs)
-        limits = np.array([joint_limit(n) for n in self.joint_names])
+        overrides = body.limits if body is not None else {}
+        fixed = set(body.fixed) if body is not None else set()
+        unknown = sorted((set(overrides) | fixed) - set(self.joint_names))
+        if unknown:
+            raise InputError(f"character body names unknown DOFs: {', '.join(unknown)}")
+        limits = np.array([(0.0, 0.0) if n in fixed else overrides.get(n, joint_limit(n)) for n in self.joint_names])
         self.lower, self.upper = limits[:, 0], limits[:, 1]
+        self.fixed = np.array([n in fixed for n in self.joint_names])
+        """(J,) bool: DOFs the body lacks (a robot's spine, wrists, toes), held at zero."""
         self._mass_fractions = np.array([s.mass_fraction for s in self.segments])
         self._coms = np.array([s.com for s in self.segments])
         self._effectors = self._effector_table()
@@ -123,15 +155,32 @@ class Skeleton:
         return cls(height)
 
     @classmethod
+    def from_body(cls, body: CharacterBody) -> Skeleton:
+        """Skeleton of a given body (a robot's proportions, masses and joint ranges)."""
+        return cls(body=body)
+
+    @classmethod
     def from_metadata(cls, character: dict[str, Any]) -> Skeleton:
-        """Rebuild from a motion file's ``metadata["character"]`` (``{"height": h}``)."""
+        """Rebuild from a motion file's ``metadata["character"]`` (``{"height": h}``, plus ``body`` for a
+        character planned on a robot's body)."""
         if not isinstance(character, dict) or "height" not in character:
             raise InputError("metadata 'character' must be a table with a 'height' [m]")
+        if character.get("body") is not None:
+            return cls(body=body_from_metadata(character["body"]))
         return cls(float(character["height"]))
+
+    @property
+    def robot(self) -> str | None:
+        """Name of the robot whose body this character is, None for a human."""
+        return None if self.body is None else self.body.robot
 
     def to_metadata(self) -> dict[str, Any]:
         """The ``metadata["character"]`` dict that rebuilds this skeleton."""
-        return {"height": self.height, "mass": self.mass, "model": "keyrobot.character/1"}
+        out: dict[str, Any] = {"height": self.height, "mass": self.mass, "model": MODEL}
+        if self.body is not None:
+            out["body"] = self.body.to_metadata()
+            out["robot"] = self.body.robot
+        return out
 
     # ------------------------------------------------------------------ lookup
     def joint_index(self, name: str) -> int:

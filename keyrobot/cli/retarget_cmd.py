@@ -27,21 +27,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--margin", type=float, default=None, metavar="RAD",
                         help="joint limit margin [rad] (default: the config's retarget.joint_margin)")  # fmt: skip
     parser.add_argument("--json", type=Path, default=None, help="also write the report as JSON")
+    parser.add_argument(
+        "--allow-misses",
+        action="store_true",
+        help="write the motion even when a contact misses its target by more than 10 mm "
+        "(by default retarget then exits 1 and writes only the report)",
+    )
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Load, retarget, save atomically, print the report; errors become exit code 2 (in cli.main)."""
+    """Load, retarget, save atomically, print the report; errors become exit code 2 (in cli.main).
+    A contact missed by more than 10 mm: the report is written and printed, the motion is not (exit 1)."""
     import json
+    import sys
 
     from keyrobot.motion import load_motion, save_motion
     from keyrobot.retarget import RetargetOptions, format_report, retarget
+    from keyrobot.retarget.misses import MISS_TOLERANCE, contact_misses
     from keyrobot.robot_config import load_robot_config
 
     robot = load_robot_config(args.robot)
     motion = load_motion(args.motion)
     options = RetargetOptions(joint_margin=args.margin, input_path=args.motion)
     robot_motion, report = retarget(motion, robot, options)
+    misses = contact_misses(report)
+    report["misses"] = misses
+    if misses and not args.allow_misses:
+        if args.json is not None:
+            args.json.write_text(json.dumps(report, indent=2, sort_keys=True))
+        print(format_report(report))
+        for line in misses:
+            print(f"keyrobot retarget: {line}", file=sys.stderr)
+        print(
+            f"keyrobot retarget: {len(misses)} contact(s) missed by more than {1e3 * MISS_TOLERANCE:.0f} mm; "
+            f"no motion written (--allow-misses writes it anyway)",
+            file=sys.stderr,
+        )
+        return 1
     if args.plot is not None:
         from keyrobot.retarget.plot import plot_joints
 

@@ -29,6 +29,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--height", type=float, default=None, help="character height [m] (overrides the scenario)"
     )
+    parser.add_argument(
+        "--robot",
+        default=None,
+        help="plan on this robot's own body (a config path or a shipped name such as op3) instead of a "
+        "human; overrides the scenario's [character]",
+    )
     parser.set_defaults(func=run)
 
 
@@ -59,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--plot '{args.plot}' must end in .png")
     scenario = load_scenario(args.scenario)
     print(f"keyrobot synth: planning {scenario.name} ...", file=sys.stderr)
-    result = synthesize(scenario, fps=args.fps, height=args.height)
+    result = synthesize(scenario, fps=args.fps, height=args.height, robot=args.robot)
     m = result.motion
     pending: list[tuple[Path, Path]] = []
     try:

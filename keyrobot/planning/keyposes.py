@@ -33,7 +33,8 @@ MAX_LEAN = 1.6
 """Largest trunk lean [rad] the planner uses (pelvis tilt + spine + chest)."""
 
 TILT_SHARE = 0.4
-"""Share of the trunk lean taken by the pelvis's forward tilt (the rest by spine and chest)."""
+"""Share of the trunk lean taken by the pelvis's forward tilt (the rest by spine and chest); a body
+without a spine (a robot's rigid torso) takes all of it in the pelvis (:func:`tilt_share`)."""
 
 REACH_TOL = 1e-4
 BALL_PITCH_MAX = 1.2
@@ -103,12 +104,19 @@ class Evaluation:
     arm_strain: dict[str, np.ndarray]
 
 
+def tilt_share(skeleton: Skeleton) -> float:
+    """Share of the trunk lean the pelvis tilt takes: TILT_SHARE, or 1 when spine and chest are fixed."""
+    rigid = skeleton.fixed[skeleton.joint_index("spine_flex")] and skeleton.fixed[skeleton.joint_index("chest_flex")]
+    return 1.0 if rigid else TILT_SHARE
+
+
 class PoseBuilder:
     """Builds key-poses of one skeleton with one set of planner settings."""
 
     def __init__(self, skeleton: Skeleton, settings: PlannerSettings) -> None:
         self.sk = skeleton
         self.s = settings
+        self.tilt_share = tilt_share(skeleton)
         d = skeleton.dims
         self.reach = settings.leg_reach * d.leg
         self._lift_grid = np.linspace(0.0, settings.tiptoe_max, 25)
@@ -125,7 +133,7 @@ class PoseBuilder:
 
     def seat_root(self, c: Contact, lean: np.ndarray | float = 0.0) -> np.ndarray:
         """Pelvis root (..., 3) that puts the buttock seat point on the seat contact for a trunk lean."""
-        R = rot_z(c.yaw) @ rot_y(TILT_SHARE * np.asarray(lean, float))
+        R = rot_z(c.yaw) @ rot_y(self.tilt_share * np.asarray(lean, float))
         return c.point - R @ self._seat_local
 
     def foot_limit(self, c: Contact, root_xy: np.ndarray, yaw: float, mode: str) -> np.ndarray:
@@ -175,10 +183,10 @@ class PoseBuilder:
         yaws = np.full(N, yaw)
         if "pelvis" in contacts:  # seated: the pelvis rolls about the seat point
             roots = self.seat_root(contacts["pelvis"], leans)
-        tilt = TILT_SHARE * leans
+        tilt = self.tilt_share * leans
         R_root = root_rotation(yaws, tilt)
         offs = hip_offsets(sk, R_root)
-        goal = PostureGoal(roots, yaws, tilt, (1 - TILT_SHARE) * leans)
+        goal = PostureGoal(roots, yaws, tilt, (1 - self.tilt_share) * leans)
         lifts: dict[str, np.ndarray] = {}
         for side in "lr":
             eff = f"{side}_foot"

@@ -20,7 +20,7 @@ import numpy as np
 
 from keyrobot.character.skeleton import CONTACT_EFFECTORS
 from keyrobot.errors import ConfigError, InputError
-from keyrobot.resources import scenario_path
+from keyrobot.resources import SCENARIOS_DIR, scenario_path
 from keyrobot.scene import KINDS, Scene, SceneObject
 
 SCHEMA_VERSION = 1
@@ -107,6 +107,9 @@ class Scenario:
     goals: tuple[PoseSpec, ...]
     settings: PlannerSettings = field(default_factory=PlannerSettings)
     description: str = ""
+    robot: str | None = None
+    """``[character] robot``: plan on this robot's own body (a shipped name or a config path) instead of a
+    human of ``height``."""
 
 
 class _Ctx:
@@ -251,8 +254,13 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", name: str = "
               {"schema_version", "initial", "goals"})  # fmt: skip
     if data["schema_version"] != SCHEMA_VERSION:
         raise ctx.fail("schema_version", f"must be {SCHEMA_VERSION}, got {data['schema_version']!r}")
-    character = ctx.table(data.get("character", {}), "character", {"height"})
+    character = ctx.table(data.get("character", {}), "character", {"height", "robot"})
+    if "height" in character and "robot" in character:
+        raise ctx.fail("character", "give either 'height' (a human) or 'robot' (the robot's own body), not both")
     height = ctx.number(character.get("height", 1.70), "character.height", *HEIGHT_RANGE, "m")
+    robot = character.get("robot")
+    if robot is not None and (not isinstance(robot, str) or not robot.strip()):
+        raise ctx.fail("character.robot", f"must be a robot config name or path, got {robot!r}")
     settings = _settings(ctx, data.get("planner", {}))
     try:
         scene = Scene(_objects(ctx, data.get("objects", [])))
@@ -268,7 +276,7 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", name: str = "
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ctx.fail("description", "must be a string")
-    return Scenario(name, path, sha256, height, scene, initial, goals, settings, description)
+    return Scenario(name, path, sha256, height, scene, initial, goals, settings, description, robot)
 
 
 def load_scenario(spec: str | Path) -> Scenario:
@@ -276,7 +284,11 @@ def load_scenario(spec: str | Path) -> Scenario:
     path = scenario_path(spec)
     raw = path.read_bytes()
     try:
+        name = path.resolve().relative_to(SCENARIOS_DIR.resolve()).with_suffix("").as_posix()
+    except ValueError:
+        name = path.stem
+    try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise ConfigError(f"{path}: malformed TOML: {error}") from None
-    return parse_scenario(data, str(path), path.stem, path, hashlib.sha256(raw).hexdigest())
+    return parse_scenario(data, str(path), name, path, hashlib.sha256(raw).hexdigest())

@@ -59,12 +59,29 @@ def quasi_static_intervals(keyposes: list[KeyPose]) -> list[list[float]]:
     return out
 
 
-def synthesize(scenario: Scenario, fps: float = 100.0, height: float | None = None) -> Synthesis:
-    """Plan, time and interpolate ``scenario`` at ``fps`` [Hz]; ``height`` [m] overrides the scenario's."""
+def character_skeleton(scenario: Scenario, height: float | None = None, robot: str | None = None) -> Skeleton:
+    """The character a scenario is planned for: the robot's own body (``robot`` or the scenario's
+    ``[character] robot``), else a human of ``height`` (or the scenario's height)."""
+    if height is not None and robot is not None:
+        raise InputError("give either --height (a human character) or --robot (the robot's own body), not both")
+    robot = robot if robot is not None else (scenario.robot if height is None else None)
+    if robot is None:
+        return Skeleton.from_height(scenario.height if height is None else height)
+    from keyrobot.character.from_robot import robot_character_body
+    from keyrobot.robot_config import load_robot_config
+
+    return Skeleton.from_body(robot_character_body(load_robot_config(robot)))
+
+
+def synthesize(
+    scenario: Scenario, fps: float = 100.0, height: float | None = None, robot: str | None = None
+) -> Synthesis:
+    """Plan, time and interpolate ``scenario`` at ``fps`` [Hz]; ``height`` [m] overrides the scenario's
+    human, ``robot`` (a config name or path) plans on that robot's own body."""
     if not (FPS_RANGE[0] <= fps <= FPS_RANGE[1]):
         raise InputError(f"fps {fps:g} is outside the allowed range [{FPS_RANGE[0]:g}, {FPS_RANGE[1]:g}]")
     t0 = time.perf_counter()
-    skeleton = Skeleton.from_height(scenario.height if height is None else height)
+    skeleton = character_skeleton(scenario, height, robot)
     planner = Planner(scenario, skeleton)
     keyposes = planner.plan()
     assign_times(keyposes, skeleton, scenario.settings, fps)
@@ -72,9 +89,14 @@ def synthesize(scenario: Scenario, fps: float = 100.0, height: float | None = No
     traj = interpolate(keyposes, planner.b, fps, scenario.scene.target_names)
     t2 = time.perf_counter()
     quasi = quasi_static_intervals(keyposes)
-    inputs = {"scenario": scenario.path} if scenario.path is not None else {}
+    inputs: dict[str, Any] = {"scenario": scenario.path} if scenario.path is not None else {}
+    body = skeleton.body
+    if body is not None and body.robot_config is not None:
+        inputs["robot_config"] = body.robot_config
     provenance = new_provenance(inputs, scenario=str(scenario.path or scenario.name),
-                                scenario_sha256=scenario.sha256, robot_config=None)  # fmt: skip
+                                scenario_sha256=scenario.sha256,
+                                robot_config=None if body is None else body.robot_config,
+                                robot_config_sha256=None if body is None else body.robot_config_sha256)  # fmt: skip
     metadata = {
         "character": skeleton.to_metadata(),
         "keyposes": keypose_metadata(keyposes, traj.key_frames),
