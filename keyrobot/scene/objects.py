@@ -42,17 +42,23 @@ class Chair(SceneObject):
 
     kind = "chair"
     PARAMS: ClassVar[dict[str, Param]] = {
-        "seat_height": Param(0.45, 0.25, 0.80),
-        "seat_depth": Param(0.42, 0.30, 0.60),
-        "seat_width": Param(0.46, 0.30, 0.80),
-        "seat_thickness": Param(0.04, 0.01, 0.10),
+        "seat_height": Param(0.45, 0.06, 0.80),
+        "seat_depth": Param(0.42, 0.06, 0.60),
+        "seat_width": Param(0.46, 0.08, 0.80),
+        "seat_thickness": Param(0.04, 0.004, 0.10),
         "backrest_height": Param(0.40, 0.0, 0.80),
         "armrests": Param(0.0, 0.0, 1.0, "flag", length=False),
-        "armrest_height": Param(0.22, 0.10, 0.40),
+        "armrest_height": Param(0.22, 0.03, 0.40),
     }
 
+    @property
+    def detail(self) -> float:
+        """Size factor of the fixed details (legs, backrest, armrests): the seat height over its default,
+        so a small chair has thin legs (1 for the default chair)."""
+        return self.params["seat_height"] / self.PARAMS["seat_height"].default
+
     def _local_geoms(self) -> list[Geom]:
-        p, k = self.params, self.k
+        p, k = self.params, self.detail
         h, dep, w, t = p["seat_height"], p["seat_depth"], p["seat_width"], p["seat_thickness"]
         out = [box("seat", (0, 0, h - t / 2), (dep / 2, w / 2, t / 2))]
         for i, (x, y) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)]):
@@ -80,11 +86,11 @@ class Chair(SceneObject):
         ]
         if p["armrests"] >= 0.5:
             for side, y in (("left", 1), ("right", -1)):
-                z = h + p["armrest_height"] + 0.02 * self.k
+                z = h + p["armrest_height"] + 0.02 * self.detail
                 out.append(
                     Target(
                         f"armrest_{side}",
-                        np.array([0.0, y * (p["seat_width"] / 2 + 0.03 * self.k), z]),
+                        np.array([0.0, y * (p["seat_width"] / 2 + 0.03 * self.detail), z]),
                         _UP.copy(),
                     )
                 )
@@ -97,8 +103,8 @@ class Box(SceneObject):
     kind = "box"
     PARAMS: ClassVar[dict[str, Param]] = {
         "height": Param(0.20, 0.02, 1.20),
-        "depth": Param(0.40, 0.10, 2.00),
-        "width": Param(0.60, 0.10, 2.00),
+        "depth": Param(0.40, 0.03, 2.00),
+        "width": Param(0.60, 0.03, 2.00),
     }
 
     def _local_geoms(self) -> list[Geom]:
@@ -118,19 +124,19 @@ class Bicycle(SceneObject):
 
     kind = "bicycle"
     PARAMS: ClassVar[dict[str, Param]] = {
-        "wheel_radius": Param(0.34, 0.20, 0.40),
-        "wheelbase": Param(1.05, 0.80, 1.30),
-        "bottom_bracket_height": Param(0.30, 0.20, 0.40),
+        "wheel_radius": Param(0.34, 0.05, 0.40),
+        "wheelbase": Param(1.05, 0.25, 1.30),
+        "bottom_bracket_height": Param(0.30, 0.05, 0.40),
         "bottom_bracket_x": Param(0.0, -0.2, 0.2),
-        "saddle_height": Param(0.82, 0.55, 1.10),
+        "saddle_height": Param(0.82, 0.14, 1.10),
         "saddle_setback": Param(0.15, 0.0, 0.35),
-        "handlebar_height": Param(0.98, 0.70, 1.30),
-        "handlebar_reach": Param(0.55, 0.35, 0.80),
-        "handlebar_width": Param(0.56, 0.36, 0.80),
-        "crank_length": Param(0.17, 0.12, 0.20),
+        "handlebar_height": Param(0.98, 0.17, 1.30),
+        "handlebar_reach": Param(0.55, 0.08, 0.80),
+        "handlebar_width": Param(0.56, 0.09, 0.80),
+        "crank_length": Param(0.17, 0.03, 0.20),
         "crank_angle": Param(0.0, -3.2, 3.2, "rad", length=False),
-        "pedal_offset": Param(0.10, 0.05, 0.20),
-        "top_tube_height": Param(0.45, 0.30, 0.85),
+        "pedal_offset": Param(0.10, 0.012, 0.20),
+        "top_tube_height": Param(0.45, 0.07, 0.85),
     }
 
     def _validate(self) -> None:
@@ -140,8 +146,14 @@ class Bicycle(SceneObject):
                 f"{self.name}.saddle_height must be above the bottom bracket plus the crank length"
             )
 
+    @property
+    def detail(self) -> float:
+        """Size factor of the fixed details (tubes, stand, rear axle position): the wheelbase over its
+        default, so a small bicycle has thin tubes (1 for the default bicycle)."""
+        return self.params["wheelbase"] / self.PARAMS["wheelbase"].default
+
     def _points(self) -> dict[str, np.ndarray]:
-        p, c = self.params, self.k
+        p, c = self.params, self.detail
         bb = np.array([0.0, 0.0, p["bottom_bracket_height"]])
         rear_x = bb[0] - 0.43 * c
         front_x = rear_x + p["wheelbase"]
@@ -163,7 +175,7 @@ class Bicycle(SceneObject):
                          p["bottom_bracket_height"] + p["crank_length"] * np.sin(a)])  # fmt: skip
 
     def _local_geoms(self) -> list[Geom]:
-        p, k, c = self.params, self._points(), self.k
+        p, k, c = self.params, self._points(), self.detail
         r = p["wheel_radius"]
         seat_post_top = k["seat"] - np.array([0, 0, 0.04 * c])
         out = [
@@ -195,7 +207,7 @@ class Bicycle(SceneObject):
         return out
 
     def _local_targets(self) -> list[Target]:
-        p, k, c = self.params, self._points(), self.k
+        p, k, c = self.params, self._points(), self.detail
         w = p["handlebar_width"] / 2 - 0.05 * c
         out = [Target("saddle", k["seat"].copy(), _UP.copy())]
         for side, name in ((1.0, "left"), (-1.0, "right")):
@@ -213,12 +225,12 @@ class Ladder(SceneObject):
     kind = "ladder"
     PARAMS: ClassVar[dict[str, Param]] = {
         "rung_count": Param(8, 2, 30, "rungs", length=False),
-        "rung_spacing": Param(0.30, 0.20, 0.45),
-        "first_rung_height": Param(0.30, 0.15, 0.50),
-        "width": Param(0.45, 0.30, 0.80),
+        "rung_spacing": Param(0.30, 0.04, 0.45),
+        "first_rung_height": Param(0.30, 0.03, 0.50),
+        "width": Param(0.45, 0.07, 0.80),
         "incline": Param(0.26, 0.0, 0.50, "rad", length=False),
-        "rung_radius": Param(0.016, 0.008, 0.04),
-        "rail_radius": Param(0.025, 0.01, 0.05),
+        "rung_radius": Param(0.016, 0.003, 0.04),
+        "rail_radius": Param(0.025, 0.003, 0.05),
     }
 
     def _validate(self) -> None:
@@ -234,7 +246,7 @@ class Ladder(SceneObject):
     def _local_geoms(self) -> list[Geom]:
         p = self.params
         n = int(p["rung_count"])
-        top_z = p["first_rung_height"] + (n - 1) * p["rung_spacing"] + 0.3 * self.k
+        top_z = p["first_rung_height"] + (n - 1) * p["rung_spacing"] + p["rung_spacing"]
         top = np.array([top_z * np.tan(p["incline"]), 0.0, top_z])
         out = []
         for side, name in ((1, "left"), (-1, "right")):
