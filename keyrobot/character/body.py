@@ -35,6 +35,14 @@ class CharacterBody:
     robot: str | None = None
     robot_config: str | None = None
     robot_config_sha256: str | None = None
+    leg_reach: float | None = None
+    """Hip-to-ankle distance of the body's neutral stance over thigh + shank (a robot's stand crouch keeps
+    its knees off the straight-leg singularity); None: the planner's ``leg_reach`` setting."""
+    seat_half: tuple[float, float] | None = None
+    """[m] half extents (along, across the heading) of the seat support patch; None: the human one."""
+    planning_only: tuple[str, ...] = ()
+    """DOFs the character keeps free although the body has no joint for them (a robot's shoulder axial
+    rotation): a planning device; free limbs hold them at zero."""
 
     @property
     def mass(self) -> float:
@@ -53,6 +61,9 @@ class CharacterBody:
             "robot": self.robot,
             "robot_config": self.robot_config,
             "robot_config_sha256": self.robot_config_sha256,
+            "leg_reach": self.leg_reach,
+            "seat_half": None if self.seat_half is None else list(self.seat_half),
+            "planning_only": list(self.planning_only),
         }
 
 
@@ -89,5 +100,11 @@ def body_from_metadata(data: Any) -> CharacterBody:
     for k, (lo, hi) in limits.items():
         if lo > hi:
             raise InputError(f"metadata character.body.limits.{k}: lower {lo:g} exceeds upper {hi:g}")
+    leg_reach = data.get("leg_reach")
+    if leg_reach is not None and not 0.5 <= _finite(leg_reach, "leg_reach") <= 1.0:
+        raise InputError(f"metadata character.body.leg_reach: {leg_reach!r} is outside [0.5, 1.0]")
+    seat = data.get("seat_half")
+    seat_half = None if seat is None else (_finite(seat[0], "seat_half"), _finite(seat[1], "seat_half"))
     return CharacterBody(dims, masses, coms, limits, fixed, data.get("robot"), data.get("robot_config"),
-                         data.get("robot_config_sha256"))  # fmt: skip
+                         data.get("robot_config_sha256"), leg_reach, seat_half,
+                         tuple(str(d) for d in data.get("planning_only", [])))  # fmt: skip

@@ -188,9 +188,7 @@ def _zero_pose_offset(body: RobotBody, joint: str, sign: float) -> float:
 
 def _limits(body: RobotBody, config: RobotConfig) -> tuple[dict[str, tuple[float, float]], tuple[str, ...]]:
     """Character DOF ranges from the robot joints that drive them, and the DOFs no joint drives."""
-    from keyrobot.character.segments import build_segments as segments_of
-
-    dofs = [dof for s in segments_of(_dimensions(body)) for dof in s.dofs]
+    dofs = dofs_of(_dimensions(body))
     mapping = _joint_map(config)
     unknown = sorted(j for j, _ in mapping.values() if j not in body.joints)
     if unknown:
@@ -207,10 +205,21 @@ def _limits(body: RobotBody, config: RobotConfig) -> tuple[dict[str, tuple[float
     return limits, fixed
 
 
+def dofs_of(dims: Dimensions) -> list[str]:
+    """Every character DOF, in order."""
+    return [dof for s in build_segments(dims) for dof in s.dofs]
+
+
 def robot_character_body(config: RobotConfig) -> CharacterBody:
     """The :class:`CharacterBody` of ``config``'s robot (module docstring), bound to the config file."""
     body = robot_body(config)
     dims = _dimensions(body)
     masses, coms = _masses(config, body, dims)
     limits, fixed = _limits(body, config)
-    return CharacterBody(dims, masses, coms, limits, fixed, config.name, str(config.path), sha256_file(config.path))
+    leg_reach = None
+    if body.stand_pelvis_height is not None:
+        leg = body.legs["l"]
+        leg_reach = min(1.0, (body.stand_pelvis_height - leg.ankle_height) / (leg.thigh_length + leg.shank_length))
+    seat = (float(body.seat.half_length), float(body.seat.half_width))
+    return CharacterBody(dims, masses, coms, limits, fixed, config.name, str(config.path), sha256_file(config.path),
+                         leg_reach, seat, tuple(d for d in FREE_WITHOUT_ROBOT_JOINT if d in dofs_of(dims)))  # fmt: skip

@@ -169,6 +169,17 @@ class Skeleton:
             return cls(body=body_from_metadata(character["body"]))
         return cls(float(character["height"]))
 
+    def fixed_in_robot(self, dof: str) -> bool:
+        """True when the body this character models has no joint for ``dof`` although the character
+        keeps it free for planning (a robot's shoulder axial rotation)."""
+        return self.body is not None and dof in self.body.planning_only
+
+    @property
+    def rigid_feet(self) -> bool:
+        """True when the toes are fixed (a robot's rigid sole): such a foot rests on a bar or a pedal with
+        its sole centre, not on the ball of the foot."""
+        return bool(self.fixed[self.joint_index("l_toe")] and self.fixed[self.joint_index("r_toe")])
+
     @property
     def robot(self) -> str | None:
         """Name of the robot whose body this character is, None for a human."""

@@ -21,6 +21,9 @@ from keyrobot.scene import Scene
 PALM_GAP = 0.015
 """Distance [m] of the palm centre from the grasped surface (half the hand thickness)."""
 
+BAR_STRIP = 0.004
+"""[m] the least half width of the strip on which a flat sole lying across a bar is supported."""
+
 SEAT_HALF = (0.08, 0.09)
 """Half extents [m] (along, across the heading) of the buttock support patch."""
 
@@ -41,6 +44,8 @@ class Contact:
     ref: str
     where: str
     ball: np.ndarray | None = None
+    strip: float | None = None
+    """[m] a flat foot lying across a bar supports only on a strip this long (either side of ``point``)."""
 
     def same_as(self, other: Contact | None) -> bool:
         """True when ``other`` is this contact (same target, point within 1 mm, heading within 0.5 deg)."""
@@ -71,14 +76,16 @@ def resolve(spec: ContactSpec, scene: Scene, skeleton: Skeleton, facing: float) 
     eff = spec.effector
     if eff in ("l_foot", "r_foot"):
         yaw = facing if spec.yaw is None else spec.yaw
-        on_ball = target.kind == "bar" or target.foot_point == "ball"
+        on_ball = (target.kind == "bar" or target.foot_point == "ball") and not skeleton.rigid_feet
         top = base + target.normal * target.radius
         fwd = _rz(yaw) @ np.array([1.0, 0.0, 0.0])
         if on_ball:
             ball = top
             return Contact(eff, spec.target, "foot", ball, yaw, f"{eff[0]}_toe", spec.where, ball)
+        # a flat foot: its sole centre on the target (a rigid robot foot also on bars and pedals)
         sole_to_ball = d.ball_front - 0.5 * (d.ball_front - d.heel_back)
-        return Contact(eff, spec.target, "foot", top, yaw, eff, spec.where, top + sole_to_ball * fwd)
+        strip = max(float(target.radius), BAR_STRIP) if target.kind == "bar" else None
+        return Contact(eff, spec.target, "foot", top, yaw, eff, spec.where, top + sole_to_ball * fwd, strip)
     if eff in ("l_hand", "r_hand"):
         if target.kind == "bar":
             fwd = _rz(target.yaw) @ np.array([1.0, 0.0, 0.0])
@@ -103,6 +110,10 @@ def support_points(contact: Contact, skeleton: Skeleton, lift: float = 0.0) -> n
     """
     d = skeleton.dims
     R = _rz(contact.yaw)[:2, :2]
+    if contact.kind == "foot" and contact.strip is not None:  # a flat foot across a bar: a strip
+        half, s = 0.5 * d.foot_breadth, contact.strip
+        local = np.array([[-s, -half], [-s, half], [s, -half], [s, half]])
+        return contact.point[:2] + local @ R.T
     if contact.kind == "foot":
         half = 0.5 * d.foot_breadth
         back = -d.heel_back - d.ball_front if (lift < 1e-3 and contact.ref.endswith("foot")) else -0.02
@@ -111,7 +122,8 @@ def support_points(contact: Contact, skeleton: Skeleton, lift: float = 0.0) -> n
         assert contact.ball is not None  # every foot contact has its ball point
         return contact.ball[:2] + local @ R.T
     if contact.kind == "seat":
-        ax, ay = SEAT_HALF
+        body = skeleton.body
+        ax, ay = body.seat_half if body is not None and body.seat_half is not None else SEAT_HALF
         local = np.array([[-ax, -ay], [-ax, ay], [ax, -ay], [ax, ay]])
         return contact.point[:2] + local @ R.T
     return contact.point[None, :2].copy()

@@ -37,6 +37,11 @@ TILT_SHARE = 0.4
 without a spine (a robot's rigid torso) takes all of it in the pelvis (:func:`tilt_share`)."""
 
 REACH_TOL = 1e-4
+LIMIT_TOL = 0.02
+"""[rad] a robot body's joint may pass its range (already the config's limit minus its margin) by this
+much in a key-pose: the retargeting IK holds the exact range."""
+LIMITED_DOFS = ("hip_flex", "hip_abd", "hip_rot", "knee", "ank_inv", "elbow")
+"""Joints whose ranges a robot body's key-poses keep (the ankle's flexion has its own heel-lift rule)."""
 BALL_PITCH_MAX = 1.2
 """[rad] the largest heel lift of a foot standing on its ball (pedal, rung)."""
 ANKLE_SLACK = 0.05
@@ -102,6 +107,15 @@ class Evaluation:
     limb_excess: dict[str, np.ndarray]
     lifts: dict[str, np.ndarray]
     arm_strain: dict[str, np.ndarray]
+    limit_excess: np.ndarray | None = None
+    """(N,) [rad] the largest excursion of a bound joint past its range (0: inside), for a robot's body;
+    None for a human, whose ranges the planner does not enforce."""
+
+    def within_limits(self, tolerance: float = 0.0) -> np.ndarray:
+        """(N,) True where every bound joint is inside its range plus LIMIT_TOL (all True for a human)."""
+        if self.limit_excess is None:
+            return np.ones(len(self.margin), bool)
+        return self.limit_excess <= LIMIT_TOL + tolerance
 
 
 def tilt_share(skeleton: Skeleton) -> float:
@@ -118,9 +132,15 @@ class PoseBuilder:
         self.s = settings
         self.tilt_share = tilt_share(skeleton)
         d = skeleton.dims
-        self.reach = settings.leg_reach * d.leg
+        body_reach = skeleton.body.leg_reach if skeleton.body is not None else None
+        self.reach = min(settings.leg_reach, body_reach or settings.leg_reach) * d.leg
         self._lift_grid = np.linspace(0.0, settings.tiptoe_max, 25)
         self._seat_local = skeleton.effector_point("pelvis")[1]
+        bound = skeleton.body is not None and skeleton.body.robot is not None
+        self._limited = np.array(
+            [i for i, n in enumerate(skeleton.joint_names)
+             if bound and n.split("_", 1)[-1] in LIMITED_DOFS and not skeleton.fixed[i]], dtype=int,
+        )  # fmt: skip
         self._hulls: dict = {}
         self._ankles: dict = {}
 
@@ -252,8 +272,14 @@ class PoseBuilder:
         lift_now = {e: float(v[0]) for e, v in lifts.items()}
         hull = self.hull(contacts, support, lift_now)
         m = margin(hull, com[:, :2]) if len(hull) else np.full(N, -np.inf)
+        limit_excess = None
+        if len(self._limited):
+            q = res.q[:, self._limited]
+            over = np.maximum(sk.lower[self._limited] - q, q - sk.upper[self._limited])
+            limit_excess = np.maximum(over.max(axis=1), 0.0)
         return Evaluation(
-            roots, leans, res.q, res.R_root, com, m, res.excess, res.limb_excess, lifts, res.arm_strain
+            roots, leans, res.q, res.R_root, com, m, res.excess, res.limb_excess, lifts, res.arm_strain,
+            limit_excess,
         )
 
     def keypose(self, ev: Evaluation, i: int, name: str, transition: int, effector: str | None,
@@ -293,7 +319,7 @@ class PoseBuilder:
             else np.array([lean0])
         )
         ev = self.evaluate(np.tile(root, (len(leans), 1)), yaw, leans, contacts, support, swing, hand_air)
-        arms_ok = np.ones(len(leans), bool)
+        arms_ok = ev.within_limits()
         for strain in ev.arm_strain.values():
             arms_ok &= strain <= REACH_TOL
         ok = arms_ok & (ev.margin >= self.s.balance_margin if need_balance else True)
@@ -331,7 +357,7 @@ class PoseBuilder:
         finite = np.isfinite(z)
         ev = self.evaluate(np.column_stack([xy, np.where(finite, z, 0.0)]), yaw, np.full(len(ts), lean), contacts,
                            support, swing, hand_air)  # fmt: skip
-        ok = finite & (ev.margin >= self.s.balance_margin) & (ev.excess <= 1e-3)
+        ok = finite & (ev.margin >= self.s.balance_margin) & (ev.excess <= 1e-3) & ev.within_limits()
         relaxed = ok.copy()
         for strain in ev.arm_strain.values():
             ok &= strain <= REACH_TOL

@@ -151,15 +151,18 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
         sol = planar_limb_ik(R_thorax, shoulder, palm, d.upper_arm, d.forearm + d.palm,
                              default_pole(R_root, side, lean), -1.0)  # fmt: skip
         a = sk.joint_index(f"{side}_sho_flex")
-        q[:, a : a + 4] = sol.angles
+        # a free arm of a body whose shoulder cannot rotate axially (a robot's) keeps its default angles,
+        # the ones the robot copies; the IK would turn it about its axis
+        solved = held | ~sk.fixed_in_robot(f"{side}_sho_rot")
+        q[:, a : a + 4] = np.where(solved[:, None], sol.angles, q[:, a : a + 4])
         q[:, a + 4 : a + 6] = 0.0
         excess[f"{side}_arm"] = np.where(held, sol.excess, 0.0)
         up, fa, hd = (sk.segment_index(f"{side}_{n}") for n in ("upperarm", "forearm", "hand"))
         R_fa = sol.R_proximal @ rot_y(sol.angles[:, 3])
         wrist = sol.p_middle + R_fa @ np.array([0.0, 0.0, -d.forearm])
-        seg_com[:, up] = shoulder + sol.R_proximal @ com_local[up]
-        seg_com[:, fa] = sol.p_middle + R_fa @ com_local[fa]
-        seg_com[:, hd] = wrist + R_fa @ com_local[hd]
+        seg_com[:, up] = np.where(solved[:, None], shoulder + sol.R_proximal @ com_local[up], seg_com[:, up])
+        seg_com[:, fa] = np.where(solved[:, None], sol.p_middle + R_fa @ com_local[fa], seg_com[:, fa])
+        seg_com[:, hd] = np.where(solved[:, None], wrist + R_fa @ com_local[hd], seg_com[:, hd])
         reach = np.linalg.norm(palm - shoulder, axis=1)
         comfort[f"{side}_arm"] = np.where(
             held, np.maximum(reach - ARM_COMFORT * (d.upper_arm + d.forearm + d.palm), 0), 0

@@ -102,6 +102,20 @@ def match_widths(
     return out
 
 
+def planned_on_robot(motion: Motion, robot_config: RobotConfig) -> bool:
+    """True when ``motion`` was planned on this robot's own body (``keyrobot synth --robot``)."""
+    character = motion.metadata.get("character", {})
+    return isinstance(character, dict) and character.get("robot") == robot_config.name
+
+
+def own_body_config(config: RetargetConfig) -> RetargetConfig:
+    """The retarget settings for a motion planned on the robot's own body: scale 1, and none of the
+    corrections a scaled human needs (the stand crouch is already in the plan, the feet, hips and seat
+    point are the robot's own, so no width matching and no forward offsets)."""
+    effectors = tuple(replace(e, match_width=False, forward_offset=0.0) for e in config.effectors)
+    return replace(config, scale=1.0, root_height_offset=0.0, crouch_fade=0.0, effectors=effectors)
+
+
 def retarget(
     character_motion: Motion,
     robot_config: RobotConfig,
@@ -117,6 +131,8 @@ def retarget(
         if not 0 <= options.joint_margin <= 0.5:
             raise RetargetError(f"joint margin {options.joint_margin} rad is outside [0, 0.5]")
         config = replace(config, joint_margin=float(options.joint_margin))
+    if planned_on_robot(motion, robot_config):
+        config = own_body_config(config)
     started, started_cpu = time.perf_counter(), time.process_time()
     names = [e.effector for e in config.effectors]
     frames, R_root, character_leg, p_neutral = character_frames(
