@@ -64,51 +64,51 @@ class Planner:
     """Plans the key-poses of a scenario for one skeleton."""
 
     def __init__(self, scenario: Scenario, skeleton: Skeleton) -> None:
-        self.sc = scenario
-        self.sk = skeleton
-        self.b = PoseBuilder(skeleton, scenario.settings)
+        self.scenario = scenario
+        self.skeleton = skeleton
+        self.builder = PoseBuilder(skeleton, scenario.settings)
         self.scene: Scene = scenario.scene
         self._fk_cache: dict = {}
 
     # ---------------------------------------------------------------- helpers
     def stance(self, pose: PoseSpec) -> dict[str, Contact]:
         """Resolve a pose's contacts."""
-        return {c.effector: resolve(c, self.scene, self.sk, pose.facing) for c in pose.contacts}
+        return {c.effector: resolve(c, self.scene, self.skeleton, pose.facing) for c in pose.contacts}
 
     def _feet(self, contacts: dict[str, Contact], mode: str = "heel") -> dict[str, tuple[Contact, str]]:
         return {e: (c, mode) for e, c in contacts.items() if e in FEET}
 
     def static_pose(self, contacts: dict[str, Contact], facing: float, name: str, transition: int) -> KeyPose:
         """Initial or goal pose: every contact supports; the pelvis seated or standing over the feet."""
-        b, support = self.b, tuple(contacts)
+        builder, support = self.builder, tuple(contacts)
         if "pelvis" in contacts:
             seat = contacts["pelvis"]
-            ev, i = b.fit_lean(b.seat_root(seat), seat.yaw, 0.0, contacts, support, need_balance=False)
-            b.check_reach(ev, i, contacts, name)
-            return b.keypose(ev, i, name, transition, None, None, contacts, support, seat.yaw)
+            ev, i = builder.fit_lean(builder.seat_root(seat), seat.yaw, 0.0, contacts, support, need_balance=False)
+            builder.check_reach(ev, i, contacts, name)
+            return builder.keypose(ev, i, name, transition, None, None, contacts, support, seat.yaw)
         feet = self._feet(contacts)
         if not feet:
             raise PlanningError(f"the {name} pose needs a foot or the pelvis in contact (planner limitation)")
-        xy0 = np.mean([b.ankle(c, 0.0)[:2] for c, _ in feet.values()], axis=0)
-        sole = max(float(b.ankle(c, 0.0)[2]) - self.sk.dims.ankle_height for c, _ in feet.values())
-        nominal = sole + STAND_RATIO * self.sk.dims.standing_root_height
+        xy0 = np.mean([builder.ankle(c, 0.0)[:2] for c, _ in feet.values()], axis=0)
+        sole = max(float(builder.ankle(c, 0.0)[2]) - self.skeleton.dims.ankle_height for c, _ in feet.values())
+        nominal = sole + STAND_RATIO * self.skeleton.dims.standing_root_height
 
         def height(xy):
-            return b.appendix_a(xy, facing, nominal, nominal, feet)
+            return builder.appendix_a(xy, facing, nominal, nominal, feet)
 
         z0 = height(xy0[None])[0]
         if not np.isfinite(z0):
             raise PlanningError(f"the {name} pose: the feet are too far apart for the legs")
-        ev, i = b.place_pelvis(xy0, facing, 0.0, contacts, support, height)
-        b.check_reach(ev, i, contacts, name)
-        return b.keypose(ev, i, name, transition, None, None, contacts, support, facing)
+        ev, i = builder.place_pelvis(xy0, facing, 0.0, contacts, support, height)
+        builder.check_reach(ev, i, contacts, name)
+        return builder.keypose(ev, i, name, transition, None, None, contacts, support, facing)
 
     def rank(self, changes: list[Change], current: KeyPose) -> list[Change]:
         """The remaining changes of a transition, most preferred first (module docstring)."""
         stance = current.contacts
 
         def unload(ch: Change) -> float:
-            left = [support_points(c, self.sk) for e, c in stance.items() if e != ch.effector]
+            left = [support_points(c, self.skeleton) for e, c in stance.items() if e != ch.effector]
             hull = convex_hull(np.concatenate(left)) if left else np.zeros((0, 2))
             return float(margin(hull, current.com[:2])) if len(hull) else -np.inf
 
@@ -124,23 +124,23 @@ class Planner:
         """Segment transforms of a key-pose (cached; the key-pose object is kept with them)."""
         hit = self._fk_cache.get(id(kp))
         if hit is None:
-            hit = (kp, self.sk.forward_kinematics(kp.q[None], kp.root[None], kp.R_root[None]))
+            hit = (kp, self.skeleton.forward_kinematics(kp.q[None], kp.root[None], kp.R_root[None]))
             self._fk_cache[id(kp)] = hit
         return hit[1]
 
     def _point(self, kp: KeyPose, effector: str) -> np.ndarray:
-        fr = self.sk.effector_frames(kp.q[None], kp.root[None], kp.R_root[None], names=[effector],
+        fr = self.skeleton.effector_frames(kp.q[None], kp.root[None], kp.R_root[None], names=[effector],
                                      transforms=self._fk(kp))  # fmt: skip
         return fr[effector].position[0]
 
     def _curve(self, kp_a: KeyPose, kp_b: KeyPose, effector: str) -> tuple[np.ndarray, float]:
         """Appendix B Bezier (ankle for a foot, palm for a hand) with obstacle-clearing tangent growth."""
-        s = self.sc.settings
+        s = self.scenario.settings
         side = effector[0]
         seg, base_seg = ("foot", "thigh") if effector in FEET else ("hand", "upperarm")
         tf_a, tf_b = self._fk(kp_a), self._fk(kp_b)
-        si = self.sk.segment_index(f"{side}_{seg}")
-        bi = self.sk.segment_index(f"{side}_{base_seg}")
+        si = self.skeleton.segment_index(f"{side}_{seg}")
+        bi = self.skeleton.segment_index(f"{side}_{base_seg}")
         pa, pb = tf_a.positions[0, si], tf_b.positions[0, si]
         Ra, Rb = tf_a.rotations[0, si], tf_b.rotations[0, si]
         base_a, base_b = tf_a.positions[0, bi], tf_b.positions[0, bi]
@@ -149,7 +149,7 @@ class Planner:
         alpha = s.alpha
         beta = beta_for_step(float(np.linalg.norm(pa - pb)), s.beta_gain, s.beta_min, s.beta_max)
         local = self._check_points(seg)
-        d = self.sk.dims
+        d = self.skeleton.dims
         if seg == "foot":  # the foot pitch along the swing varies: cover +/-0.3 rad
             local = np.concatenate([rot_y(a) @ local.T for a in (-0.3, 0.0, 0.3)], axis=1).T
         lift, shrink = 0.0, 1.0
@@ -182,7 +182,7 @@ class Planner:
 
     def _check_points(self, seg: str) -> np.ndarray:
         """Points (k,3) of the segment frame that must clear obstacles while swinging."""
-        d = self.sk.dims
+        d = self.skeleton.dims
         if seg == "foot":
             z = -d.ankle_height
             return np.array([[-d.heel_back, 0, z], [d.ball_front, 0, z], [0.0, 0, z]])
@@ -191,7 +191,7 @@ class Planner:
     def change(self, cur: KeyPose, start: KeyPose, ch: Change, goal: KeyPose, progress: float,
                k: int) -> list[KeyPose]:  # fmt: skip
         """Preparation, transit and touchdown key-poses of one contact change."""
-        b, e = self.b, ch.effector
+        builder, e = self.builder, ch.effector
         before = dict(cur.contacts)
         stays = {n: c for n, c in before.items() if n != e}
         support = tuple(stays)
@@ -209,19 +209,19 @@ class Planner:
         # Preparation ---------------------------------------------------------------
         prep_support = support if e in before else tuple(before)
         if "pelvis" in before:  # seated (moving a limb, or releasing the seat itself)
-            ev, i = b.fit_lean(cur.root, yaw0, cur.lean, before, prep_support, need_balance=True)
+            ev, i = builder.fit_lean(cur.root, yaw0, cur.lean, before, prep_support, need_balance=True)
         else:
             feet = self._feet(stays)
             if e in FEET and e in before:
                 feet[e] = (before[e], "toe")
 
             def h_prep(xy, feet=feet):
-                return b.appendix_a(xy, yaw0, cur.height, y_goal, feet)
+                return builder.appendix_a(xy, yaw0, cur.height, y_goal, feet)
 
             lean = cur.lean if e != "pelvis" else max(cur.lean, 0.5 * lean_goal + 0.15)
-            ev, i = b.place_pelvis(cur.root[:2], yaw0, lean, before, prep_support, h_prep)
-        b.check_reach(ev, i, before, "preparation")
-        prep = b.keypose(ev, i, "preparation", k, e, target, before, prep_support, yaw0)
+            ev, i = builder.place_pelvis(cur.root[:2], yaw0, lean, before, prep_support, h_prep)
+        builder.check_reach(ev, i, before, "preparation")
+        prep = builder.keypose(ev, i, "preparation", k, e, target, before, prep_support, yaw0)
 
         # Touchdown -----------------------------------------------------------------
         td_support = support
@@ -229,14 +229,14 @@ class Planner:
             # Sitting down: the buttocks touch the seat with the weight still over the staying contacts
             # (controlled sitting, the mirror of the seat-off lean); when no lean achieves that, the
             # seat takes the load at touchdown and the polygon includes it.
-            ev, i = b.fit_lean(b.seat_root(ch.new), yaw_td, max(lean_goal, 0.3 * prep.lean), after, td_support,
+            ev, i = builder.fit_lean(builder.seat_root(ch.new), yaw_td, max(lean_goal, 0.3 * prep.lean), after, td_support,
                                need_balance=True)  # fmt: skip
-            if ev.margin[i] < self.sc.settings.balance_margin:
+            if ev.margin[i] < self.scenario.settings.balance_margin:
                 td_support = tuple(after)
-                ev, i = b.fit_lean(b.seat_root(ch.new), yaw_td, max(lean_goal, 0.3 * prep.lean), after,
+                ev, i = builder.fit_lean(builder.seat_root(ch.new), yaw_td, max(lean_goal, 0.3 * prep.lean), after,
                                    td_support, need_balance=False)  # fmt: skip
         elif "pelvis" in stays:
-            ev, i = b.fit_lean(cur.root, yaw_td, min(prep.lean, max(lean_goal, 0.0)), after, td_support,
+            ev, i = builder.fit_lean(cur.root, yaw_td, min(prep.lean, max(lean_goal, 0.0)), after, td_support,
                                need_balance=True)  # fmt: skip
         else:
             feet = self._feet(stays)
@@ -245,12 +245,12 @@ class Planner:
             y_ref = prep.height
 
             def h_td(xy, feet=feet, y_ref=y_ref):
-                return b.appendix_a(xy, yaw_td, y_ref, y_goal, feet)
+                return builder.appendix_a(xy, yaw_td, y_ref, y_goal, feet)
 
             xy0 = start.root[:2] + progress * (goal.root[:2] - start.root[:2])
-            ev, i = b.place_pelvis(xy0, yaw_td, lean_goal, after, td_support, h_td)
-        b.check_reach(ev, i, after, "touchdown")
-        td = b.keypose(ev, i, "touchdown", k, e, target, after, td_support, yaw_td)
+            ev, i = builder.place_pelvis(xy0, yaw_td, lean_goal, after, td_support, h_td)
+        builder.check_reach(ev, i, after, "touchdown")
+        td = builder.keypose(ev, i, "touchdown", k, e, target, after, td_support, yaw_td)
 
         # Transit -------------------------------------------------------------------
         swing: dict[str, Swing] = {}
@@ -261,7 +261,7 @@ class Planner:
             point = bezier(curve, s_ext)
             if e in FEET:
                 side = e[0]
-                si = self.sk.segment_index(f"{side}_foot")
+                si = self.skeleton.segment_index(f"{side}_foot")
                 Ra = self._fk(prep).rotations[0, si]
                 Rb = self._fk(td).rotations[0, si]
                 t_sw = swing_ratio(curve, s_ext)
@@ -272,39 +272,39 @@ class Planner:
         lean_tr = 0.5 * (prep.lean + td.lean)
         if e == "pelvis":
             root = 0.5 * (prep.root + td.root)
-            ev, i = b.fit_lean(root, yaw_tr, lean_tr, stays, support, need_balance=True)
+            ev, i = builder.fit_lean(root, yaw_tr, lean_tr, stays, support, need_balance=True)
         elif "pelvis" in stays:
-            ev, i = b.fit_lean(cur.root, yaw_tr, min(prep.lean, td.lean), stays, support, need_balance=True,
+            ev, i = builder.fit_lean(cur.root, yaw_tr, min(prep.lean, td.lean), stays, support, need_balance=True,
                                swing=swing, hand_air=hand_air)  # fmt: skip
         else:
             feet = self._feet(stays)
 
             def h_tr(xy, feet=feet):
-                return b.appendix_a(xy, yaw_tr, prep.height, y_goal, feet)
+                return builder.appendix_a(xy, yaw_tr, prep.height, y_goal, feet)
 
             xy0 = 0.5 * (prep.root[:2] + td.root[:2])
-            ev, i = b.place_pelvis(xy0, yaw_tr, lean_tr, stays, support, h_tr, swing, hand_air)
+            ev, i = builder.place_pelvis(xy0, yaw_tr, lean_tr, stays, support, h_tr, swing, hand_air)
         if e in FEET:
             # Appendix B: ankle and toe neutral. Our guard: when that leaves the foot more than
             # NEUTRAL_TOLERANCE away from the Slerp rotation (a steep shank, e.g. toward a high
             # pedal), solve the leg to the Slerp rotation instead.
-            si = self.sk.segment_index(f"{e[0]}_foot")
-            R_now = self.sk.forward_kinematics(
+            si = self.skeleton.segment_index(f"{e[0]}_foot")
+            R_now = self.skeleton.forward_kinematics(
                 ev.q[i : i + 1], ev.roots[i : i + 1], ev.R_root[i : i + 1]
             ).rotations[0, si]
             R_sw = swing[e].R_foot
             angle = np.arccos(np.clip((np.trace(R_now.T @ R_sw) - 1) / 2, -1.0, 1.0))
             if angle > NEUTRAL_TOLERANCE:
                 swing[e] = Swing(swing[e].ankle, R_sw, planar=False)
-                ev = b.evaluate(
+                ev = builder.evaluate(
                     ev.roots[i : i + 1], yaw_tr, ev.leans[i : i + 1], stays, support, swing, hand_air
                 )
                 i = 0
-        transit = b.keypose(ev, i, "transit", k, e, target, stays, support, yaw_tr, swing, hand_air)
+        transit = builder.keypose(ev, i, "transit", k, e, target, stays, support, yaw_tr, swing, hand_air)
         if e in FEET:  # a foot in the air never needs its ankle beyond the joint limits
             for dof in ("ank_flex", "ank_inv"):
-                j = self.sk.joint_index(f"{e[0]}_{dof}")
-                transit.q[j] = float(np.clip(transit.q[j], self.sk.lower[j], self.sk.upper[j]))
+                j = self.skeleton.joint_index(f"{e[0]}_{dof}")
+                transit.q[j] = float(np.clip(transit.q[j], self.skeleton.lower[j], self.skeleton.upper[j]))
         transit.curve = curve
         if curve is not None:
             transit.s_ext = float(bezier_extreme(curve))
@@ -313,9 +313,9 @@ class Planner:
     # ---------------------------------------------------------------- whole scenario
     def plan(self) -> list[KeyPose]:
         """Every key-pose of the scenario, in order (times not yet assigned)."""
-        stance = self.stance(self.sc.initial)
-        kps = [self.static_pose(stance, self.sc.initial.facing, "initial", 0)]
-        for k, spec in enumerate(self.sc.goals):
+        stance = self.stance(self.scenario.initial)
+        kps = [self.static_pose(stance, self.scenario.initial.facing, "initial", 0)]
+        for k, spec in enumerate(self.scenario.goals):
             goal_stance = self.stance(spec)
             goal = self.static_pose(goal_stance, spec.facing, "goal", k)
             changes = []

@@ -86,7 +86,7 @@ def synthesize(
     keyposes = planner.plan()
     assign_times(keyposes, skeleton, scenario.settings, fps)
     t1 = time.perf_counter()
-    traj = interpolate(keyposes, planner.b, fps, scenario.scene.target_names)
+    traj = interpolate(keyposes, planner.builder, fps, scenario.scene.target_names)
     t2 = time.perf_counter()
     quasi = quasi_static_intervals(keyposes)
     inputs: dict[str, Any] = {"scenario": scenario.path} if scenario.path is not None else {}

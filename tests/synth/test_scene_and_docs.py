@@ -83,7 +83,7 @@ def test_penetration_of_points():
 
 def test_parameter_ranges_are_checked():
     with pytest.raises(
-        InputError, match=r"chair.seat_height = 2 m is outside the allowed range \[0.25, 0.8\]"
+        InputError, match=r"chair.seat_height = 2 m is outside the allowed range \[0.06, 0.8\]"
     ):
         Chair("chair", seat_height=2.0)
     with pytest.raises(InputError, match="unknown parameter"):
