@@ -40,6 +40,9 @@ class CharacterBody:
     its knees off the straight-leg singularity); None: the planner's ``leg_reach`` setting."""
     seat_half: tuple[float, float] | None = None
     """[m] half extents (along, across the heading) of the seat support patch; None: the human one."""
+    palm_gap: float | None = None
+    """[m] the hand point's distance from a surface it presses on (a robot forearm's radius); None: the
+    human palm's."""
     planning_only: tuple[str, ...] = ()
     """DOFs the character keeps free although the body has no joint for them (a robot's shoulder axial
     rotation): a planning device; free limbs hold them at zero."""
@@ -64,6 +67,7 @@ class CharacterBody:
             "leg_reach": self.leg_reach,
             "seat_half": None if self.seat_half is None else list(self.seat_half),
             "planning_only": list(self.planning_only),
+            "palm_gap": self.palm_gap,
         }
 
 
@@ -107,4 +111,4 @@ def body_from_metadata(data: Any) -> CharacterBody:
     seat_half = None if seat is None else (_finite(seat[0], "seat_half"), _finite(seat[1], "seat_half"))
     return CharacterBody(dims, masses, coms, limits, fixed, data.get("robot"), data.get("robot_config"),
                          data.get("robot_config_sha256"), leg_reach, seat_half,
-                         tuple(str(d) for d in data.get("planning_only", [])))  # fmt: skip
+                         data.get("palm_gap"), tuple(str(d) for d in data.get("planning_only", [])))  # fmt: skip

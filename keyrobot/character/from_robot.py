@@ -77,6 +77,24 @@ def _rotation_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * K + (1 - c) * (K @ K)
 
 
+def _forearm_radius(model: mujoco.MjModel, body: RobotBody) -> float | None:
+    """[m] radius of the hand body's collision geom at the hand point (capsule, cylinder or sphere
+    radius, a box's smallest half size): how far the hand point stays from what the forearm presses."""
+    radii = []
+    for arm in body.arms.values():
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, arm.hand_body)
+        for g in range(model.ngeom):
+            if model.geom_bodyid[g] != b or not (model.geom_contype[g] or model.geom_conaffinity[g]):
+                continue
+            kind, size = int(model.geom_type[g]), model.geom_size[g]
+            round_kinds = (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE)
+            if kind in (int(k) for k in round_kinds):
+                radii.append(float(size[0]))
+            elif kind == int(mujoco.mjtGeom.mjGEOM_BOX):
+                radii.append(float(np.min(size)))
+    return max(radii) if radii else None
+
+
 def _body_coms(config: RobotConfig, body: RobotBody) -> dict[str, np.ndarray]:
     """Centre of mass (3,) of every body of the base's subtree, base frame at the zero pose [m]."""
     model = mujoco.MjModel.from_xml_path(str(config.mjcf_path))
@@ -221,5 +239,6 @@ def robot_character_body(config: RobotConfig) -> CharacterBody:
         leg = body.legs["l"]
         leg_reach = min(1.0, (body.stand_pelvis_height - leg.ankle_height) / (leg.thigh_length + leg.shank_length))
     seat = (float(body.seat.half_length), float(body.seat.half_width))
+    gap = _forearm_radius(mujoco.MjModel.from_xml_path(str(config.mjcf_path)), body)
     return CharacterBody(dims, masses, coms, limits, fixed, config.name, str(config.path), sha256_file(config.path),
-                         leg_reach, seat, tuple(d for d in FREE_WITHOUT_ROBOT_JOINT if d in dofs_of(dims)))  # fmt: skip
+                         leg_reach, seat, gap, tuple(d for d in FREE_WITHOUT_ROBOT_JOINT if d in dofs_of(dims)))  # fmt: skip

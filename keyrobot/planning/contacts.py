@@ -87,13 +87,14 @@ def resolve(spec: ContactSpec, scene: Scene, skeleton: Skeleton, facing: float) 
         strip = max(float(target.radius), BAR_STRIP) if target.kind == "bar" else None
         return Contact(eff, spec.target, "foot", top, yaw, eff, spec.where, top + sole_to_ball * fwd, strip)
     if eff in ("l_hand", "r_hand"):
+        gap = PALM_GAP if skeleton.body is None or skeleton.body.palm_gap is None else skeleton.body.palm_gap
         if target.kind == "bar":
             fwd = _rz(target.yaw) @ np.array([1.0, 0.0, 0.0])
             approach = target.normal - 0.7 * fwd
             approach = approach / np.linalg.norm(approach)
-            palm = base + (target.radius + PALM_GAP) * approach
+            palm = base + (target.radius + gap) * approach
         else:
-            palm = base + PALM_GAP * target.normal
+            palm = base + gap * target.normal
         return Contact(eff, spec.target, "hand", palm, facing, eff, spec.where)
     if eff == "pelvis":
         yaw = facing if spec.yaw is None else spec.yaw

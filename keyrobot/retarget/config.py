@@ -162,6 +162,7 @@ class RetargetConfig:
         False  # command q_plan + tau/kp: pre-compensate the position servos' sag under load
     )
     sag_smoothing: float = 0.2  # s: full width of the Hann window smoothing the holding torques
+    own_body: bool = False  # the motion was planned on this robot's body: contacts are kept exactly where planned
     root_site: str = "pelvis"
     root_weight: float = 3.0
     root_horizontal_weight: float = 3.0

@@ -112,8 +112,13 @@ def own_body_config(config: RetargetConfig) -> RetargetConfig:
     """The retarget settings for a motion planned on the robot's own body: scale 1, and none of the
     corrections a scaled human needs (the stand crouch is already in the plan, the feet, hips and seat
     point are the robot's own, so no width matching and no forward offsets)."""
-    effectors = tuple(replace(e, match_width=False, forward_offset=0.0) for e in config.effectors)
-    return replace(config, scale=1.0, root_height_offset=0.0, crouch_fade=0.0, effectors=effectors)
+    effectors = tuple(
+        replace(e, match_width=False, forward_offset=0.0,
+                orientation=e.orientation or e.effector == "pelvis",
+                orientation_weight=e.orientation_weight if e.orientation else 0.3)
+        for e in config.effectors
+    )  # fmt: skip
+    return replace(config, scale=1.0, root_height_offset=0.0, crouch_fade=0.0, effectors=effectors, own_body=True)
 
 
 def retarget(
@@ -279,6 +284,7 @@ def _sequence_inputs(
             config.stance_clearance,
             config.swing_clearance,
             config.toe_clearance,
+            exact=config.own_body,
         )
         for e in config.effectors
     ]
