@@ -1,0 +1,89 @@
+"""Planning on the robot's own body: the character built from the OP3's MJCF and config."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from keyrobot.character.body import body_from_metadata
+from keyrobot.character.from_robot import robot_character_body
+from keyrobot.character.skeleton import Skeleton
+from keyrobot.errors import ConfigError, InputError
+from keyrobot.planning.scenario import load_scenario, parse_scenario
+from keyrobot.planning.synthesize import character_skeleton
+from keyrobot.robot_config import load_robot_config
+
+IDENTITY = np.array([[1.0, 0.0, 0.0, 0.0]])
+
+
+@pytest.fixture(scope="module")
+def op3_body():
+    return robot_character_body(load_robot_config("op3"))
+
+
+def test_dimensions_are_the_op3s(op3_body) -> None:
+    """Segment lengths, hips, sole and mass come from the MJCF (facts: shared/facts/op3.md)."""
+    d = op3_body.dims
+    assert d.thigh == pytest.approx(0.11015, abs=1e-4)
+    assert d.shank == pytest.approx(0.110, abs=1e-4)
+    assert d.ankle_height == pytest.approx(0.0305, abs=1e-4)
+    assert d.hip_half_width == pytest.approx(0.035, abs=1e-4)
+    assert d.foot_length == pytest.approx(0.127, abs=1e-4)
+    assert d.foot_breadth == pytest.approx(0.078, abs=1e-4)
+    assert 0.5 * (d.ball_front - d.heel_back) == pytest.approx(0.024, abs=2e-3)  # sole centre ahead of the ankle
+    assert d.upper_arm == pytest.approx(0.0904, abs=1e-4)
+    assert op3_body.mass == pytest.approx(3.147, abs=1e-3)
+
+
+def test_the_skeleton_stands_like_the_robot(op3_body) -> None:
+    """At the neutral pose the soles are the leg length below the hips and the hands hang at the arm's reach."""
+    sk = Skeleton.from_body(op3_body)
+    frames = sk.effector_frames(sk.neutral(), np.zeros((1, 3)), IDENTITY)
+    assert frames["l_foot"].position[0, 2] == pytest.approx(-(0.11015 + 0.110 + 0.0305), abs=1e-6)
+    assert frames["l_hand"].position[0, 1] == pytest.approx(frames["l_shoulder"].position[0, 1])
+    reach = frames["l_shoulder"].position[0, 2] - frames["l_hand"].position[0, 2]
+    assert reach == pytest.approx(0.0904 + 0.13, abs=1e-3)
+    com = sk.center_of_mass(sk.neutral(), np.zeros((1, 3)), IDENTITY)[0]
+    assert 0.0 < com[2] < 0.06 and abs(com[1]) < 1e-9
+
+
+def test_missing_dofs_are_fixed_and_ranges_are_the_servos(op3_body) -> None:
+    """Spine, wrists and toes are fixed; a driven DOF has its servo's range minus the margin, through the
+    zero-pose offset (the OP3's arms point sideways at zero)."""
+    sk = Skeleton.from_body(op3_body)
+    for dof in ("spine_flex", "chest_rot", "l_wri_flex", "r_toe"):
+        j = sk.joint_index(dof)
+        assert sk.fixed[j] and sk.lower[j] == sk.upper[j] == 0.0
+    assert not sk.fixed[sk.joint_index("l_knee")]
+    lo, hi = op3_body.limits["l_elbow"]
+    assert (lo, hi) == pytest.approx((-0.74, 0.07), abs=1e-6)  # l_el [-0.79, 0.12] minus 0.05 rad
+    lo, hi = op3_body.limits["l_sho_abd"]
+    assert lo == pytest.approx(0.0, abs=1e-3) and hi == pytest.approx(3.04, abs=1e-3)  # roll offset -pi/2
+    assert sk.rigid_feet and Skeleton.from_height(1.7).rigid_feet is False
+
+
+def test_body_round_trips_through_metadata(op3_body) -> None:
+    sk = Skeleton.from_body(op3_body)
+    again = Skeleton.from_metadata(sk.to_metadata())
+    assert again.robot == "op3" and again.joint_names == sk.joint_names
+    np.testing.assert_allclose(again.lower, sk.lower)
+    np.testing.assert_allclose(again.mass_fractions, sk.mass_fractions)
+    broken = sk.to_metadata()["body"] | {"segment_masses": {"pelvis": -1.0}}
+    with pytest.raises(InputError, match="segment_masses"):
+        body_from_metadata(broken)
+
+
+def test_scenario_names_the_robot_or_a_height() -> None:
+    scenario = load_scenario("op3/chair_sit")
+    assert scenario.robot == "op3" and scenario.name == "op3/chair_sit"
+    assert character_skeleton(scenario).robot == "op3"
+    assert character_skeleton(scenario, height=1.7).robot is None  # --height overrides with a human
+    with pytest.raises(InputError, match="either --height"):
+        character_skeleton(scenario, height=1.7, robot="op3")
+    data = {
+        "schema_version": 1, "character": {"height": 1.7, "robot": "op3"},
+        "initial": {"contacts": [{"effector": "l_foot", "target": "ground", "at": [0.0, 0.1]}]},
+        "goals": [{"contacts": [{"effector": "l_foot", "target": "ground", "at": [0.0, 0.1]}]}],
+    }  # fmt: skip
+    with pytest.raises(ConfigError, match="either 'height'"):
+        parse_scenario(data)
