@@ -296,7 +296,8 @@ class PoseBuilder:
 
     # -------------------------------------------------------------- searches
     def check_reach(self, ev: Evaluation, i: int, contacts: dict[str, Contact], what: str) -> None:
-        """PlanningError naming the contact whose limb cannot reach its target in candidate ``i``."""
+        """PlanningError naming the contact whose limb cannot reach its target in candidate ``i`` (for a
+        robot's body also: whose joint would leave its range), with the shortfall."""
         for limb, exc in ev.limb_excess.items():
             if exc[i] > 1e-3:
                 side, part = limb.split("_")
@@ -305,9 +306,37 @@ class PoseBuilder:
                 where = f"{c.where}.target " if c else ""
                 tname = f"'{c.target}'" if c else "its target"
                 raise PlanningError(
-                    f"{where}{tname} is out of reach of {eff} at the {what} key-pose "
-                    f"(short by {exc[i]:.2f} m); move the target or the other contacts closer"
+                    f"{eff}: {c.target if c else 'its target'} {1e3 * exc[i]:.0f} mm beyond reach at the {what} "
+                    f"key-pose ({where}{tname} is out of reach of {eff}); move the target or the other contacts closer"
                 )
+        if ev.limit_excess is not None and not ev.within_limits()[i]:
+            raise PlanningError(self._range_message(ev.q[i], contacts, what))
+
+    def _range_message(self, q: np.ndarray, contacts: dict[str, Contact], what: str) -> str:
+        """One line naming the contact whose limb would leave a joint range, and by how much."""
+        sk, d = self.sk, self.sk.dims
+        cols = self._limited
+        over = np.maximum(sk.lower[cols] - q[cols], q[cols] - sk.upper[cols])
+        j = int(cols[int(np.argmax(over))])
+        name, side = sk.joint_names[j], sk.joint_names[j][0]
+        arm = name.endswith(("elbow", "sho_flex", "sho_abd", "sho_rot"))
+        eff = f"{side}_{'hand' if arm else 'foot'}"
+        c = contacts.get(eff)
+        subject = f"{eff}: {c.target}" if c is not None else f"the {what} key-pose"
+        bound = sk.lower[j] if q[j] < sk.lower[j] else sk.upper[j]
+        detail = f"{name} would pass its range [{sk.lower[j]:.2f}, {sk.upper[j]:.2f}] rad by {abs(q[j] - bound):.2f} rad"
+        hinge = {"elbow": (d.upper_arm, d.forearm + d.palm), "knee": (d.thigh, d.shank)}.get(name[2:])
+        if hinge is not None and c is not None:  # a hinge past its range: the target is too close or too far
+            a, b = hinge
+
+            def span(angle: float) -> float:
+                return float(np.sqrt(a * a + b * b + 2 * a * b * np.cos(angle)))
+
+            gap = span(abs(q[j])) - span(abs(bound))
+            word = "too close" if gap < 0 else "beyond reach"
+            return (f"{subject} {1e3 * abs(gap):.0f} mm {word} at the {what} key-pose ({detail}); "
+                    "move the target or the other contacts")  # fmt: skip
+        return f"{subject} cannot be held at the {what} key-pose: {detail}"
 
     def fit_lean(self, root: np.ndarray, yaw: float, lean0: float, contacts, support, need_balance: bool,
                  swing=None, hand_air=None) -> tuple[Evaluation, int]:  # fmt: skip

@@ -164,12 +164,29 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
         seg_com[:, fa] = np.where(solved[:, None], sol.p_middle + R_fa @ com_local[fa], seg_com[:, fa])
         seg_com[:, hd] = np.where(solved[:, None], wrist + R_fa @ com_local[hd], seg_com[:, hd])
         reach = np.linalg.norm(palm - shoulder, axis=1)
-        comfort[f"{side}_arm"] = np.where(
-            held, np.maximum(reach - ARM_COMFORT * (d.upper_arm + d.forearm + d.palm), 0), 0
-        )
+        near, far = arm_band(sk, side)
+        comfort[f"{side}_arm"] = np.where(held, np.maximum(np.maximum(reach - far, near - reach), 0), 0)
     worst = np.max(np.stack(list(excess.values()), 0), 0) if excess else np.zeros(N)
     com = np.einsum("nsi,s->ni", seg_com, masses) / masses.sum()
     return PostureResult(q, R_root, worst, excess, comfort, com)
+
+
+def arm_band(skeleton: Skeleton, side: str) -> tuple[float, float]:
+    """[m] the comfortable shoulder-to-palm distances of a held hand: up to ARM_COMFORT of the arm (elbow
+    not locked) for a human; for a robot's body, the distances its elbow's range allows (1 mm inside)."""
+    d = skeleton.dims
+    length = d.upper_arm + d.forearm + d.palm
+    if skeleton.body is None or skeleton.body.robot is None:
+        return 0.0, ARM_COMFORT * length
+    j = skeleton.joint_index(f"{side}_elbow")
+    bend = max(abs(skeleton.lower[j]), abs(skeleton.upper[j]))
+    straightest = min(abs(skeleton.lower[j]), abs(skeleton.upper[j])) if skeleton.lower[j] * skeleton.upper[j] > 0 else 0.0
+    a, b = d.upper_arm, d.forearm + d.palm
+
+    def span(angle: float) -> float:
+        return float(np.sqrt(a * a + b * b + 2 * a * b * np.cos(angle)))
+
+    return span(bend) + 0.001, span(straightest) - 0.001
 
 
 def default_pole(R_root: np.ndarray, side: str, lean: np.ndarray) -> np.ndarray:

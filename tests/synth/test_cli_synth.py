@@ -65,6 +65,7 @@ def test_unreachable_target(tmp_path, capsys):
                         '"l_hand", target = "ground", at = [-1.5, 0.0]')  # fmt: skip
     code, err, files = _run(tmp_path, text, capsys)
     assert code == 2 and files == []
+    assert "l_hand: ground" in err and "mm beyond reach" in err
     assert "goals[0].contacts[3].target 'ground' is out of reach of l_hand" in err
 
 

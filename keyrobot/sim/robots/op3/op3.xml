@@ -86,12 +86,12 @@
         <joint name="l_sho_pitch" axis="0 1 0" range="-3.09 1.0"/>
         <geom class="visual" type="cylinder" size="0.012 0.01" zaxis="0 1 0" pos="0 0.015 0" mass="0.012"/>
         <body name="l_sho_roll_link" pos="0 0.0285 0">
-          <joint name="l_sho_roll" axis="1 0 0" range="-1.62 1.52"/>
+          <joint name="l_sho_roll" axis="1 0 0" range="-2.04 1.52"/>
           <geom class="visual" type="capsule" fromto="0 0.01 0 0 0.08 0" size="0.02"/>
           <geom name="l_sho_roll_collision" class="collision" type="capsule" fromto="0 0.01 0 0 0.08 0"
             size="0.02" mass="0.178"/>
           <body name="l_el_link" pos="0 0.0904 0">
-            <joint name="l_el" axis="1 0 0" range="-0.79 0.12"/>
+            <joint name="l_el" axis="1 0 0" range="-2.48 0.12"/>
             <geom class="visual_light" type="capsule" fromto="0 0.02 0 0 0.118 0" size="0.012"/>
             <geom name="l_el_collision" class="collision" type="capsule" fromto="0 0.02 0 0 0.118 0"
               size="0.012" mass="0.041"/>
@@ -105,12 +105,12 @@
         <joint name="r_sho_pitch" axis="0 1 0" range="-3.09 1.0"/>
         <geom class="visual" type="cylinder" size="0.012 0.01" zaxis="0 1 0" pos="0 -0.015 0" mass="0.012"/>
         <body name="r_sho_roll_link" pos="0 -0.0285 0">
-          <joint name="r_sho_roll" axis="1 0 0" range="-1.52 1.62"/>
+          <joint name="r_sho_roll" axis="1 0 0" range="-1.52 2.04"/>
           <geom class="visual" type="capsule" fromto="0 -0.01 0 0 -0.08 0" size="0.02"/>
           <geom name="r_sho_roll_collision" class="collision" type="capsule" fromto="0 -0.01 0 0 -0.08 0"
             size="0.02" mass="0.178"/>
           <body name="r_el_link" pos="0 -0.0904 0">
-            <joint name="r_el" axis="1 0 0" range="-0.12 0.79"/>
+            <joint name="r_el" axis="1 0 0" range="-0.12 2.48"/>
             <geom class="visual_light" type="capsule" fromto="0 -0.02 0 0 -0.118 0" size="0.012"/>
             <geom name="r_el_collision" class="collision" type="capsule" fromto="0 -0.02 0 0 -0.118 0"
               size="0.012" mass="0.041"/>
@@ -133,7 +133,7 @@
             <geom name="l_thigh_collision" class="collision" type="capsule" fromto="0 0 -0.025 0 0 -0.088"
               size="0.021" mass="0.115"/>
             <body name="l_knee_link" pos="0 0 -0.11015">
-              <joint name="l_knee" axis="0 1 0" range="-0.04 2.32"/>
+              <joint name="l_knee" axis="0 1 0" range="-0.04 2.45"/>
               <geom class="visual_light" type="capsule" fromto="0 0 -0.02 0 0 -0.085" size="0.019"/>
               <geom name="l_shin_collision" class="collision" type="capsule" fromto="0 0 -0.02 0 0 -0.085"
                 size="0.019" mass="0.040"/>
@@ -168,7 +168,7 @@
             <geom name="r_thigh_collision" class="collision" type="capsule" fromto="0 0 -0.025 0 0 -0.088"
               size="0.021" mass="0.115"/>
             <body name="r_knee_link" pos="0 0 -0.11015">
-              <joint name="r_knee" axis="0 1 0" range="-0.04 2.32"/>
+              <joint name="r_knee" axis="0 1 0" range="-0.04 2.45"/>
               <geom class="visual_light" type="capsule" fromto="0 0 -0.02 0 0 -0.085" size="0.019"/>
               <geom name="r_shin_collision" class="collision" type="capsule" fromto="0 0 -0.02 0 0 -0.085"
                 size="0.019" mass="0.040"/>

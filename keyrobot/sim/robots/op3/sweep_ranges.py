@@ -9,8 +9,11 @@ reports a penetrating contact between two robot geoms. Excluded pairs never appe
 Each contact is classed as
 - ``chain``: the moved links against their own limb or the torso (an ancestor of every limb). These
   collisions exist whatever the other limbs do, so they bound the joint range.
-- ``other``: against another limb (the other leg, an arm against a leg, an arm against the head). These
-  depend on the other limb's pose; they are reported but left to the per-frame self-collision check.
+- ``other``: against another limb (the other leg, an arm against a leg, an arm against the head), and
+  against the torso when the moved links hang from a joint of their limb that sits elsewhere (a forearm
+  below its shoulder, a shank and foot below the hip): the proximal joints move them clear of the torso
+  (arm forward, hip extended). These depend on the pose; they are reported but left to the per-frame
+  self-collision checks of the retargeting and the dry-run.
 
 The final range is ``[max(human_lo, sweep_lo) + margin, min(human_hi, sweep_hi) - margin]``, rounded
 towards the inside to 0.01 rad. Run ``python keyrobot/sim/robots/op3/sweep_ranges.py`` and paste the
@@ -29,6 +32,8 @@ import mujoco
 import numpy as np
 
 MODEL_XML = Path(__file__).resolve().parent / "op3.xml"
+LEVER = 0.01
+"""[m] a proximal joint further than this from the moved joint's axis is a lever that moves it clear."""
 
 # Human-like ranges [rad] in this model's convention (same axes both sides: pitch +y, roll +x, yaw +z).
 # Sources: standard clinical ranges of motion (neck, shoulder, elbow, hip, knee, ankle); see README.md.
@@ -81,9 +86,24 @@ def _limb_of(model: mujoco.MjModel, body: int) -> str:
     return next((limb for limb in LIMBS if name.startswith(limb)), name)
 
 
+def _behind_a_lever(model: mujoco.MjModel, data: mujoco.MjData, moved: set[int]) -> bool:
+    """True when the moved chain hangs from a joint of its limb that sits elsewhere (an elbow below its
+    shoulder, a knee below its hip): the torso it may meet can then be moved out of its way."""
+    root = next(b for b in moved if model.body_parentid[b] not in moved)
+    here = [data.xanchor[j] for j in range(model.njnt) if model.jnt_bodyid[j] == root]
+    body = int(model.body_parentid[root])
+    while body > 1:  # up to the torso (1)
+        for j in range(model.njnt):
+            if model.jnt_bodyid[j] == body and here and np.linalg.norm(data.xanchor[j] - here[0]) > LEVER:
+                return True
+        body = int(model.body_parentid[body])
+    return False
+
+
 def contacts(model: mujoco.MjModel, data: mujoco.MjData, moved: set[int]) -> list[tuple[bool, str]]:
     """Penetrating contacts involving a moved body: (is_chain_contact, "geom1/geom2")."""
     found = []
+    lever = _behind_a_lever(model, data, moved)
     for c in data.contact[: data.ncon]:
         if c.dist >= 0.0 or c.exclude != 0:
             continue
@@ -91,7 +111,8 @@ def contacts(model: mujoco.MjModel, data: mujoco.MjData, moved: set[int]) -> lis
         if (b1 in moved) == (b2 in moved):
             continue
         mover, other = (b1, b2) if b1 in moved else (b2, b1)
-        chain = _limb_of(model, other) in ("torso", _limb_of(model, mover))
+        limb = _limb_of(model, other)
+        chain = limb == _limb_of(model, mover) or (limb == "torso" and not lever)
         found.append((chain, f"{model.geom(c.geom1).name}/{model.geom(c.geom2).name}"))
     return found
 
