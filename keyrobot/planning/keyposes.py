@@ -310,33 +310,38 @@ class PoseBuilder:
                     f"key-pose ({where}{tname} is out of reach of {eff}); move the target or the other contacts closer"
                 )
         if ev.limit_excess is not None and not ev.within_limits()[i]:
-            raise PlanningError(self._range_message(ev.q[i], contacts, what))
+            message = self._hinge_shortfall(ev.q[i], contacts, what)
+            if message is not None:
+                raise PlanningError(message)
 
-    def _range_message(self, q: np.ndarray, contacts: dict[str, Contact], what: str) -> str:
-        """One line naming the contact whose limb would leave a joint range, and by how much."""
+    def _hinge_shortfall(self, q: np.ndarray, contacts: dict[str, Contact], what: str) -> str | None:
+        """For a robot's body: one line naming the contact whose limb's hinge (elbow, knee) would leave its
+        range to reach it (the target is too close or too far for the limb), with the shortfall; None when
+        no contact limb's hinge is past its range (other joints are the retargeting's to keep)."""
         sk, d = self.sk, self.sk.dims
-        cols = self._limited
-        over = np.maximum(sk.lower[cols] - q[cols], q[cols] - sk.upper[cols])
-        j = int(cols[int(np.argmax(over))])
-        name, side = sk.joint_names[j], sk.joint_names[j][0]
-        arm = name.endswith(("elbow", "sho_flex", "sho_abd", "sho_rot"))
-        eff = f"{side}_{'hand' if arm else 'foot'}"
-        c = contacts.get(eff)
-        subject = f"{eff}: {c.target}" if c is not None else f"the {what} key-pose"
-        bound = sk.lower[j] if q[j] < sk.lower[j] else sk.upper[j]
-        detail = f"{name} would pass its range [{sk.lower[j]:.2f}, {sk.upper[j]:.2f}] rad by {abs(q[j] - bound):.2f} rad"
-        hinge = {"elbow": (d.upper_arm, d.forearm + d.palm), "knee": (d.thigh, d.shank)}.get(name[2:])
-        if hinge is not None and c is not None:  # a hinge past its range: the target is too close or too far
-            a, b = hinge
+        hinges = {"elbow": ("hand", d.upper_arm, d.forearm + d.palm), "knee": ("foot", d.thigh, d.shank)}
+        worst: tuple[float, str] | None = None
+        for j in self._limited:
+            name = sk.joint_names[j]
+            kind = hinges.get(name[2:])
+            if kind is None or f"{name[0]}_{kind[0]}" not in contacts:
+                continue
+            bound = sk.lower[j] if q[j] < sk.lower[j] else sk.upper[j]
+            if abs(q[j] - bound) <= LIMIT_TOL or sk.lower[j] <= q[j] <= sk.upper[j]:
+                continue
+            _, a, b = kind
 
-            def span(angle: float) -> float:
+            def span(angle: float, a: float = a, b: float = b) -> float:
                 return float(np.sqrt(a * a + b * b + 2 * a * b * np.cos(angle)))
 
             gap = span(abs(q[j])) - span(abs(bound))
-            word = "too close" if gap < 0 else "beyond reach"
-            return (f"{subject} {1e3 * abs(gap):.0f} mm {word} at the {what} key-pose ({detail}); "
-                    "move the target or the other contacts")  # fmt: skip
-        return f"{subject} cannot be held at the {what} key-pose: {detail}"
+            eff = f"{name[0]}_{kind[0]}"
+            line = (f"{eff}: {contacts[eff].target} {1e3 * abs(gap):.0f} mm {'too close' if gap < 0 else 'beyond reach'} "
+                    f"at the {what} key-pose ({name} would pass its range [{sk.lower[j]:.2f}, {sk.upper[j]:.2f}] rad "
+                    f"by {abs(q[j] - bound):.2f} rad); move the target or the other contacts")  # fmt: skip
+            if worst is None or abs(gap) > worst[0]:
+                worst = (abs(gap), line)
+        return None if worst is None else worst[1]
 
     def fit_lean(self, root: np.ndarray, yaw: float, lean0: float, contacts, support, need_balance: bool,
                  swing=None, hand_air=None) -> tuple[Evaluation, int]:  # fmt: skip
