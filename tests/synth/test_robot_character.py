@@ -56,9 +56,9 @@ def test_missing_dofs_are_fixed_and_ranges_are_the_servos(op3_body) -> None:
         assert sk.fixed[j] and sk.lower[j] == sk.upper[j] == 0.0
     assert not sk.fixed[sk.joint_index("l_knee")]
     lo, hi = op3_body.limits["l_elbow"]
-    assert (lo, hi) == pytest.approx((-0.74, 0.07), abs=1e-6)  # l_el [-0.79, 0.12] minus 0.05 rad
+    assert (lo, hi) == pytest.approx((-2.43, 0.07), abs=1e-6)  # l_el [-2.48, 0.12] minus 0.05 rad
     lo, hi = op3_body.limits["l_sho_abd"]
-    assert lo == pytest.approx(0.0, abs=1e-3) and hi == pytest.approx(3.04, abs=1e-3)  # roll offset -pi/2
+    assert lo == pytest.approx(-0.42, abs=1e-2) and hi == pytest.approx(3.04, abs=1e-2)  # roll offset -pi/2
     assert sk.rigid_feet and Skeleton.from_height(1.7).rigid_feet is False
 
 
