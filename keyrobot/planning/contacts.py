@@ -46,6 +46,9 @@ class Contact:
     ball: np.ndarray | None = None
     strip: float | None = None
     """[m] a flat foot lying across a bar supports only on a strip this long (either side of ``point``)."""
+    flat: bool = False
+    """The sole stays flat on this contact: a rigid robot foot on a bar or a pedal rests on its sole centre,
+    and lifting its heel about the front edge would move it off."""
 
     def same_as(self, other: Contact | None) -> bool:
         """True when ``other`` is this contact (same target, point within 1 mm, heading within 0.5 deg)."""
@@ -85,7 +88,8 @@ def resolve(spec: ContactSpec, scene: Scene, skeleton: Skeleton, facing: float) 
         # a flat foot: its sole centre on the target (a rigid robot foot also on bars and pedals)
         sole_to_ball = d.ball_front - 0.5 * (d.ball_front - d.heel_back)
         strip = max(float(target.radius), BAR_STRIP) if target.kind == "bar" else None
-        return Contact(eff, spec.target, "foot", top, yaw, eff, spec.where, top + sole_to_ball * fwd, strip)
+        flat = skeleton.rigid_feet and (target.kind == "bar" or target.foot_point == "ball")
+        return Contact(eff, spec.target, "foot", top, yaw, eff, spec.where, top + sole_to_ball * fwd, strip, flat)
     if eff in ("l_hand", "r_hand"):
         gap = PALM_GAP if skeleton.body is None or skeleton.body.palm_gap is None else skeleton.body.palm_gap
         if target.kind == "bar":

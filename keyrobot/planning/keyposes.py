@@ -224,6 +224,8 @@ class PoseBuilder:
                 d0, d1 = dist[np.arange(N), prev], dist[np.arange(N), first]
                 frac = np.minimum(np.maximum((d0 - self.reach) / np.maximum(d0 - d1, 1e-12), 0.0), 1.0)
                 lift = np.where(first > 0, self._lift_grid[prev] + frac * (lift - self._lift_grid[prev]), 0.0)
+                if c.flat:
+                    lift = np.zeros(N)
                 lifts[eff] = lift
                 R_foot = rot_z(np.full(N, c.yaw)) @ rot_y(lift)
                 goal.legs[side] = LegGoal(self.ankle(c, lift), R_foot, -lift, np.zeros(N, bool))
@@ -246,7 +248,7 @@ class PoseBuilder:
         for side in "lr":
             eff = f"{side}_foot"
             free_heel = eff not in support or "pelvis" in support
-            if eff in lifts and (free_heel or contacts[eff].ref.endswith("_toe")):
+            if eff in lifts and (free_heel or contacts[eff].ref.endswith("_toe")) and not contacts[eff].flat:
                 lg = goal.legs[side]
                 sol = leg_ik_pose(
                     R_root, roots + offs[side], lg.ankle, lg.R_foot, sk.dims.thigh, sk.dims.shank
