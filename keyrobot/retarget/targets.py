@@ -312,7 +312,7 @@ def effector_targets(
     ``bars``: target name -> (contact point (3,) [m], unit axis (3,)) of bar targets; a stance on a
     bar is frozen on the bar's contact line (the character's own point, e.g. a foot pitched onto
     its ball, may lie well off the bar), elsewhere on the target plane; with ``exact`` (a motion
-    planned on this robot's body) it is frozen where the plan put it, in the plan's orientation. A plane stance of an
+    planned on this robot's body) it follows the plan exactly. A plane stance of an
     oriented effector with a support patch is moved out of scene geoms by ``clear_of_scene`` when
     ``stance_clearance`` >= 0 [m]; a swing target is lifted over scene geoms by ``swing_lift`` when
     ``swing_clearance`` >= 0 [m].
@@ -335,12 +335,8 @@ def effector_targets(
     for start, end, index in runs:
         name = motion.target_names[index]
         point, normal = surface_of(name, scene)
-        if exact:  # the plan is on the robot's own body: its contact point and orientation are the robot's
-            p[start:end] = p_raw[start]
-            R[start:end] = R[start]
-            offsets.append((start, np.zeros(3)))
-            offsets.append((end - 1, p_raw[start] - p_raw[end - 1]))
-            continue
+        if exact:  # the plan is on the robot's own body: its contact points and orientations are the robot's
+            continue  # (a seated pelvis rolls about its seat point, a flat foot pivots on its front edge)
         if bars is not None and name in bars:
             # a bar (rung, pedal, handlebar): the site goes onto the bar's contact line
             bar_point, axis = bars[name]
