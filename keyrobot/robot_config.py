@@ -35,7 +35,7 @@ KNOWN_SERVO_MODELS = (
     "MX-106",
     "XL-320",
 )
-OPTIONAL_SECTIONS = ("retarget", "safety", "playback")
+OPTIONAL_SECTIONS = ("retarget", "safety", "playback", "statics")
 _TOP_KEYS = {"schema_version", "robot", "bus", "joints", *OPTIONAL_SECTIONS}
 _RANGE_TOLERANCE = 1e-9
 
@@ -116,7 +116,7 @@ class RobotConfig:
         raise ConfigError(f"{self.path}: no joint '{name}'; joints: {', '.join(self.joint_names)}")
 
     def section(self, name: str) -> dict[str, Any]:
-        """An optional table (``retarget``, ``safety``, ``playback``) as a dict; empty when absent."""
+        """An optional table (``retarget``, ``safety``, ``playback``, ``statics``) as a dict; empty when absent."""
         if name not in OPTIONAL_SECTIONS:
             raise ConfigError(f"unknown config section '{name}'; allowed: {', '.join(OPTIONAL_SECTIONS)}")
         return dict(self.sections.get(name, {}))
