@@ -1,14 +1,16 @@
-"""Support polygons on the ground and the robot's centre of mass inside them.
+"""The CoM region of the supporting contacts and the robot's centre of mass inside it.
 
-The support polygon of a frame is the convex hull, projected on the ground (x, y), of
-the support patches (sole rectangles, seat patch) of the effectors that support the
-robot. As half-planes ``A p_xy <= b`` an inward offset by a margin is exact (erosion of
-a convex polygon by a disc), so "the CoM is at least ``margin`` inside" is ``A c <= b - margin``.
+The region of a frame comes from the contacts that support the robot (feet, seat, hands
+pushing; ``balance_region``): with every contact normal vertical it is the support polygon,
+the convex hull projected on the ground (x, y) of the support patches (sole rectangles, seat
+strip) and hand points; otherwise the multi-contact support region of ``keyrobot.statics``.
+As half-planes ``A p_xy <= b`` an inward offset by a margin is exact (erosion of a convex
+polygon by a disc), so "the CoM is at least ``margin`` inside" is ``A c <= b - margin``.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -111,3 +113,116 @@ def quasi_static_frames(times: np.ndarray, metadata: dict) -> np.ndarray:
             frame = int(np.argmin(np.abs(times - float(pose.get("time", 0.0)))))
             mask[frame] = True
     return mask
+
+
+VERTICAL = 0.999  # cos of the largest tilt of a contact normal treated as vertical (2.6 deg)
+FLOOR_FRICTION = 1.0  # the dry-run's default floor (keyrobot.safety.thresholds floor_friction)
+OBJECT_FRICTION = 0.8  # a scene geom without its own coefficient (the dry-run's default)
+
+
+class ContactSurfaces(NamedTuple):
+    """Per frame and mapped effector: the inward normal (T, E, 3) of the surface it is in contact with
+    and the friction (T, E) the statics use (MuJoCo's pair rule, times 1 - friction margin); zeros free."""
+
+    normals: np.ndarray
+    friction: np.ndarray
+
+
+def body_friction(model: Any, body: int) -> float:
+    """Largest sliding friction of a body's collision geoms (MuJoCo takes the larger of a pair's)."""
+    geoms = range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body])
+    values = [float(model.geom_friction[g, 0]) for g in geoms if model.geom_contype[g] or model.geom_conaffinity[g]]
+    return max(values, default=0.0)
+
+
+def object_friction(scene: dict, target: str, floor_friction: float = FLOOR_FRICTION) -> float:
+    """Sliding friction of the scene object that owns ``target`` (the floor for ``ground``)."""
+    if target == "ground":
+        return floor_friction
+    owner = target.split(".", 1)[0]
+    for obj in scene.get("objects", []):
+        if obj.get("name") == owner:
+            return max((float(g.get("friction", OBJECT_FRICTION)) for g in obj.get("geoms", [])), default=OBJECT_FRICTION)
+    return OBJECT_FRICTION
+
+
+def contact_surfaces(
+    contact_targets: np.ndarray,
+    target_names: tuple[str, ...],
+    scene: dict,
+    robot_friction: np.ndarray,
+    friction_margin: float,
+    floor_friction: float = FLOOR_FRICTION,
+) -> ContactSurfaces:
+    """Normals and friction of each effector's contact per frame; ``contact_targets`` (T, E) target indices
+    (-1 free), ``robot_friction`` (E,) the friction of each effector's body."""
+    from keyrobot.retarget.targets import surface_of
+    from keyrobot.statics import effective_friction
+
+    T, E = contact_targets.shape
+    normals = np.zeros((T, E, 3))
+    friction = np.zeros((T, E))
+    for index in np.unique(contact_targets[contact_targets >= 0]):
+        name = target_names[int(index)]
+        _, normal = surface_of(name, scene)
+        mu_env = object_friction(scene, name, floor_friction)
+        for e in range(E):
+            rows = contact_targets[:, e] == index
+            normals[rows, e] = normal
+            friction[rows, e] = effective_friction(float(robot_friction[e]), mu_env, friction_margin)
+    return ContactSurfaces(normals, friction)
+
+
+def statics_contacts(
+    names: list[str],
+    patches: list[tuple[float, ...]],
+    bodies: list[int],
+    p_world: np.ndarray,
+    R_world: np.ndarray,
+    normals: np.ndarray,
+    friction: np.ndarray,
+    active: np.ndarray,
+) -> list:
+    """The statics contacts of the ``active`` (E,) effectors at one frame: a patch effector's rectangle
+    (half sizes ``patches[k]``) in the plane normal to its surface, turned by the site's x axis; an
+    effector without a patch (a hand) one point. p_world (E, 3), R_world (E, 3, 3), normals (E, 3)."""
+    from keyrobot.statics import point_contact, rectangle_contact
+
+    out = []
+    for k in np.flatnonzero(active):
+        n = normals[k]
+        if not patches[k]:
+            out.append(point_contact(names[k], p_world[k], n, float(friction[k]), bodies[k]))
+            continue
+        x = R_world[k][:, 0] - (R_world[k][:, 0] @ n) * n
+        norm = float(np.linalg.norm(x))
+        x = x / norm if norm > 1e-9 else np.cross(n, [0.0, 1.0, 0.0]) / max(float(np.linalg.norm(np.cross(n, [0.0, 1.0, 0.0]))), 1e-9)
+        frame = np.column_stack([x, np.cross(n, x), n])
+        out.append(rectangle_contact(names[k], p_world[k], frame, patches[k][:2], n, float(friction[k]), bodies[k]))
+    return out
+
+
+def balance_region(contacts: list, mass: float) -> SupportPolygon | None:
+    """The CoM region of the contacts: with every normal vertical, the convex hull of the contact points
+    (vertical forces alone hold any CoM in it; we do not plan on friction couples between contacts at
+    different heights); otherwise the multi-contact support region (``keyrobot.statics``)."""
+    from keyrobot.statics import support_region
+
+    if not contacts:
+        return None
+    if all(float(c.normal[2]) >= VERTICAL for c in contacts):
+        return support_polygon(np.vstack([c.points[:, :2] for c in contacts]))
+    region = support_region(contacts, mass)
+    return None if region is None else SupportPolygon(region.A, region.b, region.vertices)
+
+
+def support_surfaces(model: Any, effectors: list, target_names: tuple[str, ...], scene: dict, robot: Any) -> ContactSurfaces:
+    """The contact surfaces of the mapped ``effectors`` (``EffectorTargets``) over their contact frames,
+    with the robot config's ``[statics] friction_margin`` and ``[safety] floor_friction``."""
+    from keyrobot.statics import parse_statics_section
+
+    statics = parse_statics_section(robot.section("statics"), str(robot.path))
+    floor = robot.section("safety").get("floor_friction", FLOOR_FRICTION)
+    targets = np.stack([np.where(e.contact, e.target_index, -1) for e in effectors], axis=1)
+    friction = np.array([body_friction(model, int(model.site_bodyid[e.site])) for e in effectors])
+    return contact_surfaces(targets, target_names, scene, friction, statics.friction_margin, float(floor))

@@ -60,7 +60,6 @@ _TOP_KEYS = {
     "ik_velocity_factor",
     "scene_collisions",
     "floor_collisions",
-    "grasp_disables_balance",
     "sag_compensation",
     "sag_smoothing",
     "root",
@@ -68,6 +67,10 @@ _TOP_KEYS = {
     "joints",
     "sites",
 }
+REMOVED_GRASP_KEY = (
+    "was removed: balance now holds on every frame, with hands as push-only contacts of the "
+    "static-equilibrium test (docs/statics.md); delete the key"
+)
 _EFFECTOR_KEYS = {
     "site",
     "orientation",
@@ -157,7 +160,6 @@ class RetargetConfig:
     root_height_offset: float | None = None  # None = from the neutral keyframe
     scene_collisions: bool = False  # robot-vs-scene rows in the IK (experimental)
     floor_collisions: bool = False  # robot-vs-floor rows in the IK (swing toes and heels stay above z = 0)
-    grasp_disables_balance: bool = True  # no support-polygon constraint while a hand holds on
     sag_compensation: bool = (
         False  # command q_plan + tau/kp: pre-compensate the position servos' sag under load
     )
@@ -212,6 +214,8 @@ def parse_retarget_section(table: dict[str, Any], source: str = "robot config") 
 
     Raises ``ConfigError`` naming the key, the bad value and what is allowed.
     """
+    if "grasp_disables_balance" in table:
+        raise _fail(source, "grasp_disables_balance", REMOVED_GRASP_KEY)
     _check_keys(table, "", _TOP_KEYS, source)
     defaults = RetargetConfig()
     values: dict[str, Any] = {}
@@ -253,7 +257,7 @@ def parse_retarget_section(table: dict[str, Any], source: str = "robot config") 
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 500:
                 raise _fail(source, name, f"is {value!r}, allowed: an integer in 1..500")
             values[name] = value
-    for flag in ("scene_collisions", "floor_collisions", "grasp_disables_balance", "sag_compensation"):
+    for flag in ("scene_collisions", "floor_collisions", "sag_compensation"):
         if flag in table:
             if not isinstance(table[flag], bool):
                 raise _fail(source, flag, f"is {table[flag]!r}, allowed: true or false")

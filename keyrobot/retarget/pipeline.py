@@ -17,7 +17,7 @@ import numpy as np
 
 from keyrobot.errors import RetargetError
 from keyrobot.motion import Motion, new_provenance, sha256_file
-from keyrobot.retarget.balance import quasi_static_frames, steady_support, support_schedule
+from keyrobot.retarget.balance import quasi_static_frames, steady_support, support_schedule, support_surfaces
 from keyrobot.retarget.config import RetargetConfig, parse_retarget_section
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.retarget.report import build_report, joint_rows
@@ -135,6 +135,8 @@ def retarget(
         )  # fmt: skip
     p_root = scale_positions(motion.root_position, scale)
     inputs = _sequence_inputs(kin, config, motion, frames, scene, p_root, R_root)
+    surfaces = support_surfaces(kin.model, inputs.effectors, motion.target_names, scene, robot_config)
+    inputs = replace(inputs, surfaces=surfaces, mass=float(kin.model.body_subtreemass[kin.base_body]))
 
     velocity_limit = config.ik_velocity_factor * robot_config.max_velocity if options.time_scaling else None
     solved = solve_sequence(kin, config, inputs, motion.times, motion.target_names, velocity_limit)
@@ -173,6 +175,12 @@ def retarget(
             for start, end, index in contact_intervals(ik_contacts[:, c])
         ]
     report = build_report(kin, config, robot_config, planned, inputs, timed, scale, scene)
+    # the equilibrium test's force per contact and frame [N], for the dry-run's "planned support is real"
+    forces = report.pop("_planned_forces")
+    robot_motion.metadata["planned_forces"] = {
+        "effectors": [e.mapping.effector for e in inputs.effectors],
+        "newtons": forces.tolist(),
+    }
     if commanded is not None and sag is not None:
         robot_motion = replace(robot_motion, joint_positions=commanded)
         report["joints"] = joint_rows(kin, robot_config, robot_motion)
@@ -268,7 +276,8 @@ def _sequence_inputs(
     ]
     neutral = kin.neutral_qpos[kin.joint_qpos]
     q_posture, posture_weights = posture_targets(config, kin.joint_names, neutral, motion)
-    supporting = np.stack([t.contact & bool(t.mapping.support_patch) for t in effectors], axis=1)
+    # every contact supports: feet, seat and hands (they push; the statics say how much they can)
+    supporting = np.stack([t.contact for t in effectors], axis=1)
     schedule = support_schedule(supporting, motion.times, config.support_lookahead)
     quasi_static = quasi_static_frames(motion.times, motion.metadata)
     R_root_site = R_root @ kin.zero_pose_site_rotation(config.root_site)

@@ -4,7 +4,8 @@ Per joint: the worst margin to its limits [rad], peak velocity [rad/s] and accel
 [rad/s^2] against the limits. Per stance (effector, target, interval): the position
 error to the frozen target and the stance sliding [mm]; unreached contacts say why.
 Also self-collision and scene penetration [mm], the worst balance margin [mm] over the
-quasi-static frames and the time-scaling factor.
+quasi-static frames (CoM inside the region of every contact, hands included), the
+actuation-aware equilibrium test of every frame (``holding.py``) and the time-scaling factor.
 """
 
 from __future__ import annotations
@@ -15,9 +16,10 @@ from typing import Any
 import numpy as np
 
 from keyrobot.motion import Motion
-from keyrobot.retarget.balance import patch_corners, signed_margin, support_polygon
+from keyrobot.retarget.balance import VERTICAL, balance_region, signed_margin, statics_contacts
 from keyrobot.retarget.checks import CollisionChecker
 from keyrobot.retarget.config import RetargetConfig
+from keyrobot.retarget.holding import Holding, holding_report, holding_test
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.retarget.sequence import SequenceInputs
 from keyrobot.retarget.targets import contact_intervals
@@ -92,24 +94,37 @@ def _why_unreached(
         dist, (g1, g2) = min(close, key=lambda item: item[0])
         reasons.append(f"self-collision: {m.geom(g1).name} is {1e3 * dist:.1f} mm from {m.geom(g2).name}")
     if com_margin is not None and com_margin < config.com_margin + 0.004:
-        reasons.append(f"balance: the CoM is {1e3 * com_margin:.1f} mm inside the support polygon")
+        reasons.append(f"balance: the CoM is {1e3 * com_margin:.1f} mm inside the support region")
     if not reasons:
         reasons.append("the supporting contacts and the balance constraint take precedence")
     return "; ".join(reasons)
 
 
-def _frame_com_margin(
-    inputs: SequenceInputs, motion: Motion, p_sites: np.ndarray, R_sites: np.ndarray, com: np.ndarray, t: int
-) -> float | None:
-    """CoM distance [m] inside the polygon of the supports in contact at output frame t (None: no polygon)."""
-    corners = []
-    for k, e in enumerate(inputs.effectors):
-        name = e.mapping.effector
-        supporting = e.mapping.support_patch and name in motion.contact_names
-        if supporting and motion.contact_targets[t, motion.contact_names.index(name)] >= 0:
-            corners.append(patch_corners(p_sites[t, k], R_sites[t, k], e.mapping.support_patch))
-    polygon = support_polygon(np.vstack(corners)) if corners else None
-    return None if polygon is None else signed_margin(polygon, com[t, :2])
+class _Regions:
+    """The CoM region of the contacts labelled at an output frame, at the sites' poses: the hull, exactly,
+    when every normal is vertical; an LP region cached by the contacts rounded to 1 mm (its LPs cost ms)."""
+
+    def __init__(self, inputs: SequenceInputs, holding: Holding, p_sites: np.ndarray, R_sites: np.ndarray, mass: float):
+        self.inputs, self.holding, self.p, self.R, self.mass = inputs, holding, p_sites, R_sites, mass
+        self.cache: dict[tuple, Any] = {}
+
+    def margin(self, t: int, com_xy: np.ndarray) -> float | None:
+        """CoM distance [m] inside the region at output frame t (None: no region)."""
+        h = self.holding
+        active = h.active[t]
+        effectors = self.inputs.effectors
+        contacts = statics_contacts(
+            h.names, [tuple(e.mapping.support_patch) for e in effectors], [-1] * len(effectors),
+            self.p[t], self.R[t], h.normals[t], h.friction[t], active,
+        )  # fmt: skip
+        if all(float(c.normal[2]) >= VERTICAL for c in contacts):  # the hull: cheap, computed exactly
+            region = balance_region(contacts, self.mass)
+        else:
+            key = tuple((k, *np.round(self.p[t, k], 3), *np.round(h.normals[t, k], 6)) for k in np.flatnonzero(active))
+            if key not in self.cache:
+                self.cache[key] = balance_region(contacts, self.mass)
+            region = self.cache[key]
+        return None if region is None else signed_margin(region, com_xy)
 
 
 def joint_rows(kin: RobotKinematics, robot: RobotConfig, motion: Motion) -> list[dict[str, Any]]:
@@ -146,13 +161,11 @@ def build_report(
     joints = joint_rows(kin, robot, motion)
 
     sites = [e.site for e in inputs.effectors]
+    targets_world = np.stack([e.p_target_world[timed.source_frame] for e in inputs.effectors], axis=1)
+    holding = holding_test(kin, robot, motion, inputs.effectors, scene, targets_world)
     p_sites, R_sites, com = site_trajectories(kin, qpos, sites)
-    # frames where a hand (an effector without a support patch) holds on: not a ground-polygon balance
-    grasp = np.zeros(motion.num_frames, dtype=bool)
-    if config.grasp_disables_balance:
-        for e in inputs.effectors:
-            if not e.mapping.support_patch and e.mapping.effector in motion.contact_names:
-                grasp |= motion.contact_targets[:, motion.contact_names.index(e.mapping.effector)] >= 0
+    regions = _Regions(inputs, holding, p_sites, R_sites, float(kin.model.body_subtreemass[kin.base_body]))
+    weight = 9.81 * float(kin.model.body_subtreemass[kin.base_body])
     contacts = []
     for k, e in enumerate(inputs.effectors):
         name = e.mapping.effector
@@ -174,6 +187,9 @@ def build_report(
                 "sliding_mm": 1e3 * float(sliding.max()),
                 "reached": bool(error.max() <= REACH_TOLERANCE),
                 "reason": None,
+                # the equilibrium test's force on this contact (load-spreading solution) [N] and in body weights
+                "planned_force_n": float(np.linalg.norm(holding.forces[start:end, k], axis=1).mean()),
+                "planned_force_bw": float(np.linalg.norm(holding.forces[start:end, k], axis=1).mean() / weight),
             }
             if not entry["reached"]:
                 entry["reason"] = (
@@ -184,9 +200,7 @@ def build_report(
                         e.mapping.site,
                         qpos[start + worst],
                         target[worst],
-                        None
-                        if grasp[start + worst]
-                        else _frame_com_margin(inputs, motion, p_sites, R_sites, com, start + worst),
+                        regions.margin(start + worst, com[start + worst, :2]),
                     )
                 )
             contacts.append(entry)
@@ -195,10 +209,11 @@ def build_report(
     for a, b in motion.metadata.get("quasi_static", []):
         quasi |= (motion.times >= a - 1e-9) & (motion.times <= b + 1e-9)
     worst_balance: dict[str, Any] = {"margin_mm": None, "frame": None, "time": None, "frames_checked": 0}
-    worst_balance["grasp_frames_skipped"] = int((quasi & grasp).sum())
-    for t in np.flatnonzero(quasi & ~grasp):
-        margin = _frame_com_margin(inputs, motion, p_sites, R_sites, com, int(t))
+    worst_balance["frames_without_region"] = 0
+    for t in np.flatnonzero(quasi):
+        margin = regions.margin(int(t), com[t, :2])
         if margin is None:
+            worst_balance["frames_without_region"] += 1
             continue
         worst_balance["frames_checked"] += 1
         if worst_balance["margin_mm"] is None or 1e3 * margin < worst_balance["margin_mm"]:
@@ -224,6 +239,8 @@ def build_report(
             "pair": list(scene_hit.pair),
         },
         "balance": worst_balance,
+        "equilibrium": holding_report(holding, motion, robot),
+        "_planned_forces": np.round(np.linalg.norm(holding.forces, axis=2), 2),  # popped by retarget()
         "time_scaling": {
             "factor": timed.factor,
             "original_duration": float(timed.warp[-1] / timed.factor),
@@ -263,17 +280,29 @@ def format_report(report: dict[str, Any]) -> str:
     )
     b = report["balance"]
     if b["margin_mm"] is None:
-        lines.append("balance: no quasi-static frame with a support polygon")
+        lines.append("balance: no quasi-static frame with a support region")
     else:
         lines.append(
             f"balance: worst CoM margin {b['margin_mm']:.1f} mm (required {b['required_mm']:.1f} mm) "
             f"at t = {b['time']:.2f} s over {b['frames_checked']} quasi-static frames"
-            + (
-                f" ({b['grasp_frames_skipped']} with a hand holding on not checked)"
-                if b.get("grasp_frames_skipped")
-                else ""
-            )
+            + (f"; {b['frames_without_region']} without a support region" if b.get("frames_without_region") else "")
         )
+    q = report.get("equilibrium")
+    if q:
+        torque = "" if q["worst_torque_fraction"] is None else (
+            f"; worst torque {q['worst_torque_fraction']:.2f} of stall ({q['torque_joint']}, frame {q['torque_frame']})")
+        lines.append(
+            f"equilibrium (torques <= {q['holding_torque_fraction']:.2f} of stall, friction x {1 - q['friction_margin']:.2f}): "
+            f"{q['frames'] - q['failed_frames']}/{q['frames']} frames hold; worst margin {q['worst_margin']:.2f} "
+            f"at t = {q['time']:.2f} s ({q['limiting']}; contacts {', '.join(q['contacts']) or 'none'}){torque}"
+        )
+        if q.get("unreached_support_frames"):
+            lines.append(f"  {q['unreached_support_frames']} frames with a labelled contact more than "
+                         f"{q['support_reach_mm']:.0f} mm from its target: not counted as a support")  # fmt: skip
+        for f in q["failures"][:5]:
+            missed = "".join(f"; {n} {mm:.0f} mm off its target" for n, mm in f.get("unreached", {}).items())
+            lines.append(f"  cannot hold {f['t_start']:.2f}-{f['t_end']:.2f} s ({f['frames']} frames): {f['limiting']} "
+                         f"(margin {f['worst_margin']:.2f}; contacts {', '.join(f['contacts']) or 'none'}{missed})")  # fmt: skip
     ts = report["time_scaling"]
     lines.append(f"time scaling: x{ts['factor']:.3f} (duration {ts['duration']:.2f} s)"
                  + ("" if ts["within_limits"] else " -- limits NOT met"))  # fmt: skip

@@ -1,12 +1,14 @@
 """Frame-by-frame IK over a whole motion, warm-started from the previous frame.
 
 Per frame: the tasks (pelvis pose, effector targets with stance weights), the posture
-prior, and two balance constraints. The anticipated polygon (effectors that support now
-and keep supporting over the look-ahead window) pulls the CoM in softly (``com_weight``)
-and the CoM never moves further out of it, so the CoM shifts over the remaining supports
-before a lift-off, spread over time. In
-quasi-static frames (and one frame either side) the CoM must be at least the margin
-inside the current polygon at once. The CoM never moves faster than ``com_speed`` [m/s]
+prior, and two balance constraints on the CoM region of the supporting contacts (feet,
+seat and hands pushing, ``balance.balance_region``: the support polygon when every contact
+normal is vertical, else the multi-contact support region). The anticipated region
+(contacts that support now and keep supporting over the look-ahead window) pulls the CoM
+in softly (``com_weight``) and the CoM never moves further out of it, so the CoM shifts
+over the remaining supports before a lift-off, spread over time. In quasi-static frames
+(and one frame either side) the CoM must be at least the margin inside the current
+region at once. No frame and no effector is exempt. The CoM never moves faster than ``com_speed`` [m/s]
 (a weight shift that a released constraint or a new contact would otherwise snap).
 """
 
@@ -17,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from keyrobot.retarget.balance import SupportPolygon, patch_corners, support_polygon
+from keyrobot.retarget.balance import ContactSurfaces, SupportPolygon, balance_region, statics_contacts
 from keyrobot.retarget.config import RetargetConfig
 from keyrobot.retarget.ik import FrameSolver, FrameTask
 from keyrobot.retarget.kinematics import RobotKinematics
@@ -30,8 +32,9 @@ class SequenceInputs:
 
     p_root_world (T, 3) [m], R_root_world (T, 3, 3): target pose of the root site;
     q_posture (T, J) [rad], posture_weights (J,); support_now (T, E) bool: effectors that
-    support in the frame; support (T, E): those that also keep supporting over the look-ahead
-    (the anticipated polygon); quasi_static (T,) bool.
+    support in the frame (feet, seat, hands); support (T, E): those that also keep supporting over
+    the look-ahead (the anticipated region); quasi_static (T,) bool; surfaces: the normal and friction
+    of each contact (None: horizontal surfaces, friction 0.64).
     """
 
     effectors: list[EffectorTargets]
@@ -42,6 +45,8 @@ class SequenceInputs:
     support: np.ndarray
     support_now: np.ndarray
     quasi_static: np.ndarray
+    surfaces: ContactSurfaces | None = None
+    mass: float = 1.0
 
 
 class SolvedSequence(NamedTuple):
@@ -53,28 +58,43 @@ class SolvedSequence(NamedTuple):
     fallback_frames: list[int]
 
 
+def frame_contacts(inputs: SequenceInputs, support: np.ndarray, t: int, bodies: list[int] | None = None) -> list:
+    """The statics contacts at frame ``t`` of the effectors ``support`` (E,) bool, at their frozen targets."""
+    effectors = inputs.effectors
+    if inputs.surfaces is not None:
+        normals, friction = inputs.surfaces.normals[t], inputs.surfaces.friction[t]
+    else:
+        normals, friction = np.tile([0.0, 0.0, 1.0], (len(effectors), 1)), np.full(len(effectors), 0.64)
+    p = np.array([e.p_target_world[t] for e in effectors]).reshape(-1, 3)
+    R = np.array([e.R_target_world[t] for e in effectors]).reshape(-1, 3, 3)
+    return statics_contacts(
+        [e.mapping.effector for e in effectors], [tuple(e.mapping.support_patch) for e in effectors],
+        bodies if bodies is not None else [-1] * len(effectors), p, R, normals, friction, np.asarray(support, bool),
+    )  # fmt: skip
+
+
 def frame_polygon(inputs: SequenceInputs, support: np.ndarray, t: int) -> SupportPolygon | None:
-    """The support polygon at frame ``t`` of the effectors ``support`` (E,) bool, from their frozen targets."""
-    corners = [
-        patch_corners(e.p_target_world[t], e.R_target_world[t], e.mapping.support_patch)
-        for k, e in enumerate(inputs.effectors)
-        if support[k]
-    ]
-    if not corners:
-        return None
-    return support_polygon(np.vstack(corners))
+    """The CoM region at frame ``t`` of the effectors ``support`` (E,) bool, from their frozen targets."""
+    return balance_region(frame_contacts(inputs, support, t), inputs.mass)
 
 
 def _polygon(
     inputs: SequenceInputs, support: np.ndarray, t: int, cache: dict, single_extra: float = 0.0
 ) -> SupportPolygon | None:
-    """The polygon of the effectors ``support`` (E,) at frame t, cached by their frozen targets.
+    """The region of the effectors ``support`` (E,) at frame t, cached by their frozen targets and surfaces.
 
     On a single support (one foot) it is shrunk by ``single_extra`` [m]: the servos' compliance
     (ankle and hip roll) lets the robot lean off a lone foot towards its swing side, and more
     so the further its CoM is from the foot's centre."""
+    surfaces = inputs.surfaces
     key = tuple(
-        (k, *np.round(e.p_target_world[t], 9), *np.round(e.R_target_world[t, :, 0], 9))
+        (
+            k,
+            *np.round(e.p_target_world[t], 9),
+            *np.round(e.R_target_world[t, :, 0], 9),
+            *(np.round(surfaces.normals[t, k], 9) if surfaces is not None else ()),
+            round(float(surfaces.friction[t, k]), 9) if surfaces is not None else 0.0,
+        )
         for k, e in enumerate(inputs.effectors)
         if support[k]
     )
@@ -93,21 +113,6 @@ def initial_qpos(kin: RobotKinematics, config: RetargetConfig, p_root: np.ndarra
     kin.set_qpos(q)
     q[0:3] += p_root - kin.data.site_xpos[kin.site_id[config.root_site]]
     return q
-
-
-def grasp_frames(inputs: SequenceInputs) -> np.ndarray:
-    """(T,) bool: frames where an effector without a support patch (a hand) is in contact."""
-    T = inputs.q_posture.shape[0]
-    out = np.zeros(T, dtype=bool)
-    for e in inputs.effectors:
-        if not e.mapping.support_patch:
-            out |= e.contact
-    # the first and last frame of a grasp keep the balance constraint: frames resampled next to
-    # them count the hand as not holding
-    steady = out.copy()
-    steady[1:] &= out[:-1]
-    steady[:-1] &= out[1:]
-    return steady
 
 
 def limb_of(kin: RobotKinematics, site: str) -> tuple[set[int], np.ndarray]:
@@ -159,7 +164,6 @@ def solve_sequence(
     cache: dict[tuple, SupportPolygon | None] = {}
     dt = np.diff(times, prepend=times[0] - (times[1] - times[0] if T > 1 else 0.01))
     grasped = grasp_exclusions(kin, inputs, target_names)
-    grasping = grasp_frames(inputs) if config.grasp_disables_balance else np.zeros(T, dtype=bool)
     limbs = [limb_of(kin, e.mapping.site) for e in inputs.effectors]
     protected_cache: dict[tuple[int, ...], tuple[set[int], np.ndarray]] = {}
 
@@ -204,8 +208,6 @@ def solve_sequence(
         extra = max(0.0, config.single_support_margin - config.com_margin)
         anticipated = _polygon(inputs, inputs.support[t], t, cache, extra)
         current = _polygon(inputs, inputs.support_now[t], t, cache, extra)
-        if grasping[t]:  # hands hold the robot: a ground support polygon is not its balance criterion
-            anticipated = current = None
         polygons: list[tuple[SupportPolygon, np.ndarray | None]] = []
         box = None
         if t > 0:

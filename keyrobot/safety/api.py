@@ -110,6 +110,10 @@ def dry_run_full(
     run = run_once(motion_path, robot_config, options)
     report = build_report(run.motion_path, run.config, run.results, options.settings())
     report["warnings"] = warnings(run)
+    from keyrobot.safety.checks.support import support_rows
+
+    # the plan's force per contact (the retarget's equilibrium test) beside what the simulation measured
+    report["planned_support"] = [{k: v for k, v in row.items() if k != "row"} for row in support_rows(run.context)]
     if options.robust:
         from keyrobot.safety.robust import run_robust
 

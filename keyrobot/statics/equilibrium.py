@@ -3,13 +3,13 @@
 Unknowns: the pyramid edge coefficients ``lambda >= 0`` of every contact point (``contacts.py``),
 in units of the robot's weight W = m |g|. One QP (daqp) per test::
 
-    min   sum_p |f_p / W|^2 + w_tau sum_j (tau_j / tau_hold_j)^2 + eps |lambda|^2     (spread the load)
+    min   sum_p (|f_p|^2 + w_t |f_p,t|^2) / W^2 + w_tau sum_j (tau_j / tau_hold_j)^2 + eps |lambda|^2
     s.t.  sum_p f_p = -m g,   sum_p (p - c) x f_p = 0                         (forces, moments about the CoM)
           lambda >= 0                                                        (push only, inside the cones)
           -tau_hold <= tau = g(q) - sum_p J_p^T f_p <= tau_hold               (when an Actuation is given)
 
 Result (``Equilibrium``): ``feasible``; ``margin``, the smaller of the free friction capacity
-``1 - max_p |f_t| / (mu f_n)`` and the free holding torque ``1 - max_j |tau_j| / tau_hold_j`` of the
+``1 - max_c |F_t| / (mu F_n)`` (of each contact's resultant carrying at least 1 % of W) and the free holding torque ``1 - max_j |tau_j| / tau_hold_j`` of the
 solution (1: nothing used, 0: at a limit, < 0: infeasible; -1 when no contact forces at all can
 balance the pose), with ``limiting`` naming the contact or joint; the force per contact; the worst
 joint and its torque as a fraction of stall. The margin is that of the load-spreading solution, so
@@ -28,10 +28,11 @@ from keyrobot.statics.contacts import EDGES, Contact, cross, pyramids
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 TORQUE_WEIGHT = 0.1  # weight of the squared torque fractions against the squared force fractions
+TANGENTIAL_WEIGHT = 10.0  # extra weight of the squared tangential forces: friction only where it is needed
 _REGULARISATION = 1e-6
 _INF = 1e30
 _EQUALITY, _OPTIMAL = 5, 1
-_LOADED = 1e-6  # of W: a point force below this carries nothing
+_LOADED = 0.01  # of W: a contact carrying less is not judged on its friction (its direction is noise)
 
 
 class Actuation(NamedTuple):
@@ -84,6 +85,8 @@ class _Layout(NamedTuple):
     point_of_edge: np.ndarray
     hessian: np.ndarray  # (G, G) force-spreading term plus regularisation
     summing: np.ndarray  # (C, P) point -> contact
+    contact_normals: np.ndarray  # (C, 3)
+    contact_friction: np.ndarray  # (C,)
     bounds: tuple[np.ndarray, np.ndarray, np.ndarray]  # lambda >= 0 and the 6 equalities: upper, lower, sense
 
 
@@ -103,7 +106,10 @@ def _layout(contacts: Sequence[Contact]) -> _Layout:
     edges = np.repeat(pyramids(normals, friction), counts, axis=0).reshape(-1, 3)
     point_of_edge = np.repeat(np.arange(P), EDGES)
     G = P * EDGES
-    hessian = 2.0 * (edges @ edges.T) * (point_of_edge[:, None] == point_of_edge[None, :])
+    edge_normals = normals[contact_of_point][point_of_edge]
+    tangential = edges - np.einsum("gk,gk->g", edges, edge_normals)[:, None] * edge_normals
+    same_point = point_of_edge[:, None] == point_of_edge[None, :]
+    hessian = 2.0 * (edges @ edges.T + TANGENTIAL_WEIGHT * tangential @ tangential.T) * same_point
     hessian[np.diag_indices(G)] += _REGULARISATION
     summing = (contact_of_point[None, :] == np.arange(len(contacts))[:, None]).astype(float)
     bounds = (
@@ -112,7 +118,7 @@ def _layout(contacts: Sequence[Contact]) -> _Layout:
         np.concatenate([np.zeros(G, np.int32), np.full(6, _EQUALITY, np.int32)]),
     )
     layout = _Layout(contact_of_point, normals[contact_of_point], friction[contact_of_point], edges,
-                     point_of_edge, hessian, summing, bounds)  # fmt: skip
+                     point_of_edge, hessian, summing, normals, friction, bounds)  # fmt: skip
     if len(_LAYOUTS) > 256:
         _LAYOUTS.clear()
     _LAYOUTS[key] = layout
@@ -236,17 +242,19 @@ def solve_batch(
             X[t], held[t] = x, True
     X = np.maximum(X, 0.0)
     forces_p = np.einsum("tpe,pek->tpk", X.reshape(T, -1, EDGES), layout.edges.reshape(-1, EDGES, 3))
-    fn = np.einsum("tpk,pk->tp", forces_p, layout.normals)
-    ft = np.sqrt(np.maximum(np.einsum("tpk,tpk->tp", forces_p, forces_p) - fn * fn, 0.0))
-    loaded = (fn > _LOADED) & (layout.friction > 0)
-    usage_p = np.where(loaded, ft / np.maximum(layout.friction * fn, 1e-300), 0.0)
-    worst_p = np.argmax(usage_p, axis=1)
-    usage = usage_p[np.arange(T), worst_p]
-    forces = weight * np.einsum("cp,tpk->tck", layout.summing, forces_p)
+    resultant = np.einsum("cp,tpk->tck", layout.summing, forces_p)  # (T, C, 3) in weights
+    forces = weight * resultant
+    # Coulomb on each contact's resultant (a rectangle's wrench cone bounds its resultant by mu f_n)
+    normals_c, friction_c = layout.contact_normals, layout.contact_friction
+    fn = np.einsum("tck,ck->tc", resultant, normals_c)
+    ft = np.sqrt(np.maximum(np.einsum("tck,tck->tc", resultant, resultant) - fn * fn, 0.0))
+    loaded = (fn > _LOADED) & (friction_c > 0)
+    usage_c = np.where(loaded, ft / np.maximum(friction_c * fn, 1e-300), 0.0)
+    worst_c = np.argmax(usage_c, axis=1)
+    usage = usage_c[np.arange(T), worst_c]
     margin = 1.0 - usage
     names = [c.name for c in contacts]
-    limiting_index = layout.contact_of_point[worst_p]
-    limiting = [names[i] for i in limiting_index]
+    limiting = [names[i] for i in worst_c]
     torques = np.zeros((T, J))
     fraction = np.full(T, np.nan)
     worst_joint = [""] * T

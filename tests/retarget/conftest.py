@@ -26,3 +26,19 @@ def retargeted(op3: RobotConfig) -> dict:
         robot_motion, report = retarget(motion, op3)
         out[name] = (motion, robot_motion, report)
     return out
+
+
+SHIPPED = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
+
+
+@pytest.fixture(scope="session")
+def shipped(op3: RobotConfig) -> dict:
+    """name -> (character motion, robot motion, report) for the shipped scenarios (synth, then retarget)."""
+    planning = pytest.importorskip("keyrobot.planning.synthesize", reason="the synth stage is not merged")
+    scenario_module = pytest.importorskip("keyrobot.planning.scenario")
+    out = {}
+    for name in SHIPPED:
+        character = planning.synthesize(scenario_module.load_scenario(name), fps=100.0).motion
+        robot_motion, report = retarget(character, op3)
+        out[name] = (character, robot_motion, report)
+    return out

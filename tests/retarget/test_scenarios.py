@@ -10,8 +10,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from keyrobot.motion import Motion
-from keyrobot.retarget import retarget
 from keyrobot.robot_config import RobotConfig
 from keyrobot.scene import scene_from_dict
 from tests.retarget.support import com_margins, measure, quasi_static_mask, stance_runs
@@ -30,17 +28,10 @@ MARGIN = 0.05
 SLIDE_LIMITATIONS = {
     "bicycle_mount": "the OP3 cannot mount the scaled bicycle: the handlebars are ~0.3 m out of reach and the "
     "saddle 5 cm off; the stance rows become infeasible and the feet are dragged",
+    "ladder_climb": "with balance on every frame (hands push, no grasp exemption) the human-scale ladder is beyond the "
+    "OP3: at the left foot's lift-off (13.4 s) the hands are 116-157 mm off their rungs, the balance rows conflict "
+    "with the stances and the foot slides 5.7 mm in the fallback; op3/ladder_climb replaces it",
 }
-
-
-@pytest.fixture(scope="module")
-def shipped(op3: RobotConfig) -> dict[str, tuple[Motion, Motion, dict]]:
-    out = {}
-    for name in SCENARIOS:
-        character = planning.synthesize(scenario_module.load_scenario(name), fps=100.0).motion
-        robot_motion, report = retarget(character, op3)
-        out[name] = (character, robot_motion, report)
-    return out
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ from keyrobot.safety.checks.contacts import (
 )
 from keyrobot.safety.checks.fall import FallHeight, FallTilt
 from keyrobot.safety.checks.joints import JointLimits, JointVelocity, SimulatedJointLimits, Tracking
+from keyrobot.safety.checks.support import PlannedSupport
 from keyrobot.safety.checks.torque import TorqueSaturation, TorqueThermal
 
 ALL_CHECKS: tuple[type[Check], ...] = (
@@ -30,6 +31,7 @@ ALL_CHECKS: tuple[type[Check], ...] = (
     Tracking,
     Slip,
     Impact,
+    PlannedSupport,
 )
 
 __all__ = ["ALL_CHECKS", "Check", "CheckResult"]
