@@ -55,8 +55,15 @@ def patch_corners(
 
 
 def support_polygon(points_xy: np.ndarray) -> SupportPolygon | None:
-    """Half-plane form of the convex hull of the patch corners (n, 2); None when degenerate."""
-    hull = convex_hull(points_xy)
+    """Half-plane form of the convex hull of the patch corners (n, 2); None when degenerate.
+
+    Qhull (scipy) does the hull: the Python monotone chain cost ~1 ms per frame on ladder climbs."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = points_xy[ConvexHull(points_xy).vertices]  # counter-clockwise in 2-D
+    except (QhullError, ValueError):
+        return None
     if len(hull) < 3:
         return None
     edges = np.roll(hull, -1, axis=0) - hull
@@ -173,6 +180,22 @@ def contact_surfaces(
     return ContactSurfaces(normals, friction)
 
 
+def surface_frames(R_world: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) frames [x, y, n] in the plane normal to ``normals`` (k, 3), x along the site's x axis."""
+    from keyrobot.statics.contacts import cross
+
+    x = R_world[:, :, 0] - np.einsum("ki,ki->k", R_world[:, :, 0], normals)[:, None] * normals
+    norm = np.sqrt(np.einsum("ki,ki->k", x, x))
+    if np.any(norm <= 1e-9):  # the site's x axis along the normal: any tangent will do
+        x = np.where((norm > 1e-9)[:, None], x, cross(normals, np.array([0.0, 1.0, 0.0])))
+        norm = np.sqrt(np.einsum("ki,ki->k", x, x))
+    x = x / norm[:, None]
+    return np.stack([x, cross(normals, x), normals], axis=2)
+
+
+CORNER_SIGNS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+
+
 def statics_contacts(
     names: list[str],
     patches: list[tuple[float, ...]],
@@ -186,19 +209,20 @@ def statics_contacts(
     """The statics contacts of the ``active`` (E,) effectors at one frame: a patch effector's rectangle
     (half sizes ``patches[k]``) in the plane normal to its surface, turned by the site's x axis; an
     effector without a patch (a hand) one point. p_world (E, 3), R_world (E, 3, 3), normals (E, 3)."""
-    from keyrobot.statics import point_contact, rectangle_contact
+    from keyrobot.statics import Contact
 
+    keys = np.flatnonzero(active)
+    if len(keys) == 0:
+        return []
+    frames = surface_frames(R_world[keys], normals[keys])
     out = []
-    for k in np.flatnonzero(active):
-        n = normals[k]
-        if not patches[k]:
-            out.append(point_contact(names[k], p_world[k], n, float(friction[k]), bodies[k]))
-            continue
-        x = R_world[k][:, 0] - (R_world[k][:, 0] @ n) * n
-        norm = float(np.linalg.norm(x))
-        x = x / norm if norm > 1e-9 else np.cross(n, [0.0, 1.0, 0.0]) / max(float(np.linalg.norm(np.cross(n, [0.0, 1.0, 0.0]))), 1e-9)
-        frame = np.column_stack([x, np.cross(n, x), n])
-        out.append(rectangle_contact(names[k], p_world[k], frame, patches[k][:2], n, float(friction[k]), bodies[k]))
+    for i, k in enumerate(keys):
+        if patches[k]:
+            half = np.asarray(patches[k][:2], dtype=float)
+            points = p_world[k] + (CORNER_SIGNS * half) @ frames[i, :, :2].T
+        else:
+            points = p_world[k][None, :]
+        out.append(Contact(names[k], points, normals[k], float(friction[k]), bodies[k]))
     return out
 
 

@@ -16,7 +16,13 @@ import mujoco
 import numpy as np
 
 from keyrobot.motion import Motion
-from keyrobot.retarget.balance import body_friction, contact_surfaces, statics_contacts
+from keyrobot.retarget.balance import (
+    CORNER_SIGNS,
+    body_friction,
+    contact_surfaces,
+    statics_contacts,
+    surface_frames,
+)
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.robot_config import RobotConfig
 from keyrobot.statics import gravity_torques, parse_statics_section, point_jacobians, solve_batch
@@ -88,51 +94,62 @@ def holding_test(
     qpos = np.hstack([motion.root_position, motion.root_orientation, motion.joint_positions])
     mass = float(model.body_subtreemass[kin.base_body])
     J = len(dofs)
-    per_frame: list[list] = []
     com = np.empty((T, 3))
     gravity = np.empty((T, J))
+    p_all = np.empty((T, E, 3))
+    R_all = np.empty((T, E, 3, 3))
     for t in range(T):
         kin.set_qpos(qpos[t])
         com[t] = data.subtree_com[kin.base_body]
         gravity[t] = gravity_torques(model, data, dofs)
-        p = data.site_xpos[sites]
-        R = data.site_xmat[sites].reshape(-1, 3, 3)
-        if targets_world is not None:
-            missed[t] = np.where(labelled[t], np.linalg.norm(p - targets_world[t], axis=1), 0.0)
-            active[t] &= missed[t] <= SUPPORT_REACH
-        per_frame.append(statics_contacts(names, patches, bodies, p, R, surfaces.normals[t], surfaces.friction[t], active[t]))
-    # Jacobians need the frame's kinematics: group the frames by layout, then fill per frame
-    groups: dict[tuple, list[int]] = {}
-    for t, contacts in enumerate(per_frame):
-        key = tuple((c.name, len(c.points), *np.round(c.normal, 9), round(c.friction, 9)) for c in contacts)
-        groups.setdefault(key, []).append(t)
+        p_all[t] = data.site_xpos[sites]
+        R_all[t] = data.site_xmat[sites].reshape(-1, 3, 3)
+    if targets_world is not None:
+        missed = np.where(labelled, np.linalg.norm(p_all - targets_world, axis=2), 0.0)
+        active &= missed <= SUPPORT_REACH
+    # contact points of every effector in every frame, vectorised (patch corners in the surface plane)
+    normals = np.where(active[..., None], surfaces.normals, [0.0, 0.0, 1.0])
+    points_by_effector = []
+    for k in range(E):
+        if patches[k]:
+            frames = surface_frames(R_all[:, k], normals[:, k])
+            corners = (CORNER_SIGNS * np.asarray(patches[k][:2]))  # (4, 2)
+            points_by_effector.append(p_all[:, k, None, :] + np.einsum("cj,tij->tci", corners, frames[:, :, :2]))
+        else:
+            points_by_effector.append(p_all[:, k, None, :])
+    # frames sharing a layout (active contacts, their normals and friction) are one batch
+    signature = np.hstack([active, np.round(normals * active[..., None], 9).reshape(T, -1),
+                           np.round(surfaces.friction * active, 9)])  # fmt: skip
+    _, group_of = np.unique(signature, axis=0, return_inverse=True)
     feasible = np.zeros(T, bool)
     margin = np.full(T, -1.0)
     limiting = ["no contact"] * T
     fraction = np.full(T, np.nan)
     worst_joint = [""] * T
     forces = np.zeros((T, E, 3))
-    index = {n: k for k, n in enumerate(names)}
-    for key, frames in groups.items():
-        if not key:
-            for t in frames:
+    for g in range(int(group_of.max()) + 1 if T else 0):
+        rows = np.flatnonzero(group_of.ravel() == g)
+        first = int(rows[0])
+        keys = np.flatnonzero(active[first])
+        if len(keys) == 0:
+            for t in rows:
                 j = int(np.argmax(np.abs(gravity[t]) / stall))
                 fraction[t], worst_joint[t] = abs(gravity[t, j]) / stall[j], kin.joint_names[j]
             continue
-        template = per_frame[frames[0]]
-        points = np.stack([np.vstack([c.points for c in per_frame[t]]) for t in frames])
-        point_bodies = np.concatenate([np.full(len(c.points), c.body) for c in template])
-        jac = np.empty((len(frames), points.shape[1], 3, J))
-        for i, t in enumerate(frames):
+        template = statics_contacts(names, patches, bodies, p_all[first], R_all[first], surfaces.normals[first],
+                                    surfaces.friction[first], active[first])  # fmt: skip
+        points = np.concatenate([points_by_effector[k][rows] for k in keys], axis=1)
+        point_bodies = np.concatenate([np.full(points_by_effector[k].shape[1], bodies[k]) for k in keys])
+        jac = np.empty((len(rows), points.shape[1], 3, J))
+        for i, t in enumerate(rows):
             kin.set_qpos(qpos[t])
             jac[i] = point_jacobians(model, data, points[i], point_bodies, dofs)
-        result = solve_batch(template, points, mass, com[frames], gravity[frames], jac, limit, stall, kin.joint_names)
-        rows = np.asarray(frames)
+        result = solve_batch(template, points, mass, com[rows], gravity[rows], jac, limit, stall, kin.joint_names)
         feasible[rows], margin[rows], fraction[rows] = result.feasible, result.margin, result.torque_fraction
-        for i, t in enumerate(frames):
+        for i, t in enumerate(rows):
             limiting[t], worst_joint[t] = result.limiting[i], result.worst_joint[i]
-        for c, contact in enumerate(template):
-            forces[rows, index[contact.name]] = result.forces[:, c]
+        for c, k in enumerate(keys):
+            forces[rows, k] = result.forces[:, c]
     return Holding(feasible, margin, limiting, fraction, worst_joint, forces, active, names, surfaces.normals,
                    surfaces.friction, missed)  # fmt: skip
 

@@ -112,18 +112,20 @@ class _Regions:
         """CoM distance [m] inside the region at output frame t (None: no region)."""
         h = self.holding
         active = h.active[t]
-        effectors = self.inputs.effectors
-        contacts = statics_contacts(
-            h.names, [tuple(e.mapping.support_patch) for e in effectors], [-1] * len(effectors),
-            self.p[t], self.R[t], h.normals[t], h.friction[t], active,
-        )  # fmt: skip
-        if all(float(c.normal[2]) >= VERTICAL for c in contacts):  # the hull: cheap, computed exactly
-            region = balance_region(contacts, self.mass)
-        else:
-            key = tuple((k, *np.round(self.p[t, k], 3), *np.round(h.normals[t, k], 6)) for k in np.flatnonzero(active))
-            if key not in self.cache:
-                self.cache[key] = balance_region(contacts, self.mass)
-            region = self.cache[key]
+        # stances hold still: the hull is cached by its points to 1 um (exact for the report's 0.01 mm), the
+        # LP region (milliseconds) by the contacts to 1 mm
+        vertical = bool(np.all(h.normals[t, active, 2] >= VERTICAL))
+        digits = 6 if vertical else 3
+        key = tuple((k, *np.round(self.p[t, k], digits), *np.round(self.R[t, k, :, 0], digits),
+                     *np.round(h.normals[t, k], 6)) for k in np.flatnonzero(active))  # fmt: skip
+        if key not in self.cache:
+            effectors = self.inputs.effectors
+            contacts = statics_contacts(
+                h.names, [tuple(e.mapping.support_patch) for e in effectors], [-1] * len(effectors),
+                self.p[t], self.R[t], h.normals[t], h.friction[t], active,
+            )  # fmt: skip
+            self.cache[key] = balance_region(contacts, self.mass)
+        region = self.cache[key]
         return None if region is None else signed_margin(region, com_xy)
 
 
