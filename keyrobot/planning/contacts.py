@@ -46,6 +46,9 @@ class Contact:
     ball: np.ndarray | None = None
     strip: float | None = None
     """[m] a flat foot lying across a bar supports only on a strip this long (either side of ``point``)."""
+    normal: np.ndarray | None = None
+    """(3,) the direction in which the target pushes the effector (a hand on a bar: its approach
+    direction); None: straight up."""
     flat: bool = False
     """The sole stays flat on this contact: a rigid robot foot on a bar or a pedal rests on its sole centre,
     and lifting its heel about the front edge would move it off."""
@@ -89,7 +92,8 @@ def resolve(spec: ContactSpec, scene: Scene, skeleton: Skeleton, facing: float) 
         sole_to_ball = d.ball_front - 0.5 * (d.ball_front - d.heel_back)
         strip = max(float(target.radius), BAR_STRIP) if target.kind == "bar" else None
         flat = skeleton.rigid_feet and (target.kind == "bar" or target.foot_point == "ball")
-        return Contact(eff, spec.target, "foot", top, yaw, eff, spec.where, top + sole_to_ball * fwd, strip, flat)
+        return Contact(eff, spec.target, "foot", top, yaw, eff, spec.where, top + sole_to_ball * fwd, strip,
+                       flat=flat)
     if eff in ("l_hand", "r_hand"):
         gap = PALM_GAP if skeleton.body is None or skeleton.body.palm_gap is None else skeleton.body.palm_gap
         if target.kind == "bar":
@@ -97,9 +101,11 @@ def resolve(spec: ContactSpec, scene: Scene, skeleton: Skeleton, facing: float) 
             approach = target.normal - 0.7 * fwd
             approach = approach / np.linalg.norm(approach)
             palm = base + (target.radius + gap) * approach
+            normal = approach
         else:
             palm = base + gap * target.normal
-        return Contact(eff, spec.target, "hand", palm, facing, eff, spec.where)
+            normal = np.asarray(target.normal, float)
+        return Contact(eff, spec.target, "hand", palm, facing, eff, spec.where, normal=normal)
     if eff == "pelvis":
         yaw = facing if spec.yaw is None else spec.yaw
         return Contact(eff, spec.target, "seat", base.copy(), yaw, eff, spec.where)

@@ -15,8 +15,8 @@ from keyrobot.character.ik import leg_ik_pose
 from keyrobot.character.rotations import rot_y, rot_z
 from keyrobot.character.skeleton import Skeleton
 from keyrobot.errors import PlanningError
-from keyrobot.planning.balance import balance_target, convex_hull, margin
-from keyrobot.planning.contacts import Contact, support_points
+from keyrobot.planning.balance import balance_target, margin
+from keyrobot.planning.contacts import Contact
 from keyrobot.planning.posture import (
     ArmGoal,
     LegGoal,
@@ -28,6 +28,7 @@ from keyrobot.planning.posture import (
 )
 from keyrobot.planning.rules import ankle_from_ball, max_pelvis_height, pelvis_height
 from keyrobot.planning.scenario import PlannerSettings
+from keyrobot.planning.support import support_polygon
 
 MAX_LEAN = 1.6
 """Largest trunk lean [rad] the planner uses (pelvis tilt + spine + chest)."""
@@ -179,8 +180,7 @@ class PoseBuilder:
         used = [e for e in support if e in contacts]
         key = tuple((e, id(contacts[e]), lifts.get(e, 0.0) < 1e-3) for e in used)
         if key not in self._hulls:
-            pts = [support_points(contacts[e], self.sk, lifts.get(e, 0.0)) for e in used]
-            hull = convex_hull(np.concatenate(pts)) if pts else np.zeros((0, 2))
+            hull = support_polygon([contacts[e] for e in used], self.sk, lifts)
             self._hulls[key] = (hull, [contacts[e] for e in used])  # the contacts keep their ids alive
         return self._hulls[key][0]
 

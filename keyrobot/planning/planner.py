@@ -25,8 +25,8 @@ import numpy as np
 from keyrobot.character.rotations import rot_y, slerp_matrix
 from keyrobot.character.skeleton import Skeleton
 from keyrobot.errors import PlanningError
-from keyrobot.planning.balance import convex_hull, margin
-from keyrobot.planning.contacts import Contact, resolve, support_points
+from keyrobot.planning.balance import margin
+from keyrobot.planning.contacts import Contact, resolve
 from keyrobot.planning.keyposes import KeyPose, PoseBuilder, Swing
 from keyrobot.planning.rules import (
     beta_for_step,
@@ -37,6 +37,7 @@ from keyrobot.planning.rules import (
     swing_tangents,
 )
 from keyrobot.planning.scenario import PoseSpec, Scenario
+from keyrobot.planning.support import support_polygon
 from keyrobot.scene import Scene
 
 FEET = ("l_foot", "r_foot")
@@ -108,8 +109,7 @@ class Planner:
         stance = current.contacts
 
         def unload(ch: Change) -> float:
-            left = [support_points(c, self.skeleton) for e, c in stance.items() if e != ch.effector]
-            hull = convex_hull(np.concatenate(left)) if left else np.zeros((0, 2))
+            hull = support_polygon([c for e, c in stance.items() if e != ch.effector], self.skeleton, {})
             return float(margin(hull, current.com[:2])) if len(hull) else -np.inf
 
         first = [ch for ch in changes if ch.effector == "pelvis" and ch.old is not None]

@@ -9,9 +9,9 @@ import tomllib
 import numpy as np
 
 from keyrobot.character.rotations import quat_to_matrix
-from keyrobot.planning.balance import convex_hull, margin
-from keyrobot.planning.contacts import support_points
+from keyrobot.planning.balance import margin
 from keyrobot.planning.scenario import parse_scenario
+from keyrobot.planning.support import support_polygon
 from keyrobot.planning.synthesize import Synthesis
 from keyrobot.resources import scenario_path
 
@@ -74,7 +74,7 @@ def goal_errors(result: Synthesis) -> tuple[float, float, float]:
 
 
 def worst_keypose_balance(result: Synthesis) -> float:
-    """Smallest margin [m] of the CoM (recomputed from the motion) inside the support polygon of each
+    """Smallest margin [m] of the CoM (recomputed from the motion) inside the support region of each
     quasi-static key-pose (negative = outside)."""
     m, sk = result.motion, result.skeleton
     com = sk.center_of_mass(m.joint_positions, m.root_position, m.root_orientation)
@@ -82,9 +82,9 @@ def worst_keypose_balance(result: Synthesis) -> float:
     for kp, f in zip(result.keyposes, result.trajectory.key_frames, strict=True):
         if not kp.quasi_static:
             continue
-        pts = [support_points(kp.contacts[e], sk, kp.lifts.get(e, 0.0)) for e in kp.support]
-        hull = convex_hull(np.concatenate(pts))
-        worst = min(worst, float(margin(hull, com[f, :2])))
+        # the region of the supports: the support polygon, or with a hand the push-only equilibrium region
+        hull = support_polygon([kp.contacts[e] for e in kp.support], sk, kp.lifts)
+        worst = min(worst, float(margin(hull, com[f, :2])) if len(hull) else -np.inf)
     return worst
 
 
