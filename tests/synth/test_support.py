@@ -7,14 +7,15 @@ import numpy as np
 from keyrobot.character.skeleton import Skeleton
 from keyrobot.planning.balance import convex_hull, margin
 from keyrobot.planning.contacts import Contact, support_points
-from keyrobot.planning.support import support_polygon
+from keyrobot.planning.support import FRICTION_MARGIN, SCENE_FRICTION, support_polygon
+from keyrobot.statics import effective_friction, point_contact, support_region
 
 SK = Skeleton.from_height(1.7)
 
 
 def _foot(side: str, x: float, y: float) -> Contact:
     sole = np.array([x, y, 0.0])
-    return Contact(f"{side}_foot", "ground", "foot", sole, 0.0, f"{side}_foot", "test", sole + [0.13, 0.0, 0.0])
+    return Contact(f"{side}_foot", "ground", "foot", sole, 0.0, f"{side}_foot", "test", sole + np.array([0.13, 0.0, 0.0]))
 
 
 def _hand(x: float, z: float, normal) -> Contact:
@@ -29,15 +30,21 @@ def test_feet_only_is_the_support_polygon() -> None:
     assert len(support_polygon([], SK, {})) == 0
 
 
-def test_a_hand_pushing_down_on_a_bar_extends_the_region_like_a_point() -> None:
-    """A hand on top of a bar, pushed straight up: the region holds at least the hull with the hand point
-    (friction at two heights adds moments, so it may hold more); pushed only backwards it no longer holds a
-    CoM far ahead of the feet."""
+def test_a_hand_on_a_bar_uses_the_equilibrium_region() -> None:
+    """A hand on top of a bar (the bar pushes up) lets the CoM go ahead of the feet, at least as far as the
+    hull with the hand point (friction at two heights adds moments, so it may hold more); the region is
+    the statics' projection of the same push-only contacts."""
     feet = [_foot("l", 0.0, 0.1), _foot("r", 0.0, -0.1)]
-    ahead = np.array([0.4, 0.0])
-    up = support_polygon([*feet, _hand(0.6, 1.0, [0.0, 0.0, 1.0])], SK, {})
-    assert margin(up, ahead[None])[0] > 0.01
-    hull = convex_hull(np.concatenate([support_points(c, SK) for c in feet] + [np.array([[0.6, 0.0]])]))
-    assert float(margin(up, ahead[None])[0]) >= float(margin(hull, ahead[None])[0]) - 0.003
-    back = support_polygon([*feet, _hand(0.6, 1.0, [-1.0, 0.0, 0.15])], SK, {})
-    assert len(back) == 0 or margin(back, ahead[None])[0] < 0.0
+    hand = _hand(0.6, 1.0, [0.0, 0.0, 1.0])
+    ahead = np.array([[0.4, 0.0]])
+    alone = support_polygon(feet, SK, {})
+    up = support_polygon([*feet, hand], SK, {})
+    hull = convex_hull(np.concatenate([*(support_points(c, SK) for c in feet), np.array([[0.6, 0.0]])]))
+    assert margin(alone, ahead)[0] < 0.0 < margin(hull, ahead)[0] - 0.003 <= margin(up, ahead)[0]
+    mu = effective_friction(SCENE_FRICTION, SCENE_FRICTION, FRICTION_MARGIN)
+    points = [np.append(p, 0.0) for c in feet for p in support_points(c, SK)] + [hand.point]
+    normals = [np.array([0.0, 0.0, 1.0])] * (len(points) - 1) + [hand.normal]
+    direct = support_region([point_contact(f"c{i}", p, n, mu) for i, (p, n) in enumerate(zip(points, normals, strict=True))],
+                            tolerance=0.002)  # fmt: skip
+    for probe in (ahead, np.array([[0.1, 0.05]]), np.array([[-0.3, 0.0]])):
+        assert abs(margin(up, probe)[0] - margin(direct.vertices, probe)[0]) < 1e-9
