@@ -24,7 +24,7 @@ def build_variant(folder: Path) -> RobotConfig:
         ('_ank_pitch_link" pos="0 0 -0.110"', '_ank_pitch_link" pos="0 0 -0.13"'),
         ('fromto="0 0 -0.025 0 0 -0.088"', 'fromto="0 0 -0.025 0 0 -0.105"'),
         ('fromto="0 0 -0.02 0 0 -0.085"', 'fromto="0 0 -0.02 0 0 -0.105"'),
-        ('<joint name="l_knee" axis="0 1 0" range="-0.04 2.32"/>',
+        ('<joint name="l_knee" axis="0 1 0" range="-0.04 2.45"/>',
          f'<joint name="l_knee" axis="0 1 0" range="-0.04 {KNEE_MAX}"/>'),
     ):  # fmt: skip
         assert xml.count(old) >= 1, old
@@ -35,8 +35,8 @@ def build_variant(folder: Path) -> RobotConfig:
         'mjcf = "../../sim/robots/op3/op3.xml"', 'mjcf = "long_legs.xml"'
     )
     knee = toml.index("[joints.l_knee]")
-    line = toml.index("max_position = 2.32", knee)
-    toml = toml[:line] + f"max_position = {KNEE_MAX}" + toml[line + len("max_position = 2.32") :]
+    line = toml.index("max_position = 2.45", knee)
+    toml = toml[:line] + f"max_position = {KNEE_MAX}" + toml[line + len("max_position = 2.45") :]
     (folder / "long_legs.toml").write_text(toml)
     return load_robot_config(folder / "long_legs.toml")
 
