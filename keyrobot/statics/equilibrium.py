@@ -146,19 +146,6 @@ def torque_rows(asm: Assembled, actuation: Actuation, weight: float) -> np.ndarr
     return -weight * rows.reshape(rows.shape[0], P * EDGES)
 
 
-def point_forces(asm: Assembled, coefficients: np.ndarray) -> np.ndarray:
-    """(P, 3) force of each point from the edge coefficients (G,) (same units)."""
-    return (coefficients.reshape(-1, EDGES, 1) * asm.edges.reshape(-1, EDGES, 3)).sum(axis=1)
-
-
-def friction_usage(asm: Assembled, forces: np.ndarray, weight: float) -> np.ndarray:
-    """(P,) |f_t| / (mu f_n) of each loaded point (0 unloaded or frictionless)."""
-    fn = np.einsum("pk,pk->p", forces, asm.normals)
-    ft = np.linalg.norm(forces - fn[:, None] * asm.normals, axis=1)
-    loaded = (fn > _LOADED * weight) & (asm.friction > 0)
-    return np.where(loaded, ft / np.maximum(asm.friction * np.maximum(fn, 1e-300), 1e-300), 0.0)
-
-
 class BatchResult(NamedTuple):
     """The tests of T frames of one contact layout: feasible (T,), margin (T,), limiting (T,) names,
     forces (T, C, 3) [N], friction_usage (T,), torque_fraction (T,) (nan without actuation),

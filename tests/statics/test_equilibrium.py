@@ -174,3 +174,11 @@ def test_a_batch_equals_the_frames_one_by_one(op3_stand) -> None:
         assert batch.frame(t).feasible == one.feasible and batch.limiting[t] == one.limiting
         assert batch.forces[t] == pytest.approx(one.forces, abs=1e-6)
         assert batch.margin[t] == pytest.approx(one.margin, abs=1e-9)
+
+
+def test_a_sole_across_a_rung_holds_only_a_com_over_the_line() -> None:
+    from keyrobot.statics import line_contact
+
+    rung = [line_contact("l_foot", [0.0, -0.04, 0.2], [0.0, 0.04, 0.2], UP, 0.8)]
+    assert solve_equilibrium(rung, MASS, np.array([0.0, 0.01, 0.5])).feasible
+    assert not solve_equilibrium(rung, MASS, np.array([0.01, 0.0, 0.5])).feasible  # 1 cm beside the line
