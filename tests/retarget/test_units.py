@@ -79,7 +79,8 @@ def test_time_scaling_meets_limits_and_reports_the_factor() -> None:
     out = time_scale(times, q, np.array([7]), v_max, a_max, 100.0)
     velocity, acceleration = finite_differences(out.times, out.qpos[:, [7]])
     assert np.abs(velocity).max() <= 1.0 and np.abs(acceleration).max() <= 4.0
-    assert out.within_limits and out.factor > 2.0
+    # any timing inside |v| <= 1, |a| <= 4 needs 1.5 / 1 + 1 / 4 = 1.75 s (accelerate, coast, brake)
+    assert out.within_limits and 1.75 <= out.factor <= 1.1 * 1.75
     assert out.qpos[:, 7].max() <= 1.5 + 1e-12  # PCHIP does not overshoot
     assert out.times[-1] == pytest.approx(out.factor * 1.0, abs=0.011)
 
