@@ -28,6 +28,9 @@ from keyrobot.retarget.timescale import time_scale
 from keyrobot.robot_config import RobotConfig
 
 
+QUASI_STATIC_ACCELERATION_FRACTION = 0.5  # of the joints' acceleration limits, in quasi-static frames
+
+
 @dataclass(frozen=True)
 class RetargetOptions:
     """Per-run options. ``joint_margin`` [rad] overrides the config's; ``fps`` [Hz] of the output
@@ -153,6 +156,13 @@ def retarget(
         v_max, a_max = np.tile(v_max, 2), np.tile(a_max, 2)
     if not options.time_scaling:
         v_max, a_max = np.full(len(joint_columns), np.inf), np.full(len(joint_columns), np.inf)
+    else:
+        T = len(motion.times)
+        v_max = np.broadcast_to(v_max, (T, len(joint_columns)))
+        a_max = np.broadcast_to(a_max, (T, len(joint_columns))).copy()
+        # quasi-static stretches (weight shifts) move slower: at the full limits the dry-run's CoP
+        # leaves the support polygon's 5 mm margin on box_step_up
+        a_max[inputs.quasi_static] *= QUASI_STATIC_ACCELERATION_FRACTION
     timed = time_scale(motion.times, path, joint_columns, v_max, a_max, fps)
     commanded = None
     if sag is not None:
