@@ -27,7 +27,6 @@ from keyrobot.retarget.targets import EffectorFrames, contact_intervals, effecto
 from keyrobot.retarget.timescale import time_scale
 from keyrobot.robot_config import RobotConfig
 
-
 QUASI_STATIC_ACCELERATION_FRACTION = 0.5  # of the joints' acceleration limits, in quasi-static frames
 
 
