@@ -28,6 +28,8 @@ _ACCEPT = 0.995  # finite differences up to this fraction of a limit pass (round
 GRID_PER_FRAME = 8  # TOPP-RA grid points per original frame interval, to start with
 _MAX_GRID_PER_FRAME = 32  # where the finite differences need it, the grid gets this fine
 _MAX_PASSES = 40
+_TIGHTEN_POWER = 2.0  # a limit drops by the overshoot squared: converges in a few passes where the
+# overshoot responds weakly to its own limit (at a corner the neighbours' timing matters too)
 _LARGE = 1e12  # stands in for an infinite limit inside the solver
 
 
@@ -207,7 +209,7 @@ def _refine_or_tighten(
     [s_lo, s_hi] (M,) of the plan's time), in place: the original frame intervals it spans get a
     grid twice as fine (the limits hold at the grid points, so a finer grid holds them in between),
     or, once the grid there is at _MAX_GRID_PER_FRAME, that joint's ``aim`` (T-1, J) there drops by
-    the overshoot. Either way only that stretch of the path slows down."""
+    the overshoot squared. Either way only that stretch of the path slows down."""
     rows, joints = np.nonzero(ratio > _ACCEPT)
     if not len(rows):
         return
@@ -220,6 +222,8 @@ def _refine_or_tighten(
         spans[a:b] = True
         coarse = per_interval[a:b] < _MAX_GRID_PER_FRAME
         if not coarse.all():
-            scale[a:b, j] = np.minimum(scale[a:b, j], np.where(coarse, 1.0, _HEADROOM * _ACCEPT / r))
+            scale[a:b, j] = np.minimum(
+                scale[a:b, j], np.where(coarse, 1.0, (_HEADROOM * _ACCEPT / r) ** _TIGHTEN_POWER)
+            )
     per_interval[spans] = np.minimum(2 * per_interval[spans], _MAX_GRID_PER_FRAME)
     aim *= scale
