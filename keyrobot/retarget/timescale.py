@@ -114,9 +114,8 @@ def time_scale(
 
     ``joint_qpos`` (J,) columns of the limited joints; limits (J,) or per original frame (T, J)
     [rad/s], [rad/s^2] (inf: none); the output is sampled at ``fps`` [Hz] starting at 0, from rest
-    to rest. ``path_speed`` (T,) an
-    upper bound on the path speed per original frame as a fraction of the plan's (default 1: never
-    faster than the plan). Quaternion columns are renormalised.
+    to rest. ``path_speed`` (T,) an upper bound on the path speed per original frame as a fraction
+    of the plan's (default 1: never faster than the plan). Quaternion columns are renormalised.
     """
     T = times.shape[0]
     if T < 2:
@@ -133,38 +132,9 @@ def time_scale(
         profile_t, passes, within = s_knots, 1, True
         out_times, s_out = _sample(s_knots[-1], fps, lambda t: np.minimum(t, s_knots[-1]))
     else:
-        per_interval = np.full(T - 1, GRID_PER_FRAME)
-        # per original frame interval and joint: the fraction of the limits the retimer aims at
-        aim_v = np.full((T - 1, J), _HEADROOM)
-        aim_a = np.full((T - 1, J), _HEADROOM)
-        v_interval = np.minimum(v_max[:-1], v_max[1:])  # the limits over each original frame interval
-        a_interval = np.minimum(a_max[:-1], a_max[1:])
-        within = False
-        for passes in range(1, _MAX_PASSES + 1):  # noqa: B007
-            grid = path_grid(times, per_interval)
-            knot = np.searchsorted(grid, s_knots)  # the knots' grid indices
-            interval = np.clip(np.searchsorted(s_knots, grid, side="right") - 1, 0, T - 2)
-            previous = np.clip(interval - np.isin(np.arange(len(grid)), knot), 0, T - 2)  # a knot: both sides
-            dq, ddq, ddq_left = path_derivatives(path, grid, joint_qpos)
-            v_cap = np.minimum(aim_v * v_interval, _LARGE)
-            a_cap = np.minimum(aim_a * a_interval, _LARGE)
-            v_lim = np.minimum(v_cap[interval], v_cap[previous])
-            a_lim = np.minimum(a_cap[interval], a_cap[previous])
-            x_max = np.interp(grid, s_knots, speed) ** 2
-            profile = time_optimal_profile(grid, dq, ddq, v_lim, a_lim, x_max, ddq_left)
-            out_times, s_out = _sample(
-                profile.t[-1], fps, lambda t, p=profile, g=grid: path_position(p, g, t)
-            )
-            frame = np.interp(s_out, s_knots, np.arange(T))
-            lo, hi = np.floor(frame).astype(int), np.ceil(frame).astype(int)
-            v_out, a_out = np.minimum(v_max[lo], v_max[hi]), np.minimum(a_max[lo], a_max[hi])
-            ratio_v, ratio_a = _limit_ratios(out_times, path(s_out)[:, joint_qpos], v_out, a_out)
-            if ratio_v.max(initial=0.0) <= _ACCEPT and ratio_a.max(initial=0.0) <= _ACCEPT:
-                within = True
-                break
-            _refine_or_tighten(per_interval, aim_v, s_knots, s_out[:-1], s_out[1:], ratio_v)
-            _refine_or_tighten(per_interval, aim_a, s_knots, s_out[:-2], s_out[2:], ratio_a)
-        profile_t = profile.t[knot]
+        profile_t, out_times, s_out, passes, within = _optimal_timing(
+            path, s_knots, joint_qpos, v_max, a_max, speed, fps
+        )
     out = path(s_out)
     if quat_slice is not None:
         out[:, quat_slice] /= np.linalg.norm(out[:, quat_slice], axis=1, keepdims=True)
@@ -174,6 +144,51 @@ def time_scale(
     after = np.clip(np.ceil(position - 1e-9).astype(int), 0, T - 1)
     factor = float(profile_t[-1] / s_knots[-1])
     return TimeScaled(out_times, out, source, before, after, profile_t, factor, passes, within)
+
+
+def _optimal_timing(
+    path: PchipInterpolator,
+    s_knots: np.ndarray,
+    joint_qpos: np.ndarray,
+    v_max: np.ndarray,
+    a_max: np.ndarray,
+    speed: np.ndarray,
+    fps: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]:
+    """TOPP-RA timing verified on the resampled frames: (new times of the original frames (T,),
+    output times (N,), their path positions (N,), passes, whether every difference is inside)."""
+    T, J = v_max.shape
+    per_interval = np.full(T - 1, GRID_PER_FRAME)
+    # per original frame interval and joint: the fraction of the limits the retimer aims at
+    aim_v = np.full((T - 1, J), _HEADROOM)
+    aim_a = np.full((T - 1, J), _HEADROOM)
+    v_interval = np.minimum(v_max[:-1], v_max[1:])  # the limits over each original frame interval
+    a_interval = np.minimum(a_max[:-1], a_max[1:])
+    within = False
+    for passes in range(1, _MAX_PASSES + 1):  # noqa: B007
+        grid = path_grid(s_knots, per_interval)
+        knot = np.searchsorted(grid, s_knots)  # the knots' grid indices
+        interval = np.clip(np.searchsorted(s_knots, grid, side="right") - 1, 0, T - 2)
+        previous = np.clip(interval - np.isin(np.arange(len(grid)), knot), 0, T - 2)  # a knot: both sides
+        dq, ddq, ddq_left = path_derivatives(path, grid, joint_qpos)
+        v_cap = np.minimum(aim_v * v_interval, _LARGE)
+        a_cap = np.minimum(aim_a * a_interval, _LARGE)
+        x_max = np.interp(grid, s_knots, speed) ** 2
+        profile = time_optimal_profile(
+            grid, dq, ddq, np.minimum(v_cap[interval], v_cap[previous]),
+            np.minimum(a_cap[interval], a_cap[previous]), x_max, ddq_left,
+        )  # fmt: skip
+        out_times, s_out = _sample(profile.t[-1], fps, lambda t, p=profile, g=grid: path_position(p, g, t))
+        frame = np.interp(s_out, s_knots, np.arange(T))
+        lo, hi = np.floor(frame).astype(int), np.ceil(frame).astype(int)
+        v_out, a_out = np.minimum(v_max[lo], v_max[hi]), np.minimum(a_max[lo], a_max[hi])
+        ratio_v, ratio_a = _limit_ratios(out_times, path(s_out)[:, joint_qpos], v_out, a_out)
+        if ratio_v.max(initial=0.0) <= _ACCEPT and ratio_a.max(initial=0.0) <= _ACCEPT:
+            within = True
+            break
+        _refine_or_tighten(per_interval, aim_v, s_knots, s_out[:-1], s_out[1:], ratio_v)
+        _refine_or_tighten(per_interval, aim_a, s_knots, s_out[:-2], s_out[2:], ratio_a)
+    return profile.t[knot], out_times, s_out, passes, within
 
 
 def _sample(

@@ -2,15 +2,16 @@
 
 A path q(s) (here: s is the plan's own time) is given by its derivatives q'(s), q''(s) at grid
 points s_0 < ... < s_N. With x = sdot^2 and u = sddot (constant on each grid interval, so
-x_{i+1} = x_i + 2 (s_{i+1} - s_i) u_i), the limits at grid point i are linear in (x, u):
+x_{i+1} = x_i + 2 (s_{i+1} - s_i) u_i), the limits are linear in (x, u):
 
-    x |q'_j| ^ 2 <= v_j ^ 2,    |q'_j u + q''_j x| <= a_j,    x <= xdot_max ^ 2  (a path-speed bound),
+    x |q'_j| ^ 2 <= v_j ^ 2,    |q'_j u + q''_j x| <= a_j,    x <= xdot_max ^ 2  (a path-speed bound).
 
-which is TOPP-RA's collocation scheme (Pham and Pham 2018, "A new approach to time-optimal path
-parameterization based on reachability analysis"). For box limits every set involved is an
-interval in x whose ends are closed-form, so no LP solver is needed: the admissible bound of
-each grid point comes from all joint pairs at once (vectorised over the grid), the backward pass
-(controllable sets) and the greedy forward pass are one J-vector operation per grid point.
+TOPP-RA (Pham and Pham 2018, "A new approach to time-optimal path parameterization based on
+reachability analysis") with its interpolation scheme: the acceleration limits hold at both
+ends of every interval. For box limits every set involved is an interval in x with closed-form
+ends, so no LP solver is needed: the admissible bound of every grid point is a Newton root of a
+convex piecewise-linear test, all points at once, and the backward (controllable sets) and
+forward (greedy) passes are swept over all grid points, then only where something changed.
 """
 
 from __future__ import annotations
