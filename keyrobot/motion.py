@@ -9,7 +9,6 @@ that does not follow the schema, with a message naming the file and the field.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import tempfile
@@ -23,6 +22,7 @@ from typing import Any, Literal
 import numpy as np
 
 from keyrobot.errors import MotionFormatError
+from keyrobot.hashing import sha256_file  # re-exported: stages import it from here
 
 SCHEMA_VERSION = 1
 KINDS = ("character", "robot")
@@ -189,15 +189,6 @@ def new_provenance(inputs: Mapping[str, str | Path] | None = None, **extra: Any)
     }
     record.update(extra)
     return record
-
-
-def sha256_file(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def save_motion(motion: Motion, path: str | Path) -> Path:

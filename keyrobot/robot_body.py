@@ -102,6 +102,8 @@ class Leg:
     shank_length: float
     ankle_height: float  # ankle centre above the sole plane
     sole: Sole
+    foot_bodies: tuple[str, ...]  # the foot body and those below it
+    shank_body: str  # the body of the knee joint
 
     @property
     def length(self) -> float:
@@ -129,6 +131,7 @@ class Arm:
     hand_body: str
     hand_pos_body: np.ndarray
     hand_site: str | None
+    forearm_bodies: tuple[str, ...]  # the elbow's body and those below it
 
 
 @dataclass(frozen=True)
@@ -138,7 +141,9 @@ class Seat:
     ``point`` (3,): centre of the patch's bounding rectangle on the seat plane; ``patch`` (M, 2): hull
     of the lowest points (x, y) about ``point``; ``half_length``/``half_width``: its bounding
     rectangle; ``from_pelvis`` (3,): ``point`` relative to the hip centres' midpoint; ``hip_flexion``:
-    the hip joint angles of the sitting pose [rad]; ``bodies``: the bodies whose geoms touch the seat."""
+    the hip joint angles of the sitting pose [rad]; ``touching``: the bodies whose geoms make the patch;
+    ``bodies``: every body that can rest on a seat (the base and the bodies between it and the knees,
+    those with collision geoms): the dry-run and the retargeting's contact labels count their contacts."""
 
     point: np.ndarray
     patch: np.ndarray
@@ -146,7 +151,22 @@ class Seat:
     half_width: float
     from_pelvis: np.ndarray
     hip_flexion: dict[str, float]
+    touching: tuple[str, ...]
     bodies: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class BodySite:
+    """A point and frame the stages use, on ``body`` at ``pos`` (3,) with ``quat`` (4,) w-first (body frame).
+
+    ``name`` is the conventional name (``l_sole``...) or, when the MJCF has a site of that name at
+    another place, ``<name>_derived``; ``in_mjcf``: the MJCF's own site is this one (nothing to add)."""
+
+    name: str
+    body: str
+    pos: tuple[float, float, float]
+    quat: tuple[float, float, float, float]
+    in_mjcf: bool
 
 
 @dataclass(frozen=True)
@@ -171,6 +191,21 @@ class RobotBody:
     stand_pelvis_height: float | None  # pelvis above the lower sole at the neutral keyframe
     joint_margin: float
     joints: dict[str, JointGeometry]
+    sites: dict[str, BodySite]  # l_sole, r_sole, pelvis, sit, l_hand, r_hand
+
+    def contact_bodies(self, effector: str) -> tuple[str, ...]:
+        """Bodies whose contacts count for ``effector`` (l_foot, r_foot, l_hand, r_hand, pelvis, l_knee,
+        r_knee); empty for other names."""
+        side = effector[:1]
+        if effector in ("l_foot", "r_foot"):
+            return self.legs[side].foot_bodies
+        if effector in ("l_hand", "r_hand"):
+            return self.arms[side].forearm_bodies
+        if effector in ("l_knee", "r_knee"):
+            return (self.legs[side].shank_body,)
+        if effector == "pelvis":
+            return self.seat.bodies
+        return ()
 
     @property
     def hip_width(self) -> float:
@@ -495,6 +530,8 @@ def _leg(measurer: _Measurer, limb: _Limb, side: str) -> Leg:
         shank_length=float(np.linalg.norm(ankle - knee)),
         ankle_height=ankle_height,
         sole=sole,
+        foot_bodies=tuple(measurer.name(b) for b in foot_body_ids),
+        shank_body=measurer.name(int(m.jnt_bodyid[limb.joint_ids[knee_group[-1]]])),
     )
 
 
@@ -586,6 +623,7 @@ def _arm(measurer: _Measurer, limb: _Limb, side: str) -> Arm:
         hand_body=measurer.name(hand_body),
         hand_pos_body=body_rot.T @ (hand - body_pos),
         hand_site=hand_site,
+        forearm_bodies=tuple(measurer.name(b) for b in forearm),
     )
 
 
@@ -656,7 +694,8 @@ def _seat(measurer: _Measurer, legs: dict[str, Leg], pelvis: np.ndarray) -> Seat
         half_width=half_width,
         from_pelvis=point - pelvis,
         hip_flexion=flexion,
-        bodies=tuple(touching),
+        touching=tuple(touching),
+        bodies=tuple(measurer.name(b) for b in sorted(set(bodies)) if _collision_geoms(m, [b])),
     )
 
 
@@ -679,6 +718,54 @@ def _joints(measurer: _Measurer, margin: float) -> dict[str, JointGeometry]:
             axis_base=tuple(float(v) for v in np.round(measurer.base_rot.T @ axis_world, 12)),  # type: ignore[arg-type]
         )
     return joints
+
+
+_SITE_TOLERANCE = 1e-3  # m: an MJCF site this close to the derived point (same body) is used as it is
+EFFECTOR_SITES = {
+    "l_foot": "l_sole",
+    "r_foot": "r_sole",
+    "l_hand": "l_hand",
+    "r_hand": "r_hand",
+    "pelvis": "sit",
+}
+"""Effector -> the conventional name of its derived site (the root follows the ``pelvis`` site)."""
+
+
+def _sites(
+    measurer: _Measurer, legs: dict[str, Leg], arms: dict[str, Arm], pelvis: np.ndarray, seat: Seat
+) -> dict[str, BodySite]:
+    """The derived sites; an MJCF site of the same name on the same body within 1 mm is used instead."""
+    m = measurer.model
+    base = measurer.config.base_body
+    wanted: dict[str, tuple[str, np.ndarray, np.ndarray]] = {
+        "pelvis": (base, pelvis, np.eye(3)),
+        "sit": (base, seat.point, np.eye(3)),
+    }
+    for side in ("l", "r"):
+        sole = legs[side].sole
+        wanted[f"{side}_sole"] = (sole.body, sole.pos_body, sole.rotation_body)
+        wanted[f"{side}_hand"] = (arms[side].hand_body, arms[side].hand_pos_body, np.eye(3))
+    sites = {}
+    for key, (body, pos, rotation) in wanted.items():
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation, float).reshape(9))
+        name, in_mjcf = key, False
+        existing = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, key)
+        if existing >= 0:
+            same_body = measurer.name(int(m.site_bodyid[existing])) == body
+            if same_body and np.linalg.norm(m.site_pos[existing] - pos) <= _SITE_TOLERANCE:
+                in_mjcf = True
+                pos, quat = m.site_pos[existing].copy(), m.site_quat[existing].copy()
+            else:
+                name = f"{key}_derived"
+        sites[key] = BodySite(
+            name=name,
+            body=body,
+            pos=(float(pos[0]), float(pos[1]), float(pos[2])),
+            quat=(float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])),
+            in_mjcf=in_mjcf,
+        )
+    return sites
 
 
 def _retarget_value(config: RobotConfig, key: str, default: object) -> object:
@@ -764,4 +851,5 @@ def robot_body(config: RobotConfig) -> RobotBody:
         stand_pelvis_height=stand_pelvis,
         joint_margin=float(margin),
         joints=_joints(measurer, float(margin)),
+        sites=_sites(measurer, legs, arms, pelvis, seat),
     )

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from keyrobot.errors import ConfigError
-from keyrobot.motion import sha256_file
+from keyrobot.hashing import sha256_file
 from keyrobot.resources import robot_config_path
 
 SCHEMA_VERSION = 1
