@@ -13,8 +13,8 @@ Rules (documented in docs/retarget.md, "The robot's body"):
   farthest to the left (+y) and the one farthest to the right (-y) are the arms. Left is +y.
 * Joint centres: the joints of a limb are grouped from each end: a group grows while one point lies
   within ``0.1 x`` the limb's extent of every joint axis in it (``_AXIS_TOLERANCE``). A group's
-  centre is the least-squares point nearest to its axes; a single axis gives the point on it nearest
-  to the previous centre. Legs: hip group (from the base), ankle group (from the foot), knee = the
+  centre is the least-squares point nearest to its axes; a single axis (a knee, an elbow) gives the
+  point on it nearest to the centroid of the collision geoms of the segment it moves. Legs: hip group (from the base), ankle group (from the foot), knee = the
   joints between. Arms: shoulder group (from the base), elbow = the next group.
 * Sole: the lowest faces of ALL the foot's collision geoms (points within ``_FACE_TOLERANCE`` of the
   lowest point, along the base's -z at the zero pose); the support polygon is their convex hull
@@ -443,6 +443,17 @@ def _centre(anchors: np.ndarray, axes: np.ndarray, group: list[int], reference: 
     return _lines_centre(anchors[group], axes[group], reference)
 
 
+def _moved_geometry_centre(
+    measurer: _Measurer, limb: _Limb, group: list[int], fallback: np.ndarray
+) -> np.ndarray:
+    """Base-frame centroid of the collision geoms on the body of a group's last joint (the segment it
+    moves), or ``fallback`` when that body has none: the reference that places a lone joint axis's
+    centre where the limb is (an elbow axis along x has no other place along itself)."""
+    m = measurer.model
+    geoms = _collision_geoms(m, [int(m.jnt_bodyid[limb.joint_ids[group[-1]]])])
+    return measurer.to_base(measurer.data.geom_xpos[geoms]).mean(axis=0) if geoms else fallback
+
+
 class _Limb:
     """A limb's bodies, joints (base frame lines at the zero pose) and extent."""
 
@@ -507,7 +518,9 @@ def _leg(measurer: _Measurer, limb: _Limb, side: str) -> Leg:
             "into hip, knee and ankle: no joint axis lies between the hip's and the ankle's"
         )
     hip = _centre(limb.anchors, limb.axes, hip_group, limb.anchors[hip_group].mean(axis=0))
-    knee = _centre(limb.anchors, limb.axes, knee_group, hip)
+    knee = _centre(
+        limb.anchors, limb.axes, knee_group, _moved_geometry_centre(measurer, limb, knee_group, hip)
+    )
     ankle = _centre(limb.anchors, limb.axes, ankle_group, knee)
     m = measurer.model
     foot_body_ids = [
@@ -580,7 +593,9 @@ def _arm(measurer: _Measurer, limb: _Limb, side: str) -> Arm:
             "separate into a shoulder and an elbow"
         )
     shoulder = _centre(limb.anchors, limb.axes, groups[0], limb.anchors[groups[0]].mean(axis=0))
-    elbow = _centre(limb.anchors, limb.axes, groups[1], shoulder)
+    elbow = _centre(
+        limb.anchors, limb.axes, groups[1], _moved_geometry_centre(measurer, limb, groups[1], shoulder)
+    )
     elbow_body = int(m.jnt_bodyid[limb.joint_ids[groups[1][-1]]])
     forearm = limb.bodies[limb.bodies.index(elbow_body) :]
     site_name = f"{side}_hand"

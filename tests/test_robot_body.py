@@ -96,7 +96,15 @@ def test_seat_is_under_the_thighs_flexed_90_degrees(op3: RobotBody) -> None:
         "l_hip_pitch": pytest.approx(-np.pi / 2),
         "r_hip_pitch": pytest.approx(-np.pi / 2),
     }
-    assert seat.bodies == ("l_hip_pitch_link", "r_hip_pitch_link")
+    assert seat.touching == ("l_hip_pitch_link", "r_hip_pitch_link")
+    # what can rest on a seat: the torso and the bodies down to the knees that have collision geoms
+    assert set(seat.bodies) == {
+        "body_link",
+        "l_hip_roll_link",
+        "r_hip_roll_link",
+        "l_hip_pitch_link",
+        "r_hip_pitch_link",
+    }
     # thigh capsules (radius 0.021, from 0.025 to 0.088 along the thigh) lie forward: their contact lines
     np.testing.assert_allclose(seat.point, [(0.025 + 0.088) / 2, 0.0, -0.0285 - 0.021], atol=1e-9)
     assert seat.half_length == pytest.approx((0.088 - 0.025) / 2, abs=1e-9)
@@ -169,3 +177,58 @@ def test_a_foot_without_collision_geoms_is_named(tmp_path: Path) -> None:
     )
     with pytest.raises(ConfigError, match=r"the l foot \(l_ank_roll_link\) has no collision geom"):
         variant(tmp_path, xml, OP3_TOML.read_text())
+
+
+KR2_TOML = Path(__file__).parent / "robots" / "kr2" / "kr2.toml"
+
+
+@pytest.fixture(scope="module")
+def kr2() -> RobotBody:
+    return robot_body(load_robot_config(KR2_TOML))
+
+
+def test_second_robot_legs_and_two_box_feet(kr2: RobotBody) -> None:
+    """kr2 (tests/robots/kr2): hips in three offset bodies, mirrored axes, two-box feet under the ankles."""
+    for side, sign in (("l", 1), ("r", -1)):
+        leg = kr2.legs[side]
+        np.testing.assert_allclose(leg.hip, [0.0, sign * 0.04, -0.03], atol=1e-9)
+        assert (leg.thigh_length, leg.shank_length, leg.ankle_height) == pytest.approx((0.125, 0.120, 0.035))
+        sole = leg.sole
+        assert (sole.half_length, sole.half_width) == pytest.approx((0.065, 0.04))
+        np.testing.assert_allclose(sole.offset_from_ankle, [0.0, sign * 0.005], atol=1e-9)
+        heel = {(x, y) for x in (-0.065, -0.005) for y in (-0.035, 0.035)}
+        toe = {(x, y) for x in (-0.005, 0.065) for y in (-0.04, 0.04)}
+        hull = {
+            (-0.065, -0.035),
+            (-0.065, 0.035),
+            (-0.005, 0.04),
+            (0.065, 0.04),
+            (0.065, -0.04),
+            (-0.005, -0.04),
+        }
+        assert hull <= heel | toe
+        assert {tuple(np.round(p, 9)) for p in sole.polygon} == hull
+        assert sole.body == f"{side}_foot_link" and leg.foot_bodies == (f"{side}_foot_link",)
+    assert kr2.leg_length == pytest.approx(0.28)
+    assert kr2.total_mass == pytest.approx(3.525)
+
+
+def test_second_robot_arms_seat_and_sites(kr2: RobotBody) -> None:
+    for side, sign in (("l", 1), ("r", -1)):
+        arm = kr2.arms[side]
+        # pitch axis through z = 0.12, roll axis 5 mm lower: the least-squares point lies between them
+        np.testing.assert_allclose(arm.shoulder, [0.0, sign * 0.09, 0.1175], atol=1e-9)
+        np.testing.assert_allclose(arm.elbow, [0.01, sign * 0.19, 0.115], atol=1e-9)
+        assert arm.hand_site is None
+        np.testing.assert_allclose(arm.hand, [0.01, sign * 0.303, 0.115], atol=1e-9)  # capsule tip
+        assert kr2.sites[f"{side}_hand"].body == f"{side}_forearm_link"
+        assert not kr2.sites[f"{side}_sole"].in_mjcf
+    assert kr2.joints["r_knee"].axis_base == (0.0, -1.0, 0.0)
+    assert kr2.joints["r_ank_roll"].axis_base == (-1.0, 0.0, 0.0)
+    assert kr2.seat.hip_flexion == {
+        "l_hip_pitch": pytest.approx(-np.pi / 2),
+        "r_hip_pitch": pytest.approx(np.pi / 2),
+    }
+    np.testing.assert_allclose(kr2.seat.point, [(0.026 + 0.1) / 2, 0.0, -0.03 - 0.022], atol=1e-9)
+    assert (kr2.seat.half_length, kr2.seat.half_width) == pytest.approx(((0.1 - 0.026) / 2, 0.04))
+    assert kr2.stand_pelvis_height == pytest.approx(0.2897270 - 0.03, abs=1e-6)

@@ -44,11 +44,17 @@ def convex_hull(points_xy: np.ndarray) -> np.ndarray:
 
 
 def patch_corners(
-    p_site_world: np.ndarray, R_site_world: np.ndarray, half_size: tuple[float, ...]
+    p_site_world: np.ndarray,
+    R_site_world: np.ndarray,
+    support: tuple[float, ...] | tuple[tuple[float, float], ...],
 ) -> np.ndarray:
-    """(4, 2) ground projection of a rectangle of half sizes (x, y) [m] in a site's x-y plane."""
-    hx, hy = half_size
-    local = np.array([[hx, hy, 0.0], [-hx, hy, 0.0], [-hx, -hy, 0.0], [hx, -hy, 0.0]])
+    """(M, 2) ground projection of a support patch in a site's x-y plane: ``support`` is either the
+    half sizes (x, y) [m] of a rectangle (its 4 corners) or the (M, 2) vertices of its polygon [m]."""
+    points = np.asarray(support, float)
+    if points.ndim == 1:
+        hx, hy = points
+        points = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+    local = np.column_stack([points, np.zeros(len(points))])
     return (p_site_world + local @ R_site_world.T)[:, :2]
 
 

@@ -34,6 +34,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from keyrobot.errors import ConfigError
+from keyrobot.robot_body import EFFECTOR_SITES, RobotBody, robot_body
+from keyrobot.robot_config import RobotConfig
 
 _TOP_KEYS = {
     "scale",
@@ -78,8 +80,18 @@ _EFFECTOR_KEYS = {
     "match_width",
     "forward_offset",
     "contact_lead",
+    "match_forward",
 }
 _JOINT_KEYS = {"source", "sign", "offset", "weight"}
+# The effectors a robot gets when its [retarget] table lists none: weights and switches are choices
+# (the OP3's, which suit a small servo humanoid); their sites and support patches come from its body.
+DEFAULT_EFFECTORS: dict[str, dict[str, Any]] = {
+    "l_foot": {"orientation": True, "weight": 30.0, "contact_weight": 1000.0, "match_width": True},
+    "r_foot": {"orientation": True, "weight": 30.0, "contact_weight": 1000.0, "match_width": True},
+    "l_hand": {"weight": 0.3, "contact_weight": 10.0},
+    "r_hand": {"weight": 0.3, "contact_weight": 10.0},
+    "pelvis": {"weight": 0.0, "contact_weight": 300.0},
+}
 
 
 @dataclass(frozen=True)
@@ -89,9 +101,15 @@ class EffectorMap:
     weight: task weight when free [1/m]; contact_weight: when the effector is in contact;
     orientation_weight [1/rad] (0 = position only). support_patch: (half length, half width) [m]
     of the rectangle that supports the robot around the site (empty = never supports).
+    support_polygon: (M, 2) vertices [m] of the support patch in the site frame, counter-clockwise (the
+    convex hull of the sole's or seat's lowest faces when derived; the rectangle's corners otherwise).
     match_width: shift the target sideways (in the root's heading frame) by the difference
     between the robot's and the scaled character's neutral lateral offsets (stance width).
     forward_offset: shift the target forward (in the root's heading frame) by this much [m].
+    match_forward: shift the target forward by the difference between the robot's and the scaled
+    character's neutral forward offsets of the effector from the root (derived for the seat point:
+    the robot's pelvis then sits where the character's root is).
+    bodies: robot bodies whose contacts count for this effector (derived from the robot's body).
     contact_lead: a contact on a scene object starts as soon as one of the effector's bodies comes
     within this distance of the object [m] (0 = the character's contact times).
     """
@@ -106,15 +124,31 @@ class EffectorMap:
     match_width: bool = False
     forward_offset: float = 0.0
     contact_lead: float = 0.0
+    support_polygon: tuple[tuple[float, float], ...] = ()
+    match_forward: bool = False
+    bodies: tuple[str, ...] = ()
+
+    @property
+    def support_points(self) -> tuple[tuple[float, float], ...]:
+        """(M, 2) support polygon vertices in the site frame [m]; empty when the effector never supports."""
+        if self.support_polygon:
+            return self.support_polygon
+        if not self.support_patch:
+            return ()
+        hx, hy = self.support_patch
+        return ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))
 
 
 @dataclass(frozen=True)
 class ExtraSite:
-    """A site the retargeting adds to the model: on ``body`` at ``pos`` (3,) [m] in the body frame."""
+    """A site the retargeting adds to the model: on ``body`` at ``pos`` (3,) [m] in the body frame,
+    turned by ``quat`` (4,) w-first; ``derived``: measured from the robot's body, not configured."""
 
     name: str
     body: str
     pos: tuple[float, float, float]
+    quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    derived: bool = False
 
 
 @dataclass(frozen=True)
@@ -207,9 +241,42 @@ def _check_keys(table: Any, key: str, allowed: set[str], source: str) -> dict[st
     return table
 
 
-def parse_retarget_section(table: dict[str, Any], source: str = "robot config") -> RetargetConfig:
+def load_retarget_config(robot: RobotConfig) -> RetargetConfig:
+    """The robot's ``[retarget]`` table with every geometric value it leaves out derived from its MJCF
+    (:func:`keyrobot.robot_body.robot_body`): sites, support patches, seat offset, contact bodies."""
+    return parse_retarget_section(robot.section("retarget"), str(robot.path), robot_body(robot))
+
+
+def _derived_effector(name: str, item: dict[str, Any], body: RobotBody, explicit: set[str]) -> None:
+    """Fill ``item`` (one effector) with what follows from the robot's body where the table is silent."""
+    conventional = EFFECTOR_SITES.get(name)
+    derived_site = body.sites[conventional].name if conventional else None
+    if "site" not in explicit and derived_site is not None:
+        item["site"] = derived_site
+    item.setdefault("bodies", body.contact_bodies(name))
+    on_derived_site = derived_site is not None and item.get("site") == derived_site
+    if "support_patch" not in explicit and on_derived_site:
+        if name in ("l_foot", "r_foot"):
+            sole = body.legs[name[0]].sole
+            item["support_patch"] = (sole.half_length, sole.half_width)
+            item["support_polygon"] = tuple((float(x), float(y)) for x, y in sole.polygon)
+        elif name == "pelvis":
+            item["support_patch"] = (body.seat.half_length, body.seat.half_width)
+            item["support_polygon"] = tuple((float(x), float(y)) for x, y in body.seat.patch)
+    if name == "pelvis" and "match_forward" not in explicit and on_derived_site:
+        item["match_forward"] = True
+
+
+def parse_retarget_section(
+    table: dict[str, Any], source: str = "robot config", body: RobotBody | None = None
+) -> RetargetConfig:
     """Validate a ``[retarget]`` table (as a dict) into a :class:`RetargetConfig`.
 
+    With the robot's ``body``, what the table leaves out and the body determines is derived: the
+    effectors' sites (``l_sole``, ``r_sole``, ``l_hand``, ``r_hand``, ``sit``; added to the model where
+    the MJCF lacks them), the feet's and the seat's support patches, the seat point's forward offset
+    (``match_forward``), the contact bodies, the root site and ``leg_sites``; with no
+    ``[retarget.effectors]`` table, the five effectors of ``DEFAULT_EFFECTORS``.
     Raises ``ConfigError`` naming the key, the bad value and what is allowed.
     """
     _check_keys(table, "", _TOP_KEYS, source)
@@ -278,15 +345,21 @@ def parse_retarget_section(table: dict[str, Any], source: str = "robot config") 
         if "orientation_weight" in root:
             values["root_orientation_weight"] = _number(root, "root.", "orientation_weight", 0.0, 1e4, source)
     effectors = []
-    for name, entry in _check_keys(
-        table.get("effectors", {}), "effectors.", set(table.get("effectors", {})), source
-    ).items():
+    effector_tables = table.get("effectors", {})
+    if body is not None and "effectors" not in table:
+        effector_tables = DEFAULT_EFFECTORS
+    for name, entry in _check_keys(effector_tables, "effectors.", set(effector_tables), source).items():
         key = f"effectors.{name}."
         _check_keys(entry, key, _EFFECTOR_KEYS, source)
-        if "site" not in entry:
-            raise _fail(source, f"{key}site", "is required but missing")
-        item: dict[str, Any] = {"effector": name, "site": _string(entry, key, "site", source)}
-        for flag in ("orientation", "match_width"):
+        if "site" not in entry and (body is None or name not in EFFECTOR_SITES):
+            derivable = ", ".join(EFFECTOR_SITES)
+            raise _fail(
+                source, f"{key}site", f"is required but missing (derived from the MJCF only for {derivable})"
+            )
+        item: dict[str, Any] = {"effector": name}
+        if "site" in entry:
+            item["site"] = _string(entry, key, "site", source)
+        for flag in ("orientation", "match_width", "match_forward"):
             if flag in entry:
                 if not isinstance(entry[flag], bool):
                     raise _fail(source, f"{key}{flag}", f"is {entry[flag]!r}, allowed: true or false")
@@ -311,6 +384,8 @@ def parse_retarget_section(table: dict[str, Any], source: str = "robot config") 
                     f"is {patch!r}, allowed: [half_length, half_width] in (0, 1) m",
                 )
             item["support_patch"] = (float(patch[0]), float(patch[1]))
+        if body is not None:
+            _derived_effector(name, item, body, set(entry))
         effectors.append(EffectorMap(**item))
     values["effectors"] = tuple(effectors)
     joints = []
@@ -348,6 +423,17 @@ def parse_retarget_section(table: dict[str, Any], source: str = "robot config") 
                 name, _string(entry, key, "body", source), (float(pos[0]), float(pos[1]), float(pos[2]))
             )
         )
+    if body is not None:
+        configured = {site.name for site in sites}
+        sites += [
+            ExtraSite(site.name, site.body, site.pos, site.quat, derived=True)
+            for site in body.sites.values()
+            if not site.in_mjcf and site.name not in configured
+        ]
+        if "site" not in table.get("root", {}):
+            values["root_site"] = body.sites["pelvis"].name
+        if "leg_sites" not in table:
+            values["leg_sites"] = (body.sites["pelvis"].name, body.sites["l_sole"].name)
     values["extra_sites"] = tuple(sites)
     config = RetargetConfig(**{**defaults.__dict__, **values})
     if not config.effectors:

@@ -57,7 +57,7 @@ def load_model(
                     f"{robot.path}: key 'retarget.sites.{site.name}.body': names body '{site.body}', "
                     f"which the MJCF does not have; bodies: {bodies}"
                 )
-            body.add_site(name=site.name, pos=list(site.pos))
+            body.add_site(name=site.name, pos=list(site.pos), quat=list(site.quat))
         return spec.compile()
     except ValueError as error:
         raise ConfigError(f"{robot.mjcf_path}: MuJoCo cannot load the model: {error}") from None

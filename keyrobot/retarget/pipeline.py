@@ -18,7 +18,7 @@ import numpy as np
 from keyrobot.errors import RetargetError
 from keyrobot.motion import Motion, new_provenance, sha256_file
 from keyrobot.retarget.balance import quasi_static_frames, steady_support, support_schedule
-from keyrobot.retarget.config import RetargetConfig, parse_retarget_section
+from keyrobot.retarget.config import RetargetConfig, load_retarget_config
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.retarget.report import build_report, joint_rows
 from keyrobot.retarget.scaling import leg_length_scale, scale_positions, scale_scene
@@ -81,7 +81,9 @@ def match_widths(
     scale: float,
 ) -> EffectorFrames:
     """Shift ``match_width`` effectors sideways, in the root's heading frame, so the robot keeps its
-    own stance width (the robot's zero-pose lateral site offset instead of the scaled character's)."""
+    own stance width (the robot's zero-pose lateral site offset instead of the scaled character's);
+    shift ``match_forward`` effectors forward by the same rule (the seat point: the robot's pelvis
+    sits where the character's root is); add ``forward_offset``."""
     out = dict(frames)
     p_root_site = kin.zero_pose_site_position(config.root_site)
     heading = np.arctan2(R_root[:, 1, 0], R_root[:, 0, 0])
@@ -93,6 +95,10 @@ def match_widths(
         if e.forward_offset:
             p, R = out[e.effector]
             out[e.effector] = (p + e.forward_offset * forward_world, R)
+        if e.match_forward:
+            robot_x = kin.zero_pose_site_position(e.site)[0] - p_root_site[0]
+            p, R = out[e.effector]
+            out[e.effector] = (p + (robot_x - scale * p_neutral[e.effector][0]) * forward_world, R)
         if not e.match_width:
             continue
         robot_y = kin.zero_pose_site_position(e.site)[1] - p_root_site[1]
@@ -112,7 +118,7 @@ def retarget(
     motion = character_motion
     if motion.kind != "character":
         raise RetargetError(f"expected a character motion (kind 'character'), got kind '{motion.kind}'")
-    config = parse_retarget_section(robot_config.section("retarget"), str(robot_config.path))
+    config = load_retarget_config(robot_config)
     if options.joint_margin is not None:
         if not 0 <= options.joint_margin <= 0.5:
             raise RetargetError(f"joint margin {options.joint_margin} rad is outside [0, 0.5]")
@@ -324,7 +330,11 @@ def _robot_motion(
 
         extra = robot.section("safety").get("effector_bodies", {})
         bodies = [
-            {kin.model.body(int(kin.model.site_bodyid[t.site])).name, *extra.get(t.mapping.effector, [])}
+            {
+                kin.model.body(int(kin.model.site_bodyid[t.site])).name,
+                *t.mapping.bodies,
+                *extra.get(t.mapping.effector, []),
+            }
             for t in leads
         ]
         contact_targets = lead_contacts(

@@ -107,7 +107,7 @@ def _frame_com_margin(
         name = e.mapping.effector
         supporting = e.mapping.support_patch and name in motion.contact_names
         if supporting and motion.contact_targets[t, motion.contact_names.index(name)] >= 0:
-            corners.append(patch_corners(p_sites[t, k], R_sites[t, k], e.mapping.support_patch))
+            corners.append(patch_corners(p_sites[t, k], R_sites[t, k], e.mapping.support_points))
     polygon = support_polygon(np.vstack(corners)) if corners else None
     return None if polygon is None else signed_margin(polygon, com[t, :2])
 

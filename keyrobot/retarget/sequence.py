@@ -56,7 +56,7 @@ class SolvedSequence(NamedTuple):
 def frame_polygon(inputs: SequenceInputs, support: np.ndarray, t: int) -> SupportPolygon | None:
     """The support polygon at frame ``t`` of the effectors ``support`` (E,) bool, from their frozen targets."""
     corners = [
-        patch_corners(e.p_target_world[t], e.R_target_world[t], e.mapping.support_patch)
+        patch_corners(e.p_target_world[t], e.R_target_world[t], e.mapping.support_points)
         for k, e in enumerate(inputs.effectors)
         if support[k]
     ]

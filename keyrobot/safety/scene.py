@@ -3,9 +3,14 @@
 Built programmatically with ``mujoco.MjSpec``: the robot's MJCF is loaded as a
 spec, a floor plane and one static body per scene object are added to its world
 body, and the sensors the checks read are appended (actuator forces, the
-whole-body centre of mass, effector sites, foot geoms and one set of contact
+whole-body centre of mass, effector sites, foot frames and one set of contact
 sensors per robot body). Every check then reads sensor data recorded by
 ``mujoco.rollout`` at each physics step, with no Python work per step.
+
+The effectors' bodies, sites and the feet's support polygons come from the robot's body
+(``keyrobot.robot_body``), the same geometry planning and retargeting use: each foot is
+supported by the convex hull of the lowest faces of all its collision geoms (named or not),
+and the sites the MJCF lacks (sole, seat point, hand) are added to the scene.
 """
 
 from __future__ import annotations
@@ -16,7 +21,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from keyrobot.errors import InputError, MotionFormatError
+from keyrobot.errors import ConfigError, InputError, MotionFormatError
+from keyrobot.robot_body import EFFECTOR_SITES, RobotBody, robot_body
 from keyrobot.robot_config import RobotConfig
 
 FLOOR = "floor"
@@ -26,16 +32,7 @@ _GEOM_TYPES = {
     "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
 }
 _GEOM_SIZES = {"box": 3, "capsule": 2, "cylinder": 2}
-# Effector -> site names tried in order (the contact point of the effector on the robot).
-EFFECTOR_SITES = {
-    "l_foot": ("l_sole", "l_foot"),
-    "r_foot": ("r_sole", "r_foot"),
-    "l_hand": ("l_hand",),
-    "r_hand": ("r_hand",),
-    "pelvis": ("seat", "pelvis"),
-    "l_knee": ("l_knee",),
-    "r_knee": ("r_knee",),
-}
+EFFECTORS = ("l_foot", "r_foot", "l_hand", "r_hand", "pelvis", "l_knee", "r_knee")
 FEET = ("l_foot", "r_foot")
 _C = mujoco.mjtConDataField
 _FOUND_FORCE_POS = (
@@ -61,7 +58,9 @@ class Scene:
         effector_bodies: effector name -> indices into ``bodies``.
         effector_sites: effector name -> site name used for slip.
         sensor: sensor name -> (address, dimension) in ``sensordata``.
-        foot_boxes: foot effector -> (half-sizes (3,), sensor prefix) of its sole box.
+        foot_polygons: foot effector -> (M, 3) support polygon vertices in its foot body's frame [m]
+            (the hull of the lowest faces of all the foot's collision geoms); the foot body frame is
+            recorded by the ``foot_pos/<effector>`` and ``foot_quat/<effector>`` sensors.
         mass: total robot mass [kg].
     """
 
@@ -76,7 +75,7 @@ class Scene:
     effector_bodies: dict[str, list[int]]
     effector_sites: dict[str, str]
     sensor: dict[str, tuple[int, int]] = field(default_factory=dict)
-    foot_boxes: dict[str, np.ndarray] = field(default_factory=dict)
+    foot_polygons: dict[str, np.ndarray] = field(default_factory=dict)
     mass: float = 0.0
     base_body: str = ""
 
@@ -148,23 +147,17 @@ def _collision_bodies(model: mujoco.MjModel, base: int) -> list[int]:
 
 
 def _effector_map(
-    model: mujoco.MjModel, bodies: list[int], extra: dict[str, Any]
+    model: mujoco.MjModel, bodies: list[int], body: RobotBody, extra: dict[str, Any]
 ) -> tuple[dict[str, list[int]], dict[str, str]]:
+    """Effector -> indices into ``bodies`` (its contact bodies, from the robot's body, plus the config's
+    ``[safety] effector_bodies``) and effector -> the site that tracks it (sole, hand, seat point)."""
     body_names = [model.body(b).name for b in bodies]
     eff_bodies: dict[str, list[int]] = {}
-    eff_sites: dict[str, str] = {}
-    for effector, sites in EFFECTOR_SITES.items():
-        for site in sites:
-            sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
-            if sid >= 0:
-                body = int(model.site_bodyid[sid])
-                eff_sites[effector] = site
-                eff_bodies[effector] = [bodies.index(body)] if body in bodies else []
-                break
-        else:  # no site: a body named after the effector (l_knee -> l_knee_link)
-            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{effector}_link")
-            if body in bodies:
-                eff_bodies[effector] = [bodies.index(body)]
+    for effector in EFFECTORS:
+        found = [body_names.index(n) for n in body.contact_bodies(effector) if n in body_names]
+        if found:
+            eff_bodies[effector] = found
+    eff_sites = {effector: body.sites[site].name for effector, site in EFFECTOR_SITES.items()}
     for effector, names in extra.items():
         if not isinstance(names, list) or any(n not in body_names for n in names):
             raise InputError(
@@ -177,7 +170,14 @@ def _effector_map(
 
 def build_scene(config: RobotConfig, scene: dict[str, Any] | None, floor_friction: float = 1.0) -> Scene:
     """Compile the robot of ``config`` with a floor and the motion's ``scene`` objects, instrumented."""
+    try:
+        body = robot_body(config)
+    except ConfigError as error:
+        raise InputError(str(error)) from None
     spec = mujoco.MjSpec.from_file(str(config.mjcf_path))
+    for site in body.sites.values():
+        if not site.in_mjcf:  # derived: the MJCF lacks it (or has one of that name elsewhere)
+            spec.body(site.body).add_site(name=site.name, pos=list(site.pos), quat=list(site.quat))
     floor = spec.worldbody.add_geom(name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05])
     floor.friction[0] = floor_friction
     floor.rgba = [0.3, 0.34, 0.38, 1.0]
@@ -190,7 +190,7 @@ def build_scene(config: RobotConfig, scene: dict[str, Any] | None, floor_frictio
     bodies = _collision_bodies(probe, base)
     names = [probe.body(b).name for b in bodies]
     extra = config.section("safety").get("effector_bodies", {})
-    eff_bodies, eff_sites = _effector_map(probe, bodies, extra if isinstance(extra, dict) else {})
+    eff_bodies, eff_sites = _effector_map(probe, bodies, body, extra if isinstance(extra, dict) else {})
 
     joint_ids, actuator_ids = [], []
     for name in config.joint_names:
@@ -220,34 +220,20 @@ def build_scene(config: RobotConfig, scene: dict[str, Any] | None, floor_frictio
             objtype=mujoco.mjtObj.mjOBJ_SITE,
             objname=site,
         )
-    foot_boxes: dict[str, np.ndarray] = {}
+    foot_polygons: dict[str, np.ndarray] = {}
     for effector in FEET:
-        for b in eff_bodies.get(effector, [])[:1]:
-            body = bodies[b]
-            geoms = [
-                g
-                for g in range(probe.body_geomadr[body], probe.body_geomadr[body] + probe.body_geomnum[body])
-                if probe.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
-                and (probe.geom_contype[g] or probe.geom_conaffinity[g])
-            ]
-            if geoms:
-                g = max(geoms, key=lambda i: float(np.prod(probe.geom_size[i])))
-                foot_boxes[effector] = probe.geom_size[g].copy()
-                gname = probe.geom(g).name
-                if not gname:
-                    raise InputError(f"{config.mjcf_path}: the sole box of {effector} needs a geom name")
-                spec.add_sensor(
-                    name=f"foot_pos/{effector}",
-                    type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
-                    objtype=mujoco.mjtObj.mjOBJ_GEOM,
-                    objname=gname,
-                )
-                spec.add_sensor(
-                    name=f"foot_quat/{effector}",
-                    type=mujoco.mjtSensor.mjSENS_FRAMEQUAT,
-                    objtype=mujoco.mjtObj.mjOBJ_GEOM,
-                    objname=gname,
-                )
+        sole = body.legs[effector[0]].sole
+        foot_polygons[effector] = sole.points_body.copy()
+        for kind, sensor_type in (
+            ("pos", mujoco.mjtSensor.mjSENS_FRAMEPOS),
+            ("quat", mujoco.mjtSensor.mjSENS_FRAMEQUAT),
+        ):
+            spec.add_sensor(
+                name=f"foot_{kind}/{effector}",
+                type=sensor_type,
+                objtype=mujoco.mjtObj.mjOBJ_XBODY,
+                objname=sole.body,
+            )
     targets = (FLOOR, *objects)
     # One contiguous block, body-major: sensordata[:, block] reshapes to (N, B, K, 7).
     for b, body in enumerate(names):
@@ -285,7 +271,7 @@ def build_scene(config: RobotConfig, scene: dict[str, Any] | None, floor_frictio
         effector_bodies=eff_bodies,
         effector_sites=eff_sites,
         sensor=sensors,
-        foot_boxes=foot_boxes,
+        foot_polygons=foot_polygons,
         mass=float(model.body_subtreemass[base]),
         base_body=config.base_body,
     )

@@ -148,11 +148,11 @@ class Measured(NamedTuple):
 
 def measure(motion: Motion, robot: RobotConfig) -> Measured:
     """Kinematic pass over every frame: mj_kinematics + mj_collision on the robot's own MJCF
-    (plus the sites its [retarget.sites] table adds, e.g. the OP3's ``sit``)."""
-    from keyrobot.retarget.config import parse_retarget_section
+    (plus the sites the retargeting adds: derived ones such as the OP3's ``sit``, and [retarget.sites])."""
+    from keyrobot.retarget.config import load_retarget_config
     from keyrobot.retarget.kinematics import load_model
 
-    model = load_model(robot, parse_retarget_section(robot.section("retarget")))
+    model = load_model(robot, load_retarget_config(robot))
     data = mujoco.MjData(model)
     q = motion.joint_positions  # the servo goals: limits, velocity, acceleration
     margin = np.minimum(q - robot.lower, robot.upper - q)

@@ -83,7 +83,7 @@ def _config_with(tmp_path: Path, old: str, new: str) -> Path:
 
 
 def test_mapping_names_missing_site(character_file: Path, tmp_path: Path, capsys) -> None:
-    config = _config_with(tmp_path, 'site = "l_hand"', 'site = "l_gripper"')
+    config = _config_with(tmp_path, "[retarget.effectors.l_hand]", '[retarget.effectors.l_hand]\nsite = "l_gripper"')
     out = tmp_path / "o.npz"
     _fails(["retarget", str(character_file), "--robot", str(config), "-o", str(out)],
            r"key 'retarget.effectors.l_hand.site': names site 'l_gripper', which the MJCF does not have; sites: .*l_sole",

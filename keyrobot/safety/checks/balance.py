@@ -1,7 +1,7 @@
 """Balance: centre of mass and centre of pressure inside the support polygon, in quasi-static periods.
 
 The support polygon at a step is the convex hull (horizontal plane) of the sole
-corners of each foot that carries load, plus the centre of pressure of every
+polygon vertices (``keyrobot.robot_body``: all the foot's collision geoms) of each foot that carries load, plus the centre of pressure of every
 other body that carries load (pelvis on a seat, hands). The margin of a point q
 is its signed distance to that hull, positive inside [m], computed for all
 samples at once through the hull's support function h(n) = max_i n.p_i:
@@ -27,7 +27,6 @@ NO_SUPPORT = -1.0  # margin [m] reported when nothing supports the robot
 _SKIP_START_S = 0.1
 _ANGLES = np.linspace(0.0, 2 * np.pi, 48, endpoint=False)
 _DIRECTIONS = np.column_stack([np.cos(_ANGLES), np.sin(_ANGLES)])  # (D, 2)
-_CORNERS = np.array([[1, 1, -1], [1, -1, -1], [-1, -1, -1], [-1, 1, -1]], float)
 
 
 def rotation_matrices(quat: np.ndarray) -> np.ndarray:
@@ -90,14 +89,14 @@ def balance_series(ctx: Context) -> BalanceSeries:
     loaded = load > LOAD_FRACTION * ctx.weight
     point_sets, valid_sets = [], []
     foot_bodies = set()
-    for effector, size in scene.foot_boxes.items():
+    for effector, polygon in scene.foot_polygons.items():
         body = scene.effector_bodies[effector][0]
         foot_bodies.add(body)
         pos = ctx.sensor(f"foot_pos/{effector}")[rows]
         rotation = rotation_matrices(ctx.sensor(f"foot_quat/{effector}")[rows])
-        corners = pos[:, None, :] + np.einsum("rij,mj->rmi", rotation, _CORNERS * size)
+        corners = pos[:, None, :] + np.einsum("rij,mj->rmi", rotation, polygon)
         point_sets.append(corners[:, :, :2])
-        valid_sets.append(np.repeat(loaded[:, body : body + 1], 4, axis=1))
+        valid_sets.append(np.repeat(loaded[:, body : body + 1], len(polygon), axis=1))
     others = [b for b in range(len(scene.bodies)) if b not in foot_bodies]
     points = ctx.contact_point[rows]  # (R, B, K, 3)
     body_cop = np.einsum("rbk,rbkd->rbd", fz, points) / np.maximum(load, 1e-12)[:, :, None]
