@@ -210,7 +210,7 @@ def test_second_robot_legs_and_two_box_feet(kr2: RobotBody) -> None:
         assert {tuple(np.round(p, 9)) for p in sole.polygon} == hull
         assert sole.body == f"{side}_foot_link" and leg.foot_bodies == (f"{side}_foot_link",)
     assert kr2.leg_length == pytest.approx(0.28)
-    assert kr2.total_mass == pytest.approx(3.525)
+    assert kr2.total_mass == pytest.approx(3.025)
 
 
 def test_second_robot_arms_seat_and_sites(kr2: RobotBody) -> None:

@@ -244,7 +244,34 @@ def _check_keys(table: Any, key: str, allowed: set[str], source: str) -> dict[st
 def load_retarget_config(robot: RobotConfig) -> RetargetConfig:
     """The robot's ``[retarget]`` table with every geometric value it leaves out derived from its MJCF
     (:func:`keyrobot.robot_body.robot_body`): sites, support patches, seat offset, contact bodies."""
-    return parse_retarget_section(robot.section("retarget"), str(robot.path), robot_body(robot))
+    body = robot_body(robot)
+    table = robot.section("retarget")
+    config = parse_retarget_section(table, str(robot.path), body)
+    _check_new_robot_settings(table, config, body, str(robot.path))
+    return config
+
+
+def _check_new_robot_settings(
+    table: dict[str, Any], config: RetargetConfig, body: RobotBody, source: str
+) -> None:
+    """Name what the MJCF cannot say and a robot's config must: the joint mapping of every limb joint."""
+    limb_joints = [j for part in (*body.legs.values(), *body.arms.values()) for j in part.joints]
+    mapped = {item.joint for item in config.joints if item.source is not None}
+    missing = [j for j in limb_joints if j not in mapped]
+    if "joints" not in table:
+        raise _fail(
+            source,
+            "joints",
+            "is missing: a robot's config must map its limb joints to the character's, one line each, e.g. "
+            f'{limb_joints[0]} = {{ source = "l_hip_rot", sign = 1.0, offset = 0.0 }} (sign -1 where the MJCF '
+            "axis is mirrored); everything geometric (sites, support patches, seat, leg length) comes from the MJCF",
+        )
+    if missing:
+        raise _fail(
+            source,
+            f"joints.{missing[0]}",
+            f"is missing: every leg and arm joint needs a source character joint; unmapped: {', '.join(missing)}",
+        )
 
 
 def _derived_effector(name: str, item: dict[str, Any], body: RobotBody, explicit: set[str]) -> None:
@@ -468,5 +495,6 @@ def validate_against_model(
             source,
             "neutral_keyframe",
             f"names keyframe '{config.neutral_keyframe}', which the MJCF does not have; "
-            f"keyframes: {', '.join(keyframe_names) or 'none'}",
+            f"keyframes: {', '.join(keyframe_names) or 'none'} (add a keyframe of the robot standing with its "
+            "knees a little bent, or name one)",
         )

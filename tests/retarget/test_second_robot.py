@@ -79,3 +79,63 @@ def test_variant_keeps_feet_and_balance(variant: tuple) -> None:
     feet = {"l_foot": ("l_sole", 0.0635, 0.039), "r_foot": ("r_sole", 0.0635, 0.039)}
     margins = com_margins(motion, m, feet)[quasi_static_mask(motion)]
     assert margins.min() >= 0.01
+
+
+# kr2 (tests/robots/kr2): built differently (mirrored axes, two-box feet centred under the ankles, no sites,
+# other lengths); its config holds no geometric value: sites and support patches come from its MJCF.
+KR2 = Path(__file__).parents[1] / "robots" / "kr2" / "kr2.toml"
+
+
+@pytest.fixture(scope="module")
+def kr2() -> tuple:
+    robot = load_robot_config(KR2)
+    motion, report = retarget(squat_motion(depth=0.7), robot)
+    return robot, motion, report
+
+
+def test_kr2_scale_and_sites_come_from_its_mjcf(kr2: tuple) -> None:
+    from keyrobot.retarget.config import load_retarget_config
+
+    robot, _motion, report = kr2
+    assert report["scale"] == pytest.approx((0.125 + 0.120 + 0.035) / (0.53 * 1.70), rel=1e-3)
+    config = load_retarget_config(robot)
+    added = {site.name: site for site in config.extra_sites}
+    assert {"l_sole", "r_sole", "pelvis", "sit", "l_hand", "r_hand"} <= set(added)
+    assert added["l_sole"].body == "l_foot_link" and added["l_sole"].pos == pytest.approx(
+        (0.0, 0.005, -0.035)
+    )
+    foot = config.effector("l_foot")
+    assert foot is not None and foot.support_patch == pytest.approx((0.065, 0.04))
+    assert len(foot.support_polygon) == 6  # the hull of the heel and toe boxes
+
+
+def test_kr2_keeps_feet_and_balance_on_its_own_soles(kr2: tuple) -> None:
+    robot, motion, _report = kr2
+    m = measure(motion, robot)
+    for effector, site in (("l_foot", "l_sole"), ("r_foot", "r_sole")):
+        for start, end in stance_runs(motion, effector):
+            p = m.sites[site][start:end]
+            assert np.linalg.norm(p - p[0], axis=1).max() < 0.002
+    # the hexagonal sole lies inside its 0.13 x 0.08 bounding rectangle; 15 mm inside that rectangle is at
+    # least 10 mm inside the hexagon (its cut corners are 5 mm deep)
+    feet = {"l_foot": ("l_sole", 0.065, 0.04), "r_foot": ("r_sole", 0.065, 0.04)}
+    margins = com_margins(motion, m, feet)[quasi_static_mask(motion)]
+    assert margins.min() >= 0.015
+    assert m.limit_margin.min() >= 0.05 - 1e-9
+    assert m.self_penetration <= 0.0
+
+
+def test_a_robot_without_a_joint_mapping_is_told_what_to_set(tmp_path: Path) -> None:
+    from keyrobot.errors import ConfigError
+    from keyrobot.retarget.config import load_retarget_config
+
+    text = KR2.read_text()
+    (tmp_path / "kr2.xml").write_text((KR2.parent / "kr2.xml").read_text())
+    (tmp_path / "bare.toml").write_text(text[: text.index("[retarget.joints]")])
+    with pytest.raises(
+        ConfigError, match=r"key 'retarget.joints': is missing: a robot's config must map its limb"
+    ):
+        load_retarget_config(load_robot_config(tmp_path / "bare.toml"))
+    (tmp_path / "part.toml").write_text(text.replace('l_knee = { source = "l_knee", offset = 0.8 }\n', ""))
+    with pytest.raises(ConfigError, match=r"key 'retarget.joints.l_knee': is missing: .*unmapped: l_knee$"):
+        load_retarget_config(load_robot_config(tmp_path / "part.toml"))

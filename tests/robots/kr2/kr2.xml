@@ -8,7 +8,7 @@
   - no sole, hand, pelvis or seat sites;
   - thigh 0.125, shank 0.120, ankle 0.035 above the sole, hips at y +/-0.040 and 0.030 below the torso origin,
     upper arm 0.100, forearm tip 0.113 from the elbow.
-  Servo physics as the OP3's (XM430-W350 class).
+  Masses 3.025 kg in all (torso 1.3). Servo physics as the OP3's (XM430-W350 class).
 -->
 <mujoco model="kr2">
   <compiler angle="radian" autolimits="true"/>
@@ -32,14 +32,14 @@
   <worldbody>
     <body name="torso" childclass="kr2" pos="0 0 0.31">
       <freejoint name="root"/>
-      <geom name="torso_collision" class="collision" type="box" pos="-0.01 0 0.07" size="0.05 0.05 0.07" mass="1.5"/>
+      <geom name="torso_collision" class="collision" type="box" pos="-0.01 0 0.07" size="0.05 0.05 0.07" mass="1.3"/>
 
       <body name="neck_link" pos="0 0 0.15">
         <joint name="head_pan" axis="0 0 1" range="-1.35 1.35"/>
         <geom class="visual" type="cylinder" size="0.012 0.01" mass="0.015"/>
         <body name="head_link" pos="0 0 0.03">
           <joint name="head_tilt" axis="0 -1 0" range="-0.82 1.0"/>
-          <geom class="collision" type="box" pos="0 0 0.035" size="0.04 0.045 0.035" mass="0.15"/>
+          <geom class="collision" type="box" pos="0 0 0.035" size="0.04 0.045 0.035" mass="0.13"/>
         </body>
       </body>
 
@@ -48,10 +48,10 @@
         <geom class="visual" type="cylinder" size="0.012 0.01" zaxis="0 1 0" pos="0 0.012 0" mass="0.015"/>
         <body name="l_upper_arm_link" pos="0.01 0.025 -0.005">
           <joint name="l_sho_roll" axis="1 0 0" range="-1.62 1.52"/>
-          <geom class="collision" type="capsule" fromto="0 0.01 0 0 0.085 0" size="0.02" mass="0.2"/>
+          <geom class="collision" type="capsule" fromto="0 0.01 0 0 0.085 0" size="0.02" mass="0.17"/>
           <body name="l_forearm_link" pos="0 0.1 0">
             <joint name="l_el" axis="1 0 0" range="-0.79 0.12"/>
-            <geom class="collision" type="capsule" fromto="0 0.02 0 0 0.1 0" size="0.013" mass="0.05"/>
+            <geom class="collision" type="capsule" fromto="0 0.02 0 0 0.1 0" size="0.013" mass="0.04"/>
           </body>
         </body>
       </body>
@@ -61,10 +61,10 @@
         <geom class="visual" type="cylinder" size="0.012 0.01" zaxis="0 1 0" pos="0 -0.012 0" mass="0.015"/>
         <body name="r_upper_arm_link" pos="0.01 -0.025 -0.005">
           <joint name="r_sho_roll" axis="-1 0 0" range="-1.62 1.52"/>
-          <geom class="collision" type="capsule" fromto="0 -0.01 0 0 -0.085 0" size="0.02" mass="0.2"/>
+          <geom class="collision" type="capsule" fromto="0 -0.01 0 0 -0.085 0" size="0.02" mass="0.17"/>
           <body name="r_forearm_link" pos="0 -0.1 0">
             <joint name="r_el" axis="-1 0 0" range="-0.79 0.12"/>
-            <geom class="collision" type="capsule" fromto="0 -0.02 0 0 -0.1 0" size="0.013" mass="0.05"/>
+            <geom class="collision" type="capsule" fromto="0 -0.02 0 0 -0.1 0" size="0.013" mass="0.04"/>
           </body>
         </body>
       </body>
@@ -74,20 +74,20 @@
         <geom class="visual" type="cylinder" size="0.012 0.004" mass="0.015"/>
         <body name="l_hip_roll_link" pos="-0.02 0 -0.025">
           <joint name="l_hip_roll" axis="1 0 0" range="-0.47 0.74"/>
-          <geom class="collision" type="box" pos="0.02 0 0" size="0.028 0.018 0.018" mass="0.2"/>
+          <geom class="collision" type="box" pos="0.02 0 0" size="0.028 0.018 0.018" mass="0.17"/>
           <body name="l_thigh_link" pos="0.02 0.015 0">
             <joint name="l_hip_pitch" axis="0 1 0" range="-1.73 0.47"/>
-            <geom class="collision" type="capsule" fromto="0 -0.015 -0.026 0 -0.015 -0.1" size="0.022" mass="0.13"/>
+            <geom class="collision" type="capsule" fromto="0 -0.015 -0.026 0 -0.015 -0.1" size="0.022" mass="0.11"/>
             <body name="l_shank_link" pos="0 0 -0.125">
               <joint name="l_knee" axis="0 1 0" range="-0.04 2.32"/>
-              <geom class="collision" type="capsule" fromto="0 -0.015 -0.022 0 -0.015 -0.095" size="0.02" mass="0.05"/>
+              <geom class="collision" type="capsule" fromto="0 -0.015 -0.022 0 -0.015 -0.095" size="0.02" mass="0.04"/>
               <body name="l_ankle_link" pos="0 -0.015 -0.12">
                 <joint name="l_ank_pitch" axis="0 1 0" range="-0.74 0.82"/>
-                <geom class="collision" type="box" size="0.028 0.018 0.018" mass="0.19"/>
+                <geom class="collision" type="box" size="0.028 0.018 0.018" mass="0.17"/>
                 <body name="l_foot_link">
                   <joint name="l_ank_roll" axis="1 0 0" range="-0.47 0.3"/>
-                  <geom class="foot" pos="-0.035 0.005 -0.031" size="0.03 0.035 0.004" mass="0.04"/>
-                  <geom class="foot" pos="0.03 0.005 -0.031" size="0.035 0.04 0.004" mass="0.04"/>
+                  <geom class="foot" pos="-0.035 0.005 -0.031" size="0.03 0.035 0.004" mass="0.03"/>
+                  <geom class="foot" pos="0.03 0.005 -0.031" size="0.035 0.04 0.004" mass="0.03"/>
                 </body>
               </body>
             </body>
@@ -100,20 +100,20 @@
         <geom class="visual" type="cylinder" size="0.012 0.004" mass="0.015"/>
         <body name="r_hip_roll_link" pos="-0.02 0 -0.025">
           <joint name="r_hip_roll" axis="-1 0 0" range="-0.47 0.74"/>
-          <geom class="collision" type="box" pos="0.02 0 0" size="0.028 0.018 0.018" mass="0.2"/>
+          <geom class="collision" type="box" pos="0.02 0 0" size="0.028 0.018 0.018" mass="0.17"/>
           <body name="r_thigh_link" pos="0.02 -0.015 0">
             <joint name="r_hip_pitch" axis="0 -1 0" range="-0.47 1.73"/>
-            <geom class="collision" type="capsule" fromto="0 0.015 -0.026 0 0.015 -0.1" size="0.022" mass="0.13"/>
+            <geom class="collision" type="capsule" fromto="0 0.015 -0.026 0 0.015 -0.1" size="0.022" mass="0.11"/>
             <body name="r_shank_link" pos="0 0 -0.125">
               <joint name="r_knee" axis="0 -1 0" range="-2.32 0.04"/>
-              <geom class="collision" type="capsule" fromto="0 0.015 -0.022 0 0.015 -0.095" size="0.02" mass="0.05"/>
+              <geom class="collision" type="capsule" fromto="0 0.015 -0.022 0 0.015 -0.095" size="0.02" mass="0.04"/>
               <body name="r_ankle_link" pos="0 0.015 -0.12">
                 <joint name="r_ank_pitch" axis="0 -1 0" range="-0.82 0.74"/>
-                <geom class="collision" type="box" size="0.028 0.018 0.018" mass="0.19"/>
+                <geom class="collision" type="box" size="0.028 0.018 0.018" mass="0.17"/>
                 <body name="r_foot_link">
                   <joint name="r_ank_roll" axis="-1 0 0" range="-0.47 0.3"/>
-                  <geom class="foot" pos="-0.035 -0.005 -0.031" size="0.03 0.035 0.004" mass="0.04"/>
-                  <geom class="foot" pos="0.03 -0.005 -0.031" size="0.035 0.04 0.004" mass="0.04"/>
+                  <geom class="foot" pos="-0.035 -0.005 -0.031" size="0.03 0.035 0.004" mass="0.03"/>
+                  <geom class="foot" pos="0.03 -0.005 -0.031" size="0.035 0.04 0.004" mass="0.03"/>
                 </body>
               </body>
             </body>
