@@ -749,7 +749,8 @@ EFFECTOR_SITES = {
 def _sites(
     measurer: _Measurer, legs: dict[str, Leg], arms: dict[str, Arm], pelvis: np.ndarray, seat: Seat
 ) -> dict[str, BodySite]:
-    """The derived sites; an MJCF site of the same name on the same body within 1 mm is used instead."""
+    """The derived sites; an MJCF site of the same name on the same body, within 1 mm and 1 mrad, is used
+    instead (its position and frame are the derived ones)."""
     m = measurer.model
     base = measurer.config.base_body
     wanted: dict[str, tuple[str, np.ndarray, np.ndarray]] = {
@@ -768,7 +769,8 @@ def _sites(
         existing = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, key)
         if existing >= 0:
             same_body = measurer.name(int(m.site_bodyid[existing])) == body
-            if same_body and np.linalg.norm(m.site_pos[existing] - pos) <= _SITE_TOLERANCE:
+            turn = 2.0 * math.acos(min(1.0, abs(float(np.dot(m.site_quat[existing], quat)))))
+            if same_body and np.linalg.norm(m.site_pos[existing] - pos) <= _SITE_TOLERANCE and turn < 1e-3:
                 in_mjcf = True
                 pos, quat = m.site_pos[existing].copy(), m.site_quat[existing].copy()
             else:

@@ -232,3 +232,21 @@ def test_second_robot_arms_seat_and_sites(kr2: RobotBody) -> None:
     np.testing.assert_allclose(kr2.seat.point, [(0.026 + 0.1) / 2, 0.0, -0.03 - 0.022], atol=1e-9)
     assert (kr2.seat.half_length, kr2.seat.half_width) == pytest.approx(((0.1 - 0.026) / 2, 0.04))
     assert kr2.stand_pelvis_height == pytest.approx(0.2897270 - 0.03, abs=1e-6)
+
+
+def test_the_dry_run_scene_supports_each_foot_by_all_its_sole_geoms(kr2: RobotBody) -> None:
+    """kr2's feet are two unnamed boxes each: the scene's support polygon is the hull of both, its sites
+    (sole, seat point, hand) are added, and the pelvis effector counts the thighs and hip blocks."""
+    import mujoco
+
+    from keyrobot.safety.scene import build_scene
+
+    scene = build_scene(load_robot_config(KR2_TOML), None)
+    for effector in ("l_foot", "r_foot"):
+        np.testing.assert_allclose(scene.foot_polygons[effector], kr2.legs[effector[0]].sole.points_body)
+        assert len(scene.foot_polygons[effector]) == 6
+        assert scene.effector_sites[effector] == f"{effector[0]}_sole"
+    for site in ("l_sole", "r_sole", "sit", "l_hand", "r_hand"):
+        assert mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_SITE, site) >= 0
+    pelvis = {scene.bodies[b] for b in scene.effector_bodies["pelvis"]}
+    assert pelvis == {"torso", "l_hip_roll_link", "r_hip_roll_link", "l_thigh_link", "r_thigh_link"}

@@ -266,7 +266,8 @@ def _check_new_robot_settings(
             f'{limb_joints[0]} = {{ source = "l_hip_rot", sign = 1.0, offset = 0.0 }} (sign -1 where the MJCF '
             "axis is mirrored); everything geometric (sites, support patches, seat, leg length) comes from the MJCF",
         )
-    if missing:
+    unknown = any(item.joint not in body.joints for item in config.joints)
+    if missing and not unknown:  # a misspelt joint is named by validate_against_model instead
         raise _fail(
             source,
             f"joints.{missing[0]}",

@@ -100,6 +100,10 @@ class RobotKinematics:
         keyframes = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_KEY, i) or "" for i in range(m.nkey))
         validate_against_model(config, site_names, robot.joint_names, keyframes, str(robot.path))
         self.site_id = {name: i for i, name in enumerate(site_names) if name}
+        # the feet's sites (derived: l_sole/r_sole, or <name>_derived where the MJCF has its own elsewhere)
+        self.sole_sites = [
+            self.site_id[e.site] for e in config.effectors if e.effector in ("l_foot", "r_foot")
+        ]
         jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in robot.joint_names]
         self.joint_names = robot.joint_names
         self.joint_qpos = np.array([m.jnt_qposadr[j] for j in jids], dtype=int)
@@ -173,9 +177,9 @@ class RobotKinematics:
         return height
 
     def neutral_site_height(self, site: str) -> float:
-        """Height [m] of a site above the lowest site named ``*_sole`` in the neutral configuration."""
+        """Height [m] of a site above the lower of the feet's sites in the neutral configuration."""
         self.set_qpos(self.neutral_qpos)
-        soles = [i for name, i in self.site_id.items() if name.endswith("sole")]
+        soles = self.sole_sites or [i for name, i in self.site_id.items() if name.endswith("sole")]
         lowest = min(self.data.site_xpos[i, 2] for i in soles) if soles else 0.0
         return float(self.data.site_xpos[self.site_id[site], 2] - lowest)
 

@@ -139,3 +139,17 @@ def test_a_robot_without_a_joint_mapping_is_told_what_to_set(tmp_path: Path) -> 
     (tmp_path / "part.toml").write_text(text.replace('l_knee = { source = "l_knee", offset = 0.8 }\n', ""))
     with pytest.raises(ConfigError, match=r"key 'retarget.joints.l_knee': is missing: .*unmapped: l_knee$"):
         load_retarget_config(load_robot_config(tmp_path / "part.toml"))
+
+
+def test_kr2_squat_passes_the_dry_run(kr2: tuple, tmp_path: Path) -> None:
+    """The dry-run supports kr2 on its two-box soles and finds its sites with no name in its config."""
+    from keyrobot.motion import save_motion
+    from keyrobot.safety import dry_run
+
+    robot, motion, _report = kr2
+    path = save_motion(motion, tmp_path / "kr2_squat.npz")
+    report = dry_run(path, robot)
+    failed = [c["name"] for c in report["checks"] if not c["passed"]]
+    assert report["verdict"] == "pass", failed
+    balance = next(c for c in report["checks"] if c["name"] == "balance")
+    assert balance["worst"] > 0.005  # CoM and CoP inside the hull of both boxes of both feet
