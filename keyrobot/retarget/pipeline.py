@@ -72,6 +72,13 @@ def character_frames(
     return out, root_R, float(skeleton.dims.standing_root_height), p_neutral
 
 
+def planned_on_this_robot(motion: Motion, robot: RobotConfig) -> bool:
+    """True when the character motion was planned on this robot's own body: its ``metadata["character"]``
+    names the robot (``"robot": "<name>"``), as ``synth --robot`` writes it."""
+    character = motion.metadata.get("character", {})
+    return isinstance(character, dict) and character.get("robot") == robot.name
+
+
 def match_widths(
     kin: RobotKinematics,
     config: RetargetConfig,
@@ -132,6 +139,13 @@ def retarget(
     robot_leg = kin.zero_pose_site_height(*config.leg_sites)
     scale = config.scale if config.scale is not None else leg_length_scale(robot_leg, character_leg)
     frames = {n: (scale_positions(p, scale), R) for n, (p, R) in frames.items()}
+    if planned_on_this_robot(motion, robot_config):
+        # the character has the robot's own proportions (synth --robot): its seat point is the robot's, and a
+        # perch chosen for human-scale characters (forward_offset) would move the robot off the plan
+        config = replace(
+            config,
+            effectors=tuple(replace(e, forward_offset=0.0, match_forward=False) for e in config.effectors),
+        )
     frames = match_widths(kin, config, frames, p_neutral, R_root, scale)
     scene = scale_scene(motion.metadata.get("scene", {"objects": []}), scale)
     if config.scene_collisions or config.floor_collisions:
