@@ -13,8 +13,8 @@ Rules (documented in docs/retarget.md, "The robot's body"):
   farthest to the left (+y) and the one farthest to the right (-y) are the arms. Left is +y.
 * Joint centres: the joints of a limb are grouped from each end: a group grows while one point lies
   within ``0.1 x`` the limb's extent of every joint axis in it (``_AXIS_TOLERANCE``). A group's
-  centre is the least-squares point nearest to its axes; a single axis gives the point on it nearest
-  to the previous centre. Legs: hip group (from the base), ankle group (from the foot), knee = the
+  centre is the least-squares point nearest to its axes; a single axis (a knee, an elbow) gives the
+  point on it nearest to the centroid of the collision geoms of the segment it moves. Legs: hip group (from the base), ankle group (from the foot), knee = the
   joints between. Arms: shoulder group (from the base), elbow = the next group.
 * Sole: the lowest faces of ALL the foot's collision geoms (points within ``_FACE_TOLERANCE`` of the
   lowest point, along the base's -z at the zero pose); the support polygon is their convex hull
@@ -102,6 +102,8 @@ class Leg:
     shank_length: float
     ankle_height: float  # ankle centre above the sole plane
     sole: Sole
+    foot_bodies: tuple[str, ...]  # the foot body and those below it
+    shank_body: str  # the body of the knee joint
 
     @property
     def length(self) -> float:
@@ -129,6 +131,7 @@ class Arm:
     hand_body: str
     hand_pos_body: np.ndarray
     hand_site: str | None
+    forearm_bodies: tuple[str, ...]  # the elbow's body and those below it
 
 
 @dataclass(frozen=True)
@@ -138,7 +141,9 @@ class Seat:
     ``point`` (3,): centre of the patch's bounding rectangle on the seat plane; ``patch`` (M, 2): hull
     of the lowest points (x, y) about ``point``; ``half_length``/``half_width``: its bounding
     rectangle; ``from_pelvis`` (3,): ``point`` relative to the hip centres' midpoint; ``hip_flexion``:
-    the hip joint angles of the sitting pose [rad]; ``bodies``: the bodies whose geoms touch the seat."""
+    the hip joint angles of the sitting pose [rad]; ``touching``: the bodies whose geoms make the patch;
+    ``bodies``: every body that can rest on a seat (the base and the bodies between it and the knees,
+    those with collision geoms): the dry-run and the retargeting's contact labels count their contacts."""
 
     point: np.ndarray
     patch: np.ndarray
@@ -146,7 +151,22 @@ class Seat:
     half_width: float
     from_pelvis: np.ndarray
     hip_flexion: dict[str, float]
+    touching: tuple[str, ...]
     bodies: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class BodySite:
+    """A point and frame the stages use, on ``body`` at ``pos`` (3,) with ``quat`` (4,) w-first (body frame).
+
+    ``name`` is the conventional name (``l_sole``...) or, when the MJCF has a site of that name at
+    another place, ``<name>_derived``; ``in_mjcf``: the MJCF's own site is this one (nothing to add)."""
+
+    name: str
+    body: str
+    pos: tuple[float, float, float]
+    quat: tuple[float, float, float, float]
+    in_mjcf: bool
 
 
 @dataclass(frozen=True)
@@ -171,6 +191,21 @@ class RobotBody:
     stand_pelvis_height: float | None  # pelvis above the lower sole at the neutral keyframe
     joint_margin: float
     joints: dict[str, JointGeometry]
+    sites: dict[str, BodySite]  # l_sole, r_sole, pelvis, sit, l_hand, r_hand
+
+    def contact_bodies(self, effector: str) -> tuple[str, ...]:
+        """Bodies whose contacts count for ``effector`` (l_foot, r_foot, l_hand, r_hand, pelvis, l_knee,
+        r_knee); empty for other names."""
+        side = effector[:1]
+        if effector in ("l_foot", "r_foot"):
+            return self.legs[side].foot_bodies
+        if effector in ("l_hand", "r_hand"):
+            return self.arms[side].forearm_bodies
+        if effector in ("l_knee", "r_knee"):
+            return (self.legs[side].shank_body,)
+        if effector == "pelvis":
+            return self.seat.bodies
+        return ()
 
     @property
     def hip_width(self) -> float:
@@ -408,6 +443,17 @@ def _centre(anchors: np.ndarray, axes: np.ndarray, group: list[int], reference: 
     return _lines_centre(anchors[group], axes[group], reference)
 
 
+def _moved_geometry_centre(
+    measurer: _Measurer, limb: _Limb, group: list[int], fallback: np.ndarray
+) -> np.ndarray:
+    """Base-frame centroid of the collision geoms on the body of a group's last joint (the segment it
+    moves), or ``fallback`` when that body has none: the reference that places a lone joint axis's
+    centre where the limb is (an elbow axis along x has no other place along itself)."""
+    m = measurer.model
+    geoms = _collision_geoms(m, [int(m.jnt_bodyid[limb.joint_ids[group[-1]]])])
+    return measurer.to_base(measurer.data.geom_xpos[geoms]).mean(axis=0) if geoms else fallback
+
+
 class _Limb:
     """A limb's bodies, joints (base frame lines at the zero pose) and extent."""
 
@@ -472,7 +518,9 @@ def _leg(measurer: _Measurer, limb: _Limb, side: str) -> Leg:
             "into hip, knee and ankle: no joint axis lies between the hip's and the ankle's"
         )
     hip = _centre(limb.anchors, limb.axes, hip_group, limb.anchors[hip_group].mean(axis=0))
-    knee = _centre(limb.anchors, limb.axes, knee_group, hip)
+    knee = _centre(
+        limb.anchors, limb.axes, knee_group, _moved_geometry_centre(measurer, limb, knee_group, hip)
+    )
     ankle = _centre(limb.anchors, limb.axes, ankle_group, knee)
     m = measurer.model
     foot_body_ids = [
@@ -495,6 +543,8 @@ def _leg(measurer: _Measurer, limb: _Limb, side: str) -> Leg:
         shank_length=float(np.linalg.norm(ankle - knee)),
         ankle_height=ankle_height,
         sole=sole,
+        foot_bodies=tuple(measurer.name(b) for b in foot_body_ids),
+        shank_body=measurer.name(int(m.jnt_bodyid[limb.joint_ids[knee_group[-1]]])),
     )
 
 
@@ -543,7 +593,9 @@ def _arm(measurer: _Measurer, limb: _Limb, side: str) -> Arm:
             "separate into a shoulder and an elbow"
         )
     shoulder = _centre(limb.anchors, limb.axes, groups[0], limb.anchors[groups[0]].mean(axis=0))
-    elbow = _centre(limb.anchors, limb.axes, groups[1], shoulder)
+    elbow = _centre(
+        limb.anchors, limb.axes, groups[1], _moved_geometry_centre(measurer, limb, groups[1], shoulder)
+    )
     elbow_body = int(m.jnt_bodyid[limb.joint_ids[groups[1][-1]]])
     forearm = limb.bodies[limb.bodies.index(elbow_body) :]
     site_name = f"{side}_hand"
@@ -586,6 +638,7 @@ def _arm(measurer: _Measurer, limb: _Limb, side: str) -> Arm:
         hand_body=measurer.name(hand_body),
         hand_pos_body=body_rot.T @ (hand - body_pos),
         hand_site=hand_site,
+        forearm_bodies=tuple(measurer.name(b) for b in forearm),
     )
 
 
@@ -656,7 +709,8 @@ def _seat(measurer: _Measurer, legs: dict[str, Leg], pelvis: np.ndarray) -> Seat
         half_width=half_width,
         from_pelvis=point - pelvis,
         hip_flexion=flexion,
-        bodies=tuple(touching),
+        touching=tuple(touching),
+        bodies=tuple(measurer.name(b) for b in sorted(set(bodies)) if _collision_geoms(m, [b])),
     )
 
 
@@ -679,6 +733,56 @@ def _joints(measurer: _Measurer, margin: float) -> dict[str, JointGeometry]:
             axis_base=tuple(float(v) for v in np.round(measurer.base_rot.T @ axis_world, 12)),  # type: ignore[arg-type]
         )
     return joints
+
+
+_SITE_TOLERANCE = 1e-3  # m: an MJCF site this close to the derived point (same body) is used as it is
+EFFECTOR_SITES = {
+    "l_foot": "l_sole",
+    "r_foot": "r_sole",
+    "l_hand": "l_hand",
+    "r_hand": "r_hand",
+    "pelvis": "sit",
+}
+"""Effector -> the conventional name of its derived site (the root follows the ``pelvis`` site)."""
+
+
+def _sites(
+    measurer: _Measurer, legs: dict[str, Leg], arms: dict[str, Arm], pelvis: np.ndarray, seat: Seat
+) -> dict[str, BodySite]:
+    """The derived sites; an MJCF site of the same name on the same body, within 1 mm and 1 mrad, is used
+    instead (its position and frame are the derived ones)."""
+    m = measurer.model
+    base = measurer.config.base_body
+    wanted: dict[str, tuple[str, np.ndarray, np.ndarray]] = {
+        "pelvis": (base, pelvis, np.eye(3)),
+        "sit": (base, seat.point, np.eye(3)),
+    }
+    for side in ("l", "r"):
+        sole = legs[side].sole
+        wanted[f"{side}_sole"] = (sole.body, sole.pos_body, sole.rotation_body)
+        wanted[f"{side}_hand"] = (arms[side].hand_body, arms[side].hand_pos_body, np.eye(3))
+    sites = {}
+    for key, (body, pos, rotation) in wanted.items():
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation, float).reshape(9))
+        name, in_mjcf = key, False
+        existing = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, key)
+        if existing >= 0:
+            same_body = measurer.name(int(m.site_bodyid[existing])) == body
+            turn = 2.0 * math.acos(min(1.0, abs(float(np.dot(m.site_quat[existing], quat)))))
+            if same_body and np.linalg.norm(m.site_pos[existing] - pos) <= _SITE_TOLERANCE and turn < 1e-3:
+                in_mjcf = True
+                pos, quat = m.site_pos[existing].copy(), m.site_quat[existing].copy()
+            else:
+                name = f"{key}_derived"
+        sites[key] = BodySite(
+            name=name,
+            body=body,
+            pos=(float(pos[0]), float(pos[1]), float(pos[2])),
+            quat=(float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])),
+            in_mjcf=in_mjcf,
+        )
+    return sites
 
 
 def _retarget_value(config: RobotConfig, key: str, default: object) -> object:
@@ -764,4 +868,5 @@ def robot_body(config: RobotConfig) -> RobotBody:
         stand_pelvis_height=stand_pelvis,
         joint_margin=float(margin),
         joints=_joints(measurer, float(margin)),
+        sites=_sites(measurer, legs, arms, pelvis, seat),
     )

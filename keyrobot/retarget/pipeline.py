@@ -18,7 +18,7 @@ import numpy as np
 from keyrobot.errors import RetargetError
 from keyrobot.motion import Motion, new_provenance, sha256_file
 from keyrobot.retarget.balance import quasi_static_frames, steady_support, support_schedule, support_surfaces
-from keyrobot.retarget.config import RetargetConfig, parse_retarget_section
+from keyrobot.retarget.config import RetargetConfig, load_retarget_config
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.retarget.report import build_report, joint_rows
 from keyrobot.retarget.scaling import leg_length_scale, scale_positions, scale_scene
@@ -74,6 +74,13 @@ def character_frames(
     return out, root_R, float(skeleton.dims.standing_root_height), p_neutral
 
 
+def planned_on_this_robot(motion: Motion, robot: RobotConfig) -> bool:
+    """True when the character motion was planned on this robot's own body: its ``metadata["character"]``
+    names the robot (``"robot": "<name>"``), as ``synth --robot`` writes it."""
+    character = motion.metadata.get("character", {})
+    return isinstance(character, dict) and character.get("robot") == robot.name
+
+
 def match_widths(
     kin: RobotKinematics,
     config: RetargetConfig,
@@ -83,7 +90,9 @@ def match_widths(
     scale: float,
 ) -> EffectorFrames:
     """Shift ``match_width`` effectors sideways, in the root's heading frame, so the robot keeps its
-    own stance width (the robot's zero-pose lateral site offset instead of the scaled character's)."""
+    own stance width (the robot's zero-pose lateral site offset instead of the scaled character's);
+    shift ``match_forward`` effectors forward by the same rule (the seat point: the robot's pelvis
+    sits where the character's root is); add ``forward_offset``."""
     out = dict(frames)
     p_root_site = kin.zero_pose_site_position(config.root_site)
     heading = np.arctan2(R_root[:, 1, 0], R_root[:, 0, 0])
@@ -95,6 +104,10 @@ def match_widths(
         if e.forward_offset:
             p, R = out[e.effector]
             out[e.effector] = (p + e.forward_offset * forward_world, R)
+        if e.match_forward:
+            robot_x = kin.zero_pose_site_position(e.site)[0] - p_root_site[0]
+            p, R = out[e.effector]
+            out[e.effector] = (p + (robot_x - scale * p_neutral[e.effector][0]) * forward_world, R)
         if not e.match_width:
             continue
         robot_y = kin.zero_pose_site_position(e.site)[1] - p_root_site[1]
@@ -133,7 +146,7 @@ def retarget(
     motion = character_motion
     if motion.kind != "character":
         raise RetargetError(f"expected a character motion (kind 'character'), got kind '{motion.kind}'")
-    config = parse_retarget_section(robot_config.section("retarget"), str(robot_config.path))
+    config = load_retarget_config(robot_config)
     if options.joint_margin is not None:
         if not 0 <= options.joint_margin <= 0.5:
             raise RetargetError(f"joint margin {options.joint_margin} rad is outside [0, 0.5]")
@@ -149,6 +162,13 @@ def retarget(
     robot_leg = kin.zero_pose_site_height(*config.leg_sites)
     scale = config.scale if config.scale is not None else leg_length_scale(robot_leg, character_leg)
     frames = {n: (scale_positions(p, scale), R) for n, (p, R) in frames.items()}
+    if planned_on_this_robot(motion, robot_config):
+        # the character has the robot's own proportions (synth --robot): its seat point is the robot's, and a
+        # perch chosen for human-scale characters (forward_offset) would move the robot off the plan
+        config = replace(
+            config,
+            effectors=tuple(replace(e, forward_offset=0.0, match_forward=False) for e in config.effectors),
+        )
     frames = match_widths(kin, config, frames, p_neutral, R_root, scale)
     scene = scale_scene(motion.metadata.get("scene", {"objects": []}), scale)
     if config.scene_collisions or config.floor_collisions:
@@ -364,7 +384,11 @@ def _robot_motion(
 
         extra = robot.section("safety").get("effector_bodies", {})
         bodies = [
-            {kin.model.body(int(kin.model.site_bodyid[t.site])).name, *extra.get(t.mapping.effector, [])}
+            {
+                kin.model.body(int(kin.model.site_bodyid[t.site])).name,
+                *t.mapping.bodies,
+                *extra.get(t.mapping.effector, []),
+            }
             for t in leads
         ]
         contact_targets = lead_contacts(
