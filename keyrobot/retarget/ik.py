@@ -31,6 +31,7 @@ _COM_GUARD = 0.002  # m added to the CoM margin inside the IK, so re-linearisati
 _CONVERGED_STEP = 1e-6
 _COLLISION_GAIN = 0.5
 _SLACK_WEIGHT = 1e4  # cost of violating a softened balance/collision row [1/m]
+_ABSORBED_CONFLICT = 5e-4  # m of slack a step may take instead of dropping the velocity limit (< _COM_GUARD)
 
 
 @dataclass
@@ -74,7 +75,6 @@ class FrameSolver:
         self.jq = kin.joint_qpos
         self.jd = kin.joint_dof
         self.eye = np.eye(nv)
-        self.bound_rows = np.vstack([self.eye, -self.eye])
         self.max_step = np.full(nv, config.max_step)
         self.collision_rows = 0
         self.iterations_used = 0
@@ -92,7 +92,11 @@ class FrameSolver:
     ) -> tuple[QPResult, np.ndarray, np.ndarray]:
         """Solve with every row group; on a conflict drop, in order, the CoM speed box and the
         joint velocity limit (time scaling restores it); if balance and self-collision still
-        conflict, they become soft rows with heavily weighted slack (counted as a fallback)."""
+        conflict, they become soft rows with heavily weighted slack (counted as a fallback).
+
+        A conflict smaller than ``_ABSORBED_CONFLICT`` (inside the CoM guard) is absorbed as slack
+        before the velocity limit is dropped: without the limit the step catches up on the tracking
+        lag at once (chair_sit frame 190: 0.25 rad in one frame for a 0.3 mm conflict)."""
         stages = [
             (("balance", "box", "collision"), bounds),
             (("balance", "collision"), bounds),
@@ -107,8 +111,11 @@ class FrameSolver:
             if signature in tried:
                 continue
             tried.add(signature)
-            result = self._solve_with(H, g, equality, [self.bound_rows, *[groups[n][0] for n in present]],
-                                      [upper, -lower, *[groups[n][1] for n in present]])  # fmt: skip
+            if upper is plain[0] and present:
+                absorbed = self._absorb_small_conflict(H, g, [groups[n] for n in present], equality, bounds)
+                if absorbed is not None:
+                    return absorbed, bounds[1], bounds[0]
+            result = self._solve_with(H, g, equality, [groups[n] for n in present], lower, upper)
             if result.converged:
                 break
         if result is None or not result.converged:
@@ -116,43 +123,56 @@ class FrameSolver:
             self.qp_fallbacks += 1
             upper, lower = plain
             soft = [groups[n] for n in ("balance", "collision") if n in groups]
+            A_soft = np.vstack([a for a, _ in soft]) if soft else np.zeros((0, H.shape[0]))
+            b_soft = np.concatenate([v for _, v in soft]) if soft else np.zeros(0)
             if equality is not None:  # the supporting contacts stay exact if that is feasible
-                n_eq = equality[0].shape[0]
-                soft_rows = [a for a, _ in soft]
                 result = solve_soft_qp(
-                    H, g, np.vstack([equality[0], self.bound_rows]), np.concatenate([equality[1], upper, -lower]),
-                    np.vstack(soft_rows) if soft_rows else np.zeros((0, H.shape[0])),
-                    np.concatenate([v for _, v in soft]) if soft else np.zeros(0), _SLACK_WEIGHT, n_eq,
+                    H, g, equality[0], equality[1], A_soft, b_soft, _SLACK_WEIGHT, equality[0].shape[0],
+                    lower, upper,
                 )  # fmt: skip
                 if result.converged:
                     return result, lower, upper
-            result = solve_soft_qp(
-                H,
-                g,
-                self.bound_rows,
-                np.concatenate([upper, -lower]),
-                np.vstack([a for a, _ in soft]) if soft else np.zeros((0, H.shape[0])),
-                np.concatenate([v for _, v in soft]) if soft else np.zeros(0),
-                _SLACK_WEIGHT,
-            )
+            no_rows = np.zeros((0, H.shape[0]))
+            result = solve_soft_qp(H, g, no_rows, np.zeros(0), A_soft, b_soft, _SLACK_WEIGHT, 0, lower, upper)
         return result, lower, upper
+
+    def _absorb_small_conflict(
+        self,
+        H: np.ndarray,
+        g: np.ndarray,
+        soft: list[tuple[np.ndarray, np.ndarray]],
+        equality: tuple[np.ndarray, np.ndarray] | None,
+        bounds: tuple[np.ndarray, np.ndarray],
+    ) -> QPResult | None:
+        """The step with the ``soft`` rows (balance, collision) as slack rows inside the velocity
+        bounds, if no row needs more than ``_ABSORBED_CONFLICT`` [m] of slack; else None."""
+        A_soft = np.vstack([a for a, _ in soft])
+        b_soft = np.concatenate([v for _, v in soft])
+        A_eq, b_eq = equality if equality is not None else (np.zeros((0, H.shape[0])), np.zeros(0))
+        upper, lower = bounds
+        result = solve_soft_qp(H, g, A_eq, b_eq, A_soft, b_soft, _SLACK_WEIGHT, A_eq.shape[0], lower, upper)
+        if not result.converged or float(np.max(A_soft @ result.x - b_soft)) > _ABSORBED_CONFLICT:
+            return None
+        return result
 
     def _solve_with(
         self,
         H: np.ndarray,
         g: np.ndarray,
         equality: tuple[np.ndarray, np.ndarray] | None,
-        rows: list[np.ndarray],
-        rhs: list[np.ndarray],
+        groups: list[tuple[np.ndarray, np.ndarray]],
+        lower: np.ndarray,
+        upper: np.ndarray,
     ) -> QPResult:
-        """The QP with the stance equalities (if any) first, then the inequality rows."""
-        if equality is None:
-            return solve_qp(H, g, np.vstack(rows), np.concatenate(rhs))
-        A = np.vstack([equality[0], *rows])
-        b = np.concatenate([equality[1], *rhs])
-        result = solve_qp(H, g, A, b, n_eq=equality[0].shape[0])
-        shift = equality[0].shape[0]
-        return QPResult(result.x, [i - shift for i in result.active if i >= shift], result.converged)
+        """The QP with the stance equalities (if any) first, then the inequality row groups, within the bounds."""
+        blocks = ([equality] if equality is not None else []) + groups
+        if not blocks:
+            return solve_qp(H, g, np.zeros((0, H.shape[0])), np.zeros(0), 0, lower, upper)
+        A = np.vstack([a for a, _ in blocks])
+        b = np.concatenate([v for _, v in blocks])
+        n_eq = 0 if equality is None else equality[0].shape[0]
+        result = solve_qp(H, g, A, b, n_eq, lower, upper)
+        return result._replace(active=[i - n_eq for i in result.active if i >= n_eq])
 
     def _collision_constraints(
         self, ignore: list[tuple[int, int]], protected: tuple[set[int], np.ndarray]

@@ -1,10 +1,9 @@
-"""Unit tests of the retarget building blocks: QP, support polygons, time scaling, targets, config."""
+"""Unit tests of the retarget building blocks: support polygons, time scaling, targets, config."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize
 
 from keyrobot.errors import ConfigError
 from keyrobot.retarget.balance import (
@@ -16,38 +15,8 @@ from keyrobot.retarget.balance import (
 )
 from keyrobot.retarget.config import parse_retarget_section
 from keyrobot.retarget.ik import rotation_error
-from keyrobot.retarget.qp import solve_qp, solve_soft_qp
 from keyrobot.retarget.targets import align_z, contact_intervals, contact_ramp
 from keyrobot.retarget.timescale import finite_differences, time_scale
-
-
-@pytest.mark.parametrize("seed", range(20))
-def test_qp_matches_slsqp(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    n, m = 8, 14
-    L = rng.normal(size=(n, n))
-    H, g = L @ L.T + 0.1 * np.eye(n), rng.normal(size=n)
-    A = rng.normal(size=(m, n))
-    b = A @ rng.normal(size=n) + rng.uniform(0.0, 1.0, size=m)  # feasible by construction
-    result = solve_qp(H, g, A, b)
-    reference = minimize(
-        lambda x: 0.5 * x @ H @ x + g @ x, np.zeros(n), jac=lambda x: H @ x + g, method="SLSQP",
-        constraints=[{"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A}],
-        options={"ftol": 1e-12, "maxiter": 500},
-    )  # fmt: skip
-    assert result.converged
-    assert (A @ result.x - b).max() < 1e-8
-    if reference.success:
-        assert np.abs(result.x - reference.x).max() < 1e-5
-
-
-def test_qp_reports_infeasible_rows_and_soft_qp_relaxes_them() -> None:
-    H, g = np.eye(2), np.zeros(2)
-    A = np.array([[1.0, 0.0], [-1.0, 0.0]])
-    b = np.array([-1.0, -1.0])  # x <= -1 and x >= 1
-    assert not solve_qp(H, g, A, b).converged
-    soft = solve_soft_qp(H, g, np.zeros((0, 2)), np.zeros(0), A, b, 100.0)
-    assert soft.converged and abs(soft.x[0]) < 1e-6  # the compromise between the two
 
 
 def test_support_polygon_margin_and_hull() -> None:
@@ -123,28 +92,6 @@ def test_rotation_error_is_the_rotation_vector() -> None:
 def test_config_errors_name_the_key(table: dict, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         parse_retarget_section(table, "robot.toml")
-
-
-@pytest.mark.parametrize("seed", range(10))
-def test_qp_with_equalities_matches_slsqp(seed: int) -> None:
-    rng = np.random.default_rng(100 + seed)
-    n = 7
-    L = rng.normal(size=(n, n))
-    H, g = L @ L.T + np.eye(n), rng.normal(size=n)
-    A_eq, b_eq = rng.normal(size=(2, n)), rng.normal(size=2)
-    x0 = np.linalg.lstsq(A_eq, b_eq, rcond=None)[0]
-    A = rng.normal(size=(9, n))
-    b = A @ x0 + rng.uniform(0.0, 1.0, size=9)
-    result = solve_qp(H, g, np.vstack([A_eq, A]), np.concatenate([b_eq, b]), n_eq=2)
-    assert result.converged
-    assert np.abs(A_eq @ result.x - b_eq).max() < 1e-8 and (A @ result.x - b).max() < 1e-8
-    reference = minimize(
-        lambda x: 0.5 * x @ H @ x + g @ x, x0, jac=lambda x: H @ x + g, method="SLSQP",
-        constraints=[{"type": "eq", "fun": lambda x: A_eq @ x - b_eq}, {"type": "ineq", "fun": lambda x: b - A @ x}],
-        options={"ftol": 1e-12, "maxiter": 500},
-    )  # fmt: skip
-    if reference.success:
-        assert np.abs(result.x - reference.x).max() < 1e-5
 
 
 def _chair_leg(x: float, y: float) -> dict:

@@ -1,0 +1,107 @@
+"""The IK's QP (daqp underneath): failures are reported, results agree with scipy on IK-sized problems."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from keyrobot.retarget.config import parse_retarget_section
+from keyrobot.retarget.ik import FrameSolver
+from keyrobot.retarget.kinematics import RobotKinematics
+from keyrobot.retarget.qp import solve_qp, solve_soft_qp
+from keyrobot.robot_config import RobotConfig
+
+
+def test_inconsistent_equalities_are_reported_not_averaged() -> None:
+    H, g = np.eye(2), np.zeros(2)
+    A = np.array([[1.0, 0.0], [1.0, 0.0]])
+    result = solve_qp(H, g, A, np.array([1.0, 2.0]), n_eq=2)  # x0 = 1 and x0 = 2
+    assert not result.converged
+    assert result.status == "inconsistent equalities"
+    assert np.array_equal(result.x, np.zeros(2))  # the zero step, never the least-squares 1.5
+
+
+def test_redundant_consistent_equalities_are_solved() -> None:
+    H, g = np.eye(2), np.array([0.0, -3.0])
+    A = np.array([[1.0, 0.0], [2.0, 0.0], [0.0, 1.0]])
+    result = solve_qp(H, g, A, np.array([1.0, 2.0, 5.0]), n_eq=2)  # x1 <= 5 inactive
+    assert result.converged and result.status == "optimal"
+    assert result.x == pytest.approx([1.0, 3.0], abs=1e-9)
+
+
+def test_infeasible_inequalities_are_reported_and_soft_qp_relaxes_them() -> None:
+    H, g = np.eye(2), np.zeros(2)
+    A = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    b = np.array([-1.0, -1.0])  # x0 <= -1 and x0 >= 1
+    result = solve_qp(H, g, A, b)
+    assert not result.converged and result.status == "infeasible"
+    soft = solve_soft_qp(H, g, np.zeros((0, 2)), np.zeros(0), A, b, 100.0)
+    assert soft.converged and abs(soft.x[0]) < 1e-6  # the compromise between the two
+
+
+def test_bounds_that_contradict_a_row_are_infeasible() -> None:
+    H, g = np.eye(2), np.zeros(2)
+    result = solve_qp(H, g, np.array([[1.0, 1.0]]), np.array([-1.0]), 0, np.zeros(2), np.ones(2))
+    assert not result.converged and result.status == "infeasible"
+
+
+def _ik_sized_problem(seed: int) -> tuple[np.ndarray, ...]:
+    """Like one IK step: n = 26, 15 equality rows (two soles' poses, a seat point), 40 inequality
+    rows and bounds; strictly convex (H = J'J + damping) and feasible by construction (x0)."""
+    rng = np.random.default_rng(seed)
+    n, n_eq, m = 26, 15, 40
+    J = rng.normal(size=(30, n)) * rng.uniform(0.3, 3.0, size=(30, 1))
+    H, g = J.T @ J + 1e-3 * np.eye(n), rng.normal(size=n)
+    x0 = rng.uniform(-0.05, 0.05, size=n)
+    A_eq = rng.normal(size=(n_eq, n))
+    A = rng.normal(size=(m, n))
+    b = A @ x0 + rng.uniform(0.0, 0.02, size=m)
+    lower, upper = x0 - rng.uniform(0.0, 0.1, size=n), x0 + rng.uniform(0.0, 0.1, size=n)
+    return H, g, A_eq, A_eq @ x0, A, b, lower, upper, x0
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_ik_sized_qp_agrees_with_scipy(seed: int) -> None:
+    H, g, A_eq, b_eq, A, b, lower, upper, x0 = _ik_sized_problem(seed)
+    result = solve_qp(H, g, np.vstack([A_eq, A]), np.concatenate([b_eq, b]), A_eq.shape[0], lower, upper)
+    assert result.converged and result.status == "optimal"
+    x = result.x
+    assert np.abs(A_eq @ x - b_eq).max() < 1e-9
+    assert (A @ x - b).max() < 1e-6 and (x - upper).max() < 1e-6 and (lower - x).max() < 1e-6
+    reference = minimize(
+        lambda z: 0.5 * z @ H @ z + g @ z, x0, jac=lambda z: H @ z + g, method="SLSQP",
+        bounds=list(zip(lower, upper, strict=True)),
+        constraints=[{"type": "eq", "fun": lambda z: A_eq @ z - b_eq, "jac": lambda z: A_eq},
+                     {"type": "ineq", "fun": lambda z: b - A @ z, "jac": lambda z: -A}],
+        options={"ftol": 1e-12, "maxiter": 1000},
+    )  # fmt: skip
+    assert reference.success, reference.message
+    assert np.abs(x - reference.x).max() < 1e-5
+    assert 0.5 * x @ H @ x + g @ x <= reference.fun + 1e-9  # at least as good as the reference
+
+
+def test_soft_qp_keeps_the_hard_rows_and_pays_for_the_slack() -> None:
+    H, g = np.eye(3), np.array([-1.0, 0.0, 0.0])  # pulls x0 towards 1
+    A_hard, b_hard = np.array([[0.0, 1.0, 0.0]]), np.array([0.5])  # equality x1 = 0.5
+    A_soft, b_soft = np.array([[1.0, 0.0, 0.0]]), np.array([0.0])  # x0 <= 0, softly
+    lower, upper = -np.ones(3), np.ones(3)
+    result = solve_soft_qp(H, g, A_hard, b_hard, A_soft, b_soft, 10.0, 1, lower, upper)
+    assert result.converged
+    assert result.x[1] == pytest.approx(0.5, abs=1e-12)
+    # x0 minimises (x0 - 1)^2 / 2 + 100 x0^2 / 2: x0 = 1 / 101
+    assert result.x[0] == pytest.approx(1.0 / 101.0, abs=1e-9)
+
+
+def test_ik_falls_back_when_the_stance_equalities_contradict(op3: RobotConfig) -> None:
+    config = parse_retarget_section(op3.section("retarget"), str(op3.path))
+    solver = FrameSolver(RobotKinematics(op3, config, config.collision_activation), config)
+    nv = solver.kin.nv
+    H, g = np.eye(nv), np.zeros(nv)
+    row = np.zeros((1, nv))
+    row[0, 6] = 1.0
+    equality = (np.vstack([row, row]), np.array([0.01, 0.02]))  # dq6 = 0.01 and dq6 = 0.02
+    bounds = (np.full(nv, 0.1), np.full(nv, -0.1))
+    result, _, _ = solver._staged_qp(H, g, {}, bounds, bounds, equality)
+    assert solver.qp_fallbacks == 1  # reported, not solved silently
+    assert result.converged and np.all(np.isfinite(result.x))
