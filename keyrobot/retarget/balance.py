@@ -23,20 +23,26 @@ class SupportPolygon(NamedTuple):
 
 def convex_hull(points_xy: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull (h, 2) of points (n, 2) (Andrew's monotone chain)."""
-    pts = np.unique(np.round(points_xy, 12), axis=0)
+    rounded = np.round(points_xy, 12)
+    order = np.lexsort((rounded[:, 1], rounded[:, 0]))  # sorted by x, then y (as np.unique(axis=0))
+    ordered = rounded[order]
+    distinct = np.ones(len(ordered), dtype=bool)
+    distinct[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    pts = ordered[distinct]
     if len(pts) <= 2:
         return pts
 
-    def cross(o: np.ndarray, a: np.ndarray, c: np.ndarray) -> float:
-        return float((a[0] - o[0]) * (c[1] - o[1]) - (a[1] - o[1]) * (c[0] - o[0]))
+    def cross(o: list[float], a: list[float], c: list[float]) -> float:
+        return (a[0] - o[0]) * (c[1] - o[1]) - (a[1] - o[1]) * (c[0] - o[0])
 
-    lower: list[np.ndarray] = []
-    for p in pts:
+    points = pts.tolist()  # Python floats: the chain's scalar arithmetic is 10x faster than on numpy scalars
+    lower: list[list[float]] = []
+    for p in points:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
             lower.pop()
         lower.append(p)
-    upper: list[np.ndarray] = []
-    for p in pts[::-1]:
+    upper: list[list[float]] = []
+    for p in points[::-1]:
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)

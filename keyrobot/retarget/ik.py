@@ -31,6 +31,11 @@ _COM_GUARD = 0.002  # m added to the CoM margin inside the IK, so re-linearisati
 _CONVERGED_STEP = 1e-6
 _COLLISION_GAIN = 0.5
 _SLACK_WEIGHT = 1e4  # cost of violating a softened balance/collision row [1/m]
+_FIRST = np.ones(1, dtype=bool)
+# (3, 9): r @ _LEVI_CIVITA reshaped (3, 3) is the cross-product matrix of r, [r]x n = r x n
+_LEVI_CIVITA = np.array(
+    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], float
+)
 _ABSORBED_CONFLICT = 5e-4  # m of slack a step may take instead of dropping the velocity limit (< _COM_GUARD)
 
 
@@ -48,15 +53,42 @@ class FrameTask:
     hard: bool = False  # a supporting contact: an equality row (kept while the QP stays feasible)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (broadcasting; np.cross's axis handling costs more than the product here)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
+def rotation_errors(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
+    """Rotation vectors (S, 3) [rad], world frame, that turn each R_current (S, 3, 3) onto R_target (S, 3, 3)."""
+    E = (R_target @ R_current.transpose(0, 2, 1)).reshape(-1, 9)
+    v = 0.5 * (E[:, [7, 2, 3]] - E[:, [5, 6, 1]])  # the skew part: (E21 - E12, E02 - E20, E10 - E01) / 2
+    s = np.sqrt(np.add.reduce(v * v, axis=1))  # sin(angle)
+    c = 0.5 * (np.add.reduce(E[:, [0, 4, 8]], axis=1) - 1.0)  # cos(angle)
+    small = s < 1e-9
+    return v * np.where(small, 1.0, np.arctan2(s, c) / np.where(small, 1.0, s))[:, None]
+
+
 def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
     """Rotation vector (3,) [rad], world frame, that turns R_current onto R_target."""
-    E = R_target @ R_current.T
-    v = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-    s = float(np.sqrt(v @ v))
-    if s < 1e-9:
-        return v
-    c = 0.5 * (E[0, 0] + E[1, 1] + E[2, 2] - 1.0)
-    return v * (np.arctan2(s, c) / s)
+    return rotation_errors(R_target[None], R_current[None])[0]
+
+
+def kinematic_chains(model: mujoco.MjModel) -> np.ndarray:
+    """(nbody, nv) 1.0 where a dof moves the body (the dofs mj_jac walks from the body to the root)."""
+    chains = np.zeros((model.nbody, model.nv))
+    for body in range(model.nbody):
+        moving = body
+        while moving and not model.body_dofnum[moving]:  # a fixed body moves with its parent
+            moving = model.body_parentid[moving]
+        if not moving:
+            continue
+        dof = model.body_dofadr[moving] + model.body_dofnum[moving] - 1
+        while dof >= 0:
+            chains[body, dof] = 1.0
+            dof = model.dof_parentid[dof]
+    return chains
 
 
 class FrameSolver:
@@ -74,8 +106,18 @@ class FrameSolver:
         self.upper_q[narrow] = middle[narrow]
         self.jq = kin.joint_qpos
         self.jd = kin.joint_dof
-        self.eye = np.eye(nv)
         self.max_step = np.full(nv, config.max_step)
+        self._damping = config.damping * np.eye(nv)
+        self._chain = kinematic_chains(kin.model)
+        roots = np.unique(kin.model.body_rootid[kin.model.body_dofnum > 0])
+        if roots.shape[0] != 1:
+            raise ValueError(
+                f"the retargeting model must be one kinematic tree under the base, it has {roots.shape[0]}"
+            )
+        self._root = int(roots[0])
+        self._pair_key = np.array([kin.model.ngeom, 1])
+        self._pair_tables: dict[tuple[frozenset[int], bytes], tuple[np.ndarray, np.ndarray]] = {}
+        self._intended_tables: dict[tuple[tuple[int, int], ...], np.ndarray] = {}
         self.collision_rows = 0
         self.iterations_used = 0
         self.qp_fallbacks = 0
@@ -164,19 +206,55 @@ class FrameSolver:
         lower: np.ndarray,
         upper: np.ndarray,
     ) -> QPResult:
-        """The QP with the stance equalities (if any) first, then the inequality row groups, within the bounds."""
+        """The QP with the stance equalities (if any) first, then the inequality row groups, within the
+        bounds (``active`` indexes the rows in that order)."""
         blocks = ([equality] if equality is not None else []) + groups
         if not blocks:
             return solve_qp(H, g, np.zeros((0, H.shape[0])), np.zeros(0), 0, lower, upper)
-        A = np.vstack([a for a, _ in blocks])
+        A = np.concatenate([a for a, _ in blocks])
         b = np.concatenate([v for _, v in blocks])
-        n_eq = 0 if equality is None else equality[0].shape[0]
-        result = solve_qp(H, g, A, b, n_eq, lower, upper)
-        return result._replace(active=[i - n_eq for i in result.active if i >= n_eq])
+        return solve_qp(H, g, A, b, 0 if equality is None else equality[0].shape[0], lower, upper)
+
+    def _pair_rows(self, protected: tuple[set[int], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Per body pair (b1, b2): the dofs a collision row of the pair acts on, (nbody, nbody, nv)
+        +1/-1/0 (the chain of b1 minus the chain of b2, the supporting limbs' dofs zeroed where
+        exactly one of the pair is on a supporting limb), and (nbody, nbody) bool: both are
+        (their stances decide; such a row could only conflict). Cached per stance set."""
+        bodies, dofs = protected
+        key = (frozenset(bodies), dofs.tobytes())
+        cached = self._pair_tables.get(key)
+        if cached is None:
+            chain = self._chain
+            table = chain[:, None, :] - chain[None, :, :]
+            on_limb = np.zeros(chain.shape[0], dtype=bool)
+            on_limb[list(bodies)] = True
+            hits = on_limb[:, None].astype(int) + on_limb[None, :]
+            not_base = np.ones(chain.shape[0], dtype=bool)
+            not_base[self.kin.base_body] = False
+            pushes = (hits == 1) & not_base[:, None] & not_base[None, :]
+            free = np.ones(chain.shape[1])
+            free[dofs] = 0.0
+            table[pushes] *= free
+            cached = self._pair_tables[key] = (table, hits == 2)
+        return cached
+
+    def _intended_contacts(self, ignore: list[tuple[int, int]]) -> np.ndarray:
+        """(nbody, n_objects + 1) bool: (robot body, scene object) pairs that touch on purpose; the last
+        column (object -1, a robot geom) is False. Cached per set of pairs."""
+        key = tuple(ignore)
+        table = self._intended_tables.get(key)
+        if table is None:
+            table = np.zeros((self.kin.model.nbody, len(self.kin.scene_objects) + 1), dtype=bool)
+            for body, obj in ignore:
+                table[body, obj] = True
+            self._intended_tables[key] = table
+        return table
 
     def _collision_constraints(
         self, ignore: list[tuple[int, int]], protected: tuple[set[int], np.ndarray]
     ) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity-damper rows ``rows dq <= rhs`` (k, nv), (k,) of the geom pairs nearer than the
+        activation distance (one per pair, its closest point), from one mj_collision."""
         m, d, kin = self.kin.model, self.kin.data, self.kin
         mujoco.mj_collision(m, d)
         n = d.ncon
@@ -187,53 +265,41 @@ class FrameSolver:
         dist = contact.dist[:n]
         geoms = contact.geom[:n]
         # one row per geom pair: its closest contact point
-        key = geoms[:, 0] * m.ngeom + geoms[:, 1]
+        key = geoms @ self._pair_key
         order = np.lexsort((dist, key))
-        first = order[np.concatenate([[True], key[order][1:] != key[order][:-1]])]
-        n = first.shape[0]
-        frame = contact.frame[first]
-        pos = contact.pos[first]
+        sorted_key = key[order]
+        first = order[np.concatenate((_FIRST, sorted_key[1:] != sorted_key[:-1]))]
         pair_geoms = geoms[first]
         bodies = m.geom_bodyid[pair_geoms]
-        scene_object = np.maximum(kin.geom_object[pair_geoms[:, 0]], kin.geom_object[pair_geoms[:, 1]])
-        keep = np.ones(n, dtype=bool)
-        for body, obj in ignore:
-            keep &= ~((scene_object == obj) & ((bodies[:, 0] == body) | (bodies[:, 1] == body)))
-        if not keep.all():
-            first, frame, pos, bodies, scene_object = (
-                first[keep],
-                frame[keep],
-                pos[keep],
-                bodies[keep],
-                scene_object[keep],
+        scene_object = np.maximum.reduce(kin.geom_object[pair_geoms], axis=1)
+        if ignore:
+            keep = ~np.logical_or.reduce(
+                self._intended_contacts(ignore)[bodies, scene_object[:, None]], axis=1
             )
-            n = first.shape[0]
-        rows = np.empty((n, kin.nv))
-        both_stance = np.zeros(n, dtype=bool)
-        jac1 = np.zeros((3, kin.nv))
-        jac2 = np.zeros((3, kin.nv))
-        for i in range(n):
-            mujoco.mj_jac(m, d, jac1, None, pos[i], bodies[i, 0])
-            mujoco.mj_jac(m, d, jac2, None, pos[i], bodies[i, 1])
-            # distance grows when geom 2 moves along the normal (geom 1 -> geom 2) relative to geom 1
-            rows[i] = -(frame[i, :3] @ (jac2 - jac1))
-            # a supporting limb is not pushed aside by another limb: that limb must make room
-            hits = (bodies[i, 0] in protected[0]) + (bodies[i, 1] in protected[0])
-            if hits == 1 and kin.base_body not in (bodies[i, 0], bodies[i, 1]):
-                rows[i, protected[1]] = 0.0
-            elif hits == 2:  # two supporting limbs: their stances decide, the row could only conflict
-                both_stance[i] = True
+            first, bodies, scene_object = first[keep], bodies[keep], scene_object[keep]
+        frame = contact.frame[first]
+        normal = frame[:, :3]
+        # distance grows when geom 2 moves along the normal (geom 1 -> geom 2) relative to geom 1:
+        # row = -n' (J_2(p) - J_1(p)). As mj_jac builds J(p) from the com-based motion dofs (cdof:
+        # angular a_i, linear l_i) of a body's chain, n' J(p)_i = ((p - c) x n)' a_i + n' l_i with
+        # c the robot's subtree com: one 6-vector per pair, all pairs in one product
+        arm = ((contact.pos[first] - d.subtree_com[self._root]) @ _LEVI_CIVITA).reshape(-1, 3, 3) @ normal[
+            :, :, None
+        ]
+        line = np.concatenate((arm[:, :, 0], normal), axis=1)  # (k, 6)
+        table, both_supporting = self._pair_rows(protected)
+        rows = (line @ d.cdof.T) * table[bodies[:, 0], bodies[:, 1]]
         # robot-robot pairs keep the collision distance; robot-scene pairs may touch, not penetrate.
         # Velocity damper: a step closes at most half of the remaining gap (and a pair already
         # too close recovers half of its shortfall), so the arms approach the body smoothly.
-        d = dist[first]
-        d_min = np.where(scene_object >= 0, 0.0, self.config.collision_distance)
-        rhs = _COLLISION_GAIN * (d - d_min)
-        if both_stance.any():
-            rows, rhs, scene_object = rows[~both_stance], rhs[~both_stance], scene_object[~both_stance]
-            n = rows.shape[0]
+        rhs = _COLLISION_GAIN * (
+            dist[first] - np.where(scene_object >= 0, 0.0, self.config.collision_distance)
+        )
+        drop = both_supporting[bodies[:, 0], bodies[:, 1]]
+        if drop.any():
+            rows, rhs, scene_object = rows[~drop], rhs[~drop], scene_object[~drop]
         self.last_scene_rows = scene_object >= 0
-        self.collision_rows += n
+        self.collision_rows += rows.shape[0]
         return rows, rhs
 
     def solve(
@@ -265,46 +331,50 @@ class FrameSolver:
         q = qpos.copy()
         nv = kin.nv
         jd, jq = self.jd, self.jq
-        w_post = cfg.posture_weight * posture_weights
-        # a posture target beyond a limit (minus margin) would keep that bound active in every step
-        q_posture = np.clip(q_posture, self.lower_q, self.upper_q)
-        damping = cfg.damping * self.eye
-        rows = sum(3 + (3 if t.orientation_weight > 0 else 0) for t in tasks) + 2
-        J = np.zeros((rows, nv))
-        e = np.zeros(rows)
-        dq = np.zeros(nv)
+        # posture prior on the joints: w_p^2 |dq_j - (q_posture - q_j)|^2; a posture target beyond
+        # a limit (minus margin) would keep that bound active in every step
+        w_post2 = (cfg.posture_weight * posture_weights) ** 2
+        q_posture = np.minimum(np.maximum(q_posture, self.lower_q), self.upper_q)
+        H_prior = self._damping.copy()
+        H_prior[jd, jd] += w_post2
+        # the tasks as arrays: S sites, 6 rows each (position, then orientation; weight 0 = unused)
+        S = len(tasks)
+        sites = [t.site for t in tasks]
+        p_target = np.array([t.p_target_world for t in tasks])
+        R_target = np.array([t.R_target_world for t in tasks])
+        w_rows = np.empty((S, 6))
+        hard_rows = np.zeros((S, 6), dtype=bool)
+        for k, t in enumerate(tasks):
+            w_rows[k, :3] = t.weight  # a number or (3,) per world axis
+            w_rows[k, 3:] = t.orientation_weight
+            if t.hard:
+                hard_rows[k, :3] = True
+                hard_rows[k, 3:] = t.orientation_weight > 0
+        hard_rows = hard_rows.ravel()
+        any_hard = bool(hard_rows.any())
+        jac = np.empty((S, 6, nv))
+        jac_rows = jac.reshape(6 * S, nv)
+        error = np.empty((S, 6))
+        error_rows = error.reshape(6 * S)
+        w_flat = w_rows.reshape(6 * S, 1)
+        w_error = w_rows.reshape(6 * S)
         need_com = bool(polygons) or com_box is not None
         base_moved = np.zeros(6)  # base displacement in this frame so far (tangent space, approx.)
         for _ in range(iterations):
             kin.set_qpos(q)
-            r = 0
-            eq_A: list[np.ndarray] = []
-            eq_b: list[np.ndarray] = []
-            for task in tasks:
-                jacp, jacr = kin.site_jacobian(task.site)
-                p_site = d.site_xpos[task.site]
-                w = np.asarray(task.weight)
-                J[r : r + 3] = w * jacp if w.ndim == 0 else w[:, None] * jacp
-                e[r : r + 3] = w * (task.p_target_world - p_site)
-                r += 3
-                if task.hard:
-                    eq_A.append(jacp.copy())
-                    eq_b.append(task.p_target_world - p_site)
-                if task.orientation_weight > 0:
-                    R_site = d.site_xmat[task.site].reshape(3, 3)
-                    J[r : r + 3] = task.orientation_weight * jacr
-                    e_rot = rotation_error(task.R_target_world, R_site)
-                    e[r : r + 3] = task.orientation_weight * e_rot
-                    r += 3
-                    if task.hard:
-                        eq_A.append(jacr.copy())
-                        eq_b.append(e_rot)
+            for k, site in enumerate(sites):
+                mujoco.mj_jacSite(m, d, jac[k, :3], jac[k, 3:], site)
+            error[:, :3] = p_target - d.site_xpos[sites]
+            error[:, 3:] = rotation_errors(R_target, d.site_xmat[sites].reshape(S, 3, 3))
+            J = w_flat * jac_rows
+            H = J.T @ J + H_prior
+            g = -(J.T @ (w_error * error_rows))
+            q_joints = q[jq]
+            g[jd] -= w_post2 * (q_posture - q_joints)
             balance_A, balance_b = [], []
             if need_com:
                 c = d.subtree_com[kin.base_body][:2]
                 jac_com = kin.com_jacobian()[:2]
-                J[r:] = 0.0
-                e[r:] = 0.0
                 for polygon, floor in polygons:
                     rhs = polygon.b - (cfg.com_margin + _COM_GUARD)
                     if floor is not None:
@@ -312,52 +382,47 @@ class FrameSolver:
                         violation = polygon.A @ c - rhs
                         worst = int(np.argmax(violation))
                         if violation[worst] > 0:
-                            J[r:] = cfg.com_weight * jac_com
-                            e[r:] = -cfg.com_weight * violation[worst] * polygon.A[worst]
+                            J_pull = cfg.com_weight * jac_com
+                            H += J_pull.T @ J_pull
+                            g += J_pull.T @ (cfg.com_weight * violation[worst] * polygon.A[worst])
                         rhs = np.maximum(rhs, floor)
                     balance_A.append(polygon.A @ jac_com)
                     balance_b.append(rhs - polygon.A @ c)
-            H = J.T @ J + damping
-            g = -(J.T @ e)
-            H[jd, jd] += w_post**2
-            g[jd] -= w_post**2 * (q_posture - q[jq])
             # joint limits and trust region, then the velocity limit where the limits allow it
             upper = self.max_step.copy()
-            lower = -self.max_step.copy()
-            upper[jd] = np.minimum(upper[jd], self.upper_q - q[jq])
-            lower[jd] = np.maximum(lower[jd], self.lower_q - q[jq])
+            lower = -self.max_step
+            upper[jd] = np.minimum(self.max_step[jd], self.upper_q - q_joints)
+            lower[jd] = np.maximum(lower[jd], self.lower_q - q_joints)
             lower = np.minimum(lower, upper)
             plain = (upper.copy(), lower.copy())
             if q_step is not None:
                 q_lo, q_hi, base = q_step
-                upper[jd] = np.maximum(np.minimum(upper[jd], q_hi - q[jq]), lower[jd])
-                lower[jd] = np.minimum(np.maximum(lower[jd], q_lo - q[jq]), upper[jd])
-                moved = base_moved + 0.0
-                upper[:6] = np.minimum(upper[:6], base - moved)
-                lower[:6] = np.maximum(lower[:6], -base - moved)
-                lower[:6] = np.minimum(lower[:6], upper[:6])
+                upper[jd] = np.maximum(np.minimum(upper[jd], q_hi - q_joints), lower[jd])
+                lower[jd] = np.minimum(np.maximum(lower[jd], q_lo - q_joints), upper[jd])
+                upper[:6] = np.minimum(upper[:6], base - base_moved)
+                lower[:6] = np.minimum(np.maximum(lower[:6], -base - base_moved), upper[:6])
             groups: dict[str, tuple[np.ndarray, np.ndarray]] = {}
             if balance_A:
-                groups["balance"] = (np.vstack(balance_A), np.concatenate(balance_b))
+                groups["balance"] = (np.concatenate(balance_A), np.concatenate(balance_b))
             if com_box is not None:
                 centre, radius = com_box
                 groups["box"] = (
-                    np.vstack([jac_com, -jac_com]),
-                    np.concatenate([centre + radius - c, c - (centre - radius)]),
+                    np.concatenate((jac_com, -jac_com)),
+                    np.concatenate((centre + radius - c, c - (centre - radius))),
                 )
             if cfg.collision_distance >= 0:
                 rows_c, rhs_c = self._collision_constraints(ignore, protected)
                 if rows_c.shape[0]:
                     groups["collision"] = (rows_c, rhs_c)
-            equality = (np.vstack(eq_A), np.concatenate(eq_b)) if eq_A else None
+            equality = (jac_rows[hard_rows], error_rows[hard_rows]) if any_hard else None
             result, lower, upper = self._staged_qp(H, g, groups, (upper, lower), plain, equality)
             dq = result.x
             # Joint limits are linear in q: clip the round-off so they hold exactly.
-            dq[jd] = np.clip(dq[jd], lower[jd], upper[jd])
+            dq[jd] = np.minimum(np.maximum(dq[jd], lower[jd]), upper[jd])
             mujoco.mj_integratePos(m, q, dq, 1.0)
             base_moved += dq[:6]
             self.iterations_used += 1
             if float(dq @ dq) < _CONVERGED_STEP**2:
                 break
-        q[jq] = np.clip(q[jq], self.lower_q, self.upper_q)
+        q[jq] = np.minimum(np.maximum(q[jq], self.lower_q), self.upper_q)
         return q

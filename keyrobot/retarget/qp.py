@@ -32,12 +32,12 @@ _STATUS = {
 
 
 class QPResult(NamedTuple):
-    """x (n,) the solution (zeros unless converged); active: indices of the rows of A that hold
-    with equality at x (equalities included); converged; status: "optimal", "infeasible",
+    """x (n,) the solution (zeros unless converged); active (k,) int: indices of the rows of A with
+    a non-zero multiplier (the equalities included); converged; status: "optimal", "infeasible",
     "inconsistent equalities", "iteration limit", ..."""
 
     x: np.ndarray
-    active: list[int]
+    active: np.ndarray
     converged: bool
     status: str
 
@@ -54,31 +54,37 @@ def solve_qp(
     """Solve the QP above. H (n, n) symmetric positive definite, g (n,), A (m, n), b (m,): the
     first ``n_eq`` rows are equalities ``A x = b`` (redundant but consistent rows are fine;
     contradicting ones give status "inconsistent equalities"), the others ``A x <= b``;
-    ``lower``/``upper`` (n,) simple bounds on x (None: unbounded)."""
+    ``lower``/``upper`` (n,) simple bounds on x (None: unbounded). Float64 arrays, H and A
+    C-contiguous (daqp reads them as they are)."""
     n, m = g.shape[0], A.shape[0]
-    bounded = lower is not None or upper is not None
-    k = n if bounded else 0
-    b_upper = np.empty(k + m)
-    b_lower = np.full(k + m, -_INFINITY)
-    sense = np.zeros(k + m, dtype=c_int)
-    if bounded:
-        b_upper[:n] = _INFINITY if upper is None else upper
-        b_lower[:n] = -_INFINITY if lower is None else lower
-    b_upper[k:] = b
-    b_lower[k : k + n_eq] = b[:n_eq]
-    sense[k : k + n_eq] = _EQUALITY
-    x, _, flag, info = daqp.solve(
-        np.ascontiguousarray(H, dtype=float),
-        np.ascontiguousarray(g, dtype=float),
-        np.ascontiguousarray(A, dtype=float).reshape(m, n),
-        b_upper,
-        b_lower,
-        sense,
-    )
+    k = n if lower is not None or upper is not None else 0
+    b_upper = np.concatenate((_bound(upper, n, k, _INFINITY), b))
+    b_lower = np.concatenate((_bound(lower, n, k, -_INFINITY), b[:n_eq], np.full(m - n_eq, -_INFINITY)))
+    x, _, flag, info = daqp.solve(H, g, A.reshape(m, n), b_upper, b_lower, _sense(k, m, n_eq))
     if flag <= 0:
-        return QPResult(np.zeros(n), [], False, _STATUS.get(flag, f"daqp exit flag {flag}"))
-    active = np.flatnonzero(info["lam"][k:] != 0.0).tolist()
-    return QPResult(np.asarray(x), active, True, _STATUS[flag])
+        return QPResult(np.zeros(n), np.zeros(0, dtype=int), False, _STATUS.get(flag, f"daqp exit flag {flag}"))
+    return QPResult(np.asarray(x), np.flatnonzero(info["lam"][k:]), True, _STATUS[flag])
+
+
+def _bound(bound: np.ndarray | None, n: int, k: int, missing: float) -> np.ndarray:
+    """The first k entries of daqp's bounds: the simple bounds on x, if any."""
+    if k == 0:
+        return np.zeros(0)
+    return np.full(n, missing) if bound is None else np.asarray(bound, dtype=float)
+
+
+_SENSES: dict[tuple[int, int, int], np.ndarray] = {}
+
+
+def _sense(k: int, m: int, n_eq: int) -> np.ndarray:
+    """daqp's row types: k simple bounds, then n_eq equalities and m - n_eq inequalities (cached; daqp
+    does not write to it)."""
+    sense = _SENSES.get((k, m, n_eq))
+    if sense is None:
+        sense = np.zeros(k + m, dtype=c_int)
+        sense[k : k + n_eq] = _EQUALITY
+        _SENSES[(k, m, n_eq)] = sense
+    return sense
 
 
 def solve_soft_qp(
@@ -110,5 +116,5 @@ def solve_soft_qp(
     lower_z = np.concatenate([np.full(n, -_INFINITY) if lower is None else lower, np.zeros(k)])
     upper_z = np.concatenate([np.full(n, _INFINITY) if upper is None else upper, np.full(k, _INFINITY)])
     result = solve_qp(H_z, g_z, A, b, n_eq, lower_z, upper_z)
-    active = [i for i in result.active if i < A_hard.shape[0]]
+    active = result.active[result.active < A_hard.shape[0]]
     return QPResult(result.x[:n], active, result.converged, result.status)

@@ -65,25 +65,36 @@ def frame_polygon(inputs: SequenceInputs, support: np.ndarray, t: int) -> Suppor
     return support_polygon(np.vstack(corners))
 
 
-def _polygon(
-    inputs: SequenceInputs, support: np.ndarray, t: int, cache: dict, single_extra: float = 0.0
-) -> SupportPolygon | None:
-    """The polygon of the effectors ``support`` (E,) at frame t, cached by their frozen targets.
+def target_versions(inputs: SequenceInputs) -> np.ndarray:
+    """(T, E) int: per effector, a count that steps where its target (rounded to 1e-9) changes; a
+    frozen stance keeps one value, so frames with equal versions share their support polygon."""
+    columns = []
+    for e in inputs.effectors:
+        flat = np.round(np.concatenate((e.p_target_world, e.R_target_world[:, :, 0]), axis=1), 9)
+        changed = np.any(flat[1:] != flat[:-1], axis=1)
+        columns.append(np.concatenate(([0], np.cumsum(changed))))
+    return np.stack(columns, axis=1)
+
+
+def frame_polygons(
+    inputs: SequenceInputs, support: np.ndarray, versions: np.ndarray, cache: dict, single_extra: float = 0.0
+) -> list[SupportPolygon | None]:
+    """Per frame, the polygon of the effectors ``support`` (T, E) bool, one hull per distinct set of
+    supports and target versions (``cache`` is shared between calls).
 
     On a single support (one foot) it is shrunk by ``single_extra`` [m]: the servos' compliance
     (ankle and hip roll) lets the robot lean off a lone foot towards its swing side, and more
     so the further its CoM is from the foot's centre."""
-    key = tuple(
-        (k, *np.round(e.p_target_world[t], 9), *np.round(e.R_target_world[t, :, 0], 9))
-        for k, e in enumerate(inputs.effectors)
-        if support[k]
-    )
-    if key not in cache:
-        polygon = frame_polygon(inputs, support, t)
-        if polygon is not None and single_extra > 0 and int(np.count_nonzero(support)) == 1:
-            polygon = SupportPolygon(polygon.A, polygon.b - single_extra, polygon.vertices)
-        cache[key] = polygon
-    return cache[key]
+    out: list[SupportPolygon | None] = []
+    for t in range(support.shape[0]):
+        key = (support[t].tobytes(), versions[t][support[t]].tobytes())
+        if key not in cache:
+            polygon = frame_polygon(inputs, support[t], t)
+            if polygon is not None and single_extra > 0 and int(np.count_nonzero(support[t])) == 1:
+                polygon = SupportPolygon(polygon.A, polygon.b - single_extra, polygon.vertices)
+            cache[key] = polygon
+        out.append(cache[key])
+    return out
 
 
 def initial_qpos(kin: RobotKinematics, config: RetargetConfig, p_root: np.ndarray) -> np.ndarray:
@@ -157,6 +168,10 @@ def solve_sequence(
     out = np.empty((T, kin.nq))
     q = initial_qpos(kin, config, inputs.p_root_world[0])
     cache: dict[tuple, SupportPolygon | None] = {}
+    versions = target_versions(inputs)
+    extra = max(0.0, config.single_support_margin - config.com_margin)
+    anticipated_polygons = frame_polygons(inputs, inputs.support, versions, cache, extra)
+    current_polygons = frame_polygons(inputs, inputs.support_now, versions, cache, extra)
     dt = np.diff(times, prepend=times[0] - (times[1] - times[0] if T > 1 else 0.01))
     grasped = grasp_exclusions(kin, inputs, target_names)
     grasping = grasp_frames(inputs) if config.grasp_disables_balance else np.zeros(T, dtype=bool)
@@ -201,9 +216,7 @@ def solve_sequence(
                     stance,
                 )
             )
-        extra = max(0.0, config.single_support_margin - config.com_margin)
-        anticipated = _polygon(inputs, inputs.support[t], t, cache, extra)
-        current = _polygon(inputs, inputs.support_now[t], t, cache, extra)
+        anticipated, current = anticipated_polygons[t], current_polygons[t]
         if grasping[t]:  # hands hold the robot: a ground support polygon is not its balance criterion
             anticipated = current = None
         polygons: list[tuple[SupportPolygon, np.ndarray | None]] = []
