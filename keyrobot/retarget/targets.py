@@ -162,17 +162,26 @@ def scene_geom_points(scene: dict[str, Any]) -> Iterator[np.ndarray]:
                 yield points
 
 
-def _overlap_2d(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether the convex hulls of two 2D point sets overlap (separating axes of ``a``'s edges
-    and of the coordinate and diagonal directions, which bound ``b``'s hull conservatively)."""
-    axes = [a[(i + 1) % len(a)] - a[i] for i in range(len(a))]
-    axes = [np.array([-d[1], d[0]]) for d in axes]
-    axes += [np.array(v, dtype=float) for v in ((1, 0), (0, 1), (1, 1), (1, -1))]
-    for axis in axes:
-        pa, pb = a @ axis, b @ axis
-        if pa.max() <= pb.min() or pb.max() <= pa.min():
-            return False
-    return True
+def _separating_axes(rect: np.ndarray) -> np.ndarray:
+    """(k + 4, 2): the edge normals of a convex polygon (k, 2) and the coordinate and diagonal
+    directions, which bound any other hull conservatively (the separating-axis test below)."""
+    edges = np.roll(rect, -1, axis=0) - rect
+    return np.concatenate(
+        (np.stack((-edges[:, 1], edges[:, 0]), axis=1), [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, -1.0]])
+    )
+
+
+def _overlaps(moved: np.ndarray, obstacles: list[np.ndarray], axes: np.ndarray) -> np.ndarray:
+    """(S,) bool: whether each of S placements (S, k, 2) of a convex polygon overlaps the convex hull
+    of any obstacle point set (K, 2), by the separating axes ``axes`` (A, 2)."""
+    projected = moved @ axes.T  # (S, k, A)
+    low, high = projected.min(axis=1), projected.max(axis=1)
+    hit = np.zeros(moved.shape[0], dtype=bool)
+    for points in obstacles:
+        other = points @ axes.T
+        separated = (high <= other.min(axis=0)) | (other.max(axis=0) <= low)
+        hit |= ~separated.any(axis=1)
+    return hit
 
 
 def clear_of_scene(
@@ -210,19 +219,16 @@ def clear_of_scene(
     corners = np.array([[front, hy], [-back, hy], [-back, -hy], [front, -hy]])
     rect = corners[:, :1] * forward + corners[:, 1:] * left
 
-    def clear(shift: float) -> bool:
-        centre = p0[:2] + shift * forward
-        return not any(_overlap_2d(centre + rect, ob) for ob in obstacles)
-
-    if clear(0.0):
+    # every candidate at once, in the order of preference: 0, +1 mm, -1 mm, +2 mm, ...
+    steps = np.arange(1e-3, max_shift + 1e-9, 1e-3)
+    shifts = np.concatenate(([0.0], np.stack((steps, -steps), axis=1).ravel()))
+    moved = p0[:2] + shifts[:, None, None] * forward + rect  # (S, 4, 2)
+    clear = ~_overlaps(moved, obstacles, _separating_axes(rect))
+    if clear[0] or not clear.any():
         return p0
-    for step in np.arange(1e-3, max_shift + 1e-9, 1e-3):
-        for shift in (step, -step):
-            if clear(shift):
-                out = p0.copy()
-                out[:2] += shift * forward
-                return out
-    return p0
+    out = p0.copy()
+    out[:2] += shifts[int(np.argmax(clear))] * forward
+    return out
 
 
 def swing_lift(
