@@ -60,19 +60,20 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
-def rotation_errors(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
-    """Rotation vectors (S, 3) [rad], world frame, that turn each R_current (S, 3, 3) onto R_target (S, 3, 3)."""
-    E = (R_target @ R_current.transpose(0, 2, 1)).reshape(-1, 9)
-    v = 0.5 * (E[:, [7, 2, 3]] - E[:, [5, 6, 1]])  # the skew part: (E21 - E12, E02 - E20, E10 - E01) / 2
-    s = np.sqrt(np.add.reduce(v * v, axis=1))  # sin(angle)
-    c = 0.5 * (np.add.reduce(E[:, [0, 4, 8]], axis=1) - 1.0)  # cos(angle)
-    small = s < 1e-9
-    return v * np.where(small, 1.0, np.arctan2(s, c) / np.where(small, 1.0, s))[:, None]
+def _quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (4,) w-first of a rotation matrix (3, 3)."""
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, R.reshape(9))
+    return quat
 
 
 def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) [rad], world frame, that turns R_current onto R_target."""
-    return rotation_errors(R_target[None], R_current[None])[0]
+    """Rotation vector (3,) [rad], world frame, that turns R_current onto R_target (as the IK's tasks)."""
+    q_current, q_error, out = _quaternion(R_current), np.empty(4), np.empty(3)
+    mujoco.mju_negQuat(q_current, q_current)
+    mujoco.mju_mulQuat(q_error, _quaternion(R_target), q_current)
+    mujoco.mju_quat2Vel(out, q_error, 1.0)
+    return out
 
 
 def kinematic_chains(model: mujoco.MjModel) -> np.ndarray:
@@ -108,6 +109,7 @@ class FrameSolver:
         self.jd = kin.joint_dof
         self.max_step = np.full(nv, config.max_step)
         self._damping = config.damping * np.eye(nv)
+        self._priors: dict[bytes, np.ndarray] = {}
         self._chain = kinematic_chains(kin.model)
         roots = np.unique(kin.model.body_rootid[kin.model.body_dofnum > 0])
         if roots.shape[0] != 1:
@@ -214,6 +216,16 @@ class FrameSolver:
         A = np.concatenate([a for a, _ in blocks])
         b = np.concatenate([v for _, v in blocks])
         return solve_qp(H, g, A, b, 0 if equality is None else equality[0].shape[0], lower, upper)
+
+    def _prior(self, w_post2: np.ndarray) -> np.ndarray:
+        """damping * I + the posture weights^2 on the joints' diagonal (nv, nv), cached per weights."""
+        key = w_post2.tobytes()
+        prior = self._priors.get(key)
+        if prior is None:
+            prior = self._damping.copy()
+            prior[self.jd, self.jd] += w_post2
+            self._priors[key] = prior
+        return prior
 
     def _pair_rows(self, protected: tuple[set[int], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Per body pair (b1, b2): the dofs a collision row of the pair acts on, (nbody, nbody, nv)
@@ -335,13 +347,11 @@ class FrameSolver:
         # a limit (minus margin) would keep that bound active in every step
         w_post2 = (cfg.posture_weight * posture_weights) ** 2
         q_posture = np.minimum(np.maximum(q_posture, self.lower_q), self.upper_q)
-        H_prior = self._damping.copy()
-        H_prior[jd, jd] += w_post2
+        H_prior = self._prior(w_post2)
         # the tasks as arrays: S sites, 6 rows each (position, then orientation; weight 0 = unused)
         S = len(tasks)
         sites = [t.site for t in tasks]
         p_target = np.array([t.p_target_world for t in tasks])
-        R_target = np.array([t.R_target_world for t in tasks])
         w_rows = np.empty((S, 6))
         hard_rows = np.zeros((S, 6), dtype=bool)
         for k, t in enumerate(tasks):
@@ -351,10 +361,18 @@ class FrameSolver:
                 hard_rows[k, :3] = True
                 hard_rows[k, 3:] = t.orientation_weight > 0
         hard_rows = hard_rows.ravel()
-        any_hard = bool(hard_rows.any())
+        any_hard = any(t.hard for t in tasks)
         jac = np.empty((S, 6, nv))
         jac_rows = jac.reshape(6 * S, nv)
-        error = np.empty((S, 6))
+        error = np.zeros((S, 6))
+        # oriented tasks: target quaternions, and per iteration the world-frame rotation vector of
+        # q_target * q_site^-1 (MuJoCo's quaternion routines: a few C calls instead of numpy on 3x3s)
+        oriented = [
+            (k, t.site, _quaternion(t.R_target_world))
+            for k, t in enumerate(tasks)
+            if t.orientation_weight > 0
+        ]
+        q_site, q_error = np.empty(4), np.empty(4)
         error_rows = error.reshape(6 * S)
         w_flat = w_rows.reshape(6 * S, 1)
         w_error = w_rows.reshape(6 * S)
@@ -365,7 +383,11 @@ class FrameSolver:
             for k, site in enumerate(sites):
                 mujoco.mj_jacSite(m, d, jac[k, :3], jac[k, 3:], site)
             error[:, :3] = p_target - d.site_xpos[sites]
-            error[:, 3:] = rotation_errors(R_target, d.site_xmat[sites].reshape(S, 3, 3))
+            for k, site, q_target in oriented:
+                mujoco.mju_mat2Quat(q_site, d.site_xmat[site])
+                mujoco.mju_negQuat(q_site, q_site)
+                mujoco.mju_mulQuat(q_error, q_target, q_site)
+                mujoco.mju_quat2Vel(error[k, 3:], q_error, 1.0)
             J = w_flat * jac_rows
             H = J.T @ J + H_prior
             g = -(J.T @ (w_error * error_rows))

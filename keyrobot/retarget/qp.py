@@ -63,7 +63,7 @@ def solve_qp(
     x, _, flag, info = daqp.solve(H, g, A.reshape(m, n), b_upper, b_lower, _sense(k, m, n_eq))
     if flag <= 0:
         return QPResult(np.zeros(n), np.zeros(0, dtype=int), False, _STATUS.get(flag, f"daqp exit flag {flag}"))
-    return QPResult(np.asarray(x), np.flatnonzero(info["lam"][k:]), True, _STATUS[flag])
+    return QPResult(np.asarray(x), info["lam"][k:].nonzero()[0], True, _STATUS[flag])
 
 
 def _bound(bound: np.ndarray | None, n: int, k: int, missing: float) -> np.ndarray:
