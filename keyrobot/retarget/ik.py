@@ -1,18 +1,23 @@
-"""Whole-body differential IK per frame: a small QP on MuJoCo Jacobians, warm-started.
+"""Whole-body differential IK per frame: one small QP on MuJoCo Jacobians per Gauss-Newton step, warm-started.
 
-One Gauss-Newton step at configuration q solves for dq (nv: floating base + joints)::
+A step at configuration q solves for dq (nv: floating base 6 + joints; solver: daqp, ``qp.py``)::
 
     min  sum_k |W_k (J_k dq - e_k)|^2 + w_p^2 |dq_j - (q_posture - q_j)|^2 + lambda |dq|^2
-    s.t. lower + margin <= q_j + dq_j <= upper - margin,  |dq| <= max_step     (joint limits, trust region)
-         |q_j + dq_j - q_j,previous frame| <= k v_max dt                     (joint velocity limit)
-         A_poly (c + J_com,xy dq) <= b_poly - com_margin                     (CoM over the supports)
-         n_i' (J_2 - J_1) dq >= -0.5 (d_i - collision_distance)             (self-collision damper, per near pair)
+    s.t. J_s dq = e_s                                          supporting contacts (stance feet, seat): exact
+         lower + margin <= q_j + dq_j <= upper - margin,  |dq| <= max_step     joint limits, trust region
+         |q_j + dq_j - q_j,previous frame| <= k v_max dt                      joint velocity limit
+         A_poly (c + J_com,xy dq) <= b_poly - com_margin                      CoM inside the supports
+         |c + J_com,xy dq - c_previous frame| <= com_speed dt                  CoM speed box
+         n_i' (J_2 - J_1) dq >= -0.5 (d_i - d_min)        self-collision / floor damper, per near geom pair
 
-with e_k the site position errors (and orientation errors as rotation vectors) of the
-pelvis, feet, hands and seat tasks. Hinge-joint limits are linear in q, so they hold
-exactly after integration (the QP's row bounds are the limits themselves); the CoM and
-collision rows are re-linearised every iteration. Supporting contacts get large task
-weights and frozen targets, so they do not slide.
+e_k are the site position errors and world-frame rotation vectors of the pelvis, feet, hands
+and seat tasks; J_s, e_s the rows of the supporting tasks. The limits and the trust region
+are the QP's simple bounds (hinge limits are linear in q, so they hold exactly after
+integration); the CoM and collision rows are re-linearised every step. When the rows conflict,
+``FrameSolver._staged_qp`` relaxes them in stages (CoM speed box, then the velocity limit,
+then balance and collision rows with slack, the stance equalities last) and counts the frame
+as a fallback; a QP that daqp reports infeasible, including contradicting equalities, is
+never used as a step.
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ class FrameTask:
     R_target_world: np.ndarray
     weight: float | np.ndarray
     orientation_weight: float
-    hard: bool = False  # a supporting contact: an equality row (kept while the QP stays feasible)
+    hard: bool = False  # a supporting contact: equality rows (kept unless even the softened QP is infeasible)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -326,17 +331,23 @@ class FrameSolver:
         ignore: list[tuple[int, int]] = (),  # type: ignore[assignment]
         q_step: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         protected: tuple[set[int], np.ndarray] = (set(), np.zeros(0, dtype=int)),
+        kinematics_current: bool = False,
     ) -> np.ndarray:
-        """Iterate Gauss-Newton QP steps from ``qpos`` (nq,); returns the new qpos (a copy).
+        """Iterate up to ``iterations`` Gauss-Newton QP steps from ``qpos`` (nq,) (stopping when a step
+        is below 1e-6); returns the new qpos (a copy), joints clipped into the limits minus margin.
 
-        ``polygons``: (polygon, floor) pairs the CoM must be inside (by the margin); ``floor`` (k,)
-        per edge is the lowest right-hand side allowed (the rate limit of the CoM correction,
-        from the frame's start), or None for the full margin now. ``com_box``: (p_com_xy (2,) of
-        the previous frame, radius [m]): how far the CoM may move in this frame. ``ignore``:
-        (robot body, scene object) pairs whose collisions are intended (a hand grasping a bar).
+        ``tasks``: the frame's site tasks; those marked ``hard`` (supporting contacts) become equality
+        rows. ``q_posture`` (J,) [rad] and ``posture_weights`` (J,): the posture prior.
+        ``polygons``: (polygon, floor) pairs the CoM must be inside by the margin; ``floor`` (k,) per
+        edge is the CoM's offset at the frame's start (an anticipated polygon: the CoM may not move
+        further out, and a soft pull of weight ``com_weight`` brings it in), or None for the full
+        margin at once. ``com_box``: (p_com_xy (2,) of the previous frame, radius [m]): how far the
+        CoM may move in this frame. ``ignore``: (robot body, scene object) pairs that touch on
+        purpose (a stance foot on the floor, a hand grasping a bar): no collision row.
         ``q_step``: (lowest, highest) (J,) joint positions [rad] reachable from the previous frame
         at the IK velocity limit, and the base's largest displacement (6,) [m, rad] in this frame.
         ``protected``: (bodies, dofs) of the supporting limbs, which collision rows do not push.
+        ``kinematics_current``: the caller has just run ``kin.set_qpos(qpos)`` (the first step skips it).
         """
         kin, cfg = self.kin, self.config
         m, d = kin.model, kin.data
@@ -378,8 +389,9 @@ class FrameSolver:
         w_error = w_rows.reshape(6 * S)
         need_com = bool(polygons) or com_box is not None
         base_moved = np.zeros(6)  # base displacement in this frame so far (tangent space, approx.)
-        for _ in range(iterations):
-            kin.set_qpos(q)
+        for iteration in range(iterations):
+            if iteration or not kinematics_current:
+                kin.set_qpos(q)
             for k, site in enumerate(sites):
                 mujoco.mj_jacSite(m, d, jac[k, :3], jac[k, 3:], site)
             error[:, :3] = p_target - d.site_xpos[sites]

@@ -58,19 +58,17 @@ def solve_qp(
     C-contiguous (daqp reads them as they are)."""
     n, m = g.shape[0], A.shape[0]
     k = n if lower is not None or upper is not None else 0
-    b_upper = np.concatenate((_bound(upper, n, k, _INFINITY), b))
-    b_lower = np.concatenate((_bound(lower, n, k, -_INFINITY), b[:n_eq], np.full(m - n_eq, -_INFINITY)))
+    missing = np.full(m - n_eq + (n if k and (lower is None or upper is None) else 0), _INFINITY)
+    if k:
+        b_upper = np.concatenate((missing[:n] if upper is None else upper, b))
+        low = -missing[:n] if lower is None else lower
+        b_lower = np.concatenate((low, b[:n_eq], -missing[: m - n_eq]))
+    else:
+        b_upper, b_lower = b, np.concatenate((b[:n_eq], -missing[: m - n_eq]))
     x, _, flag, info = daqp.solve(H, g, A.reshape(m, n), b_upper, b_lower, _sense(k, m, n_eq))
     if flag <= 0:
         return QPResult(np.zeros(n), np.zeros(0, dtype=int), False, _STATUS.get(flag, f"daqp exit flag {flag}"))
     return QPResult(np.asarray(x), info["lam"][k:].nonzero()[0], True, _STATUS[flag])
-
-
-def _bound(bound: np.ndarray | None, n: int, k: int, missing: float) -> np.ndarray:
-    """The first k entries of daqp's bounds: the simple bounds on x, if any."""
-    if k == 0:
-        return np.zeros(0)
-    return np.full(n, missing) if bound is None else np.asarray(bound, dtype=float)
 
 
 _SENSES: dict[tuple[int, int, int], np.ndarray] = {}

@@ -249,6 +249,7 @@ def solve_sequence(
             ignore,
             q_step,
             protected_of(t),
+            kinematics_current=t > 0,  # set just above for the CoM
         )
         out[t] = q
         if solver.qp_fallbacks > fallbacks:
