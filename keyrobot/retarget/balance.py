@@ -63,7 +63,7 @@ def support_polygon(points_xy: np.ndarray) -> SupportPolygon | None:
     hull = convex_hull(points_xy)
     if len(hull) < 3:
         return None
-    edges = np.roll(hull, -1, axis=0) - hull
+    edges = np.concatenate((hull[1:], hull[:1])) - hull  # to the next vertex (np.roll, without its overhead)
     normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     return SupportPolygon(normals, np.einsum("ij,ij->i", normals, hull), hull)

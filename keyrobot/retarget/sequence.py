@@ -62,7 +62,7 @@ def frame_polygon(inputs: SequenceInputs, support: np.ndarray, t: int) -> Suppor
     ]
     if not corners:
         return None
-    return support_polygon(np.vstack(corners))
+    return support_polygon(np.concatenate(corners))
 
 
 def target_versions(inputs: SequenceInputs) -> np.ndarray:
