@@ -272,16 +272,19 @@ def swing_lift(
     hx, hy = patch[0], patch[1]
     xs = np.linspace(-hx, hx, 9)
     local = np.concatenate([np.stack([xs, np.full(9, side), np.zeros(9)], axis=1) for side in (-hy, hy)])
+    # every free frame at once: F frames x 18 sole points
+    free = np.flatnonzero(~contact)
+    soles = p[free, None, :] + local @ R[free].transpose(0, 2, 1)  # (F, 18, 3)
+    c = clearance * (1.0 - near_contact[free])
+    need_free = np.zeros(free.shape[0])
+    for normals, offsets, top in obstacles:
+        over = np.max(soles[:, :, :2] @ normals.T - offsets, axis=2) <= c[:, None]  # (F, 18)
+        if step_top is not None:
+            over &= ~(top > step_top[free])[:, None]
+        lowest = np.min(np.where(over, soles[:, :, 2], np.inf), axis=1)
+        need_free = np.maximum(need_free, np.where(over.any(axis=1), top + c - lowest, -np.inf))
     need = np.zeros(T)
-    for t in np.flatnonzero(~contact):
-        sole = p[t] + local @ R[t].T
-        c = clearance * (1.0 - near_contact[t])
-        for normals, offsets, top in obstacles:
-            if step_top is not None and top > step_top[t]:
-                continue
-            over = np.max(sole[:, :2] @ normals.T - offsets, axis=1) <= c
-            if over.any():
-                need[t] = max(need[t], top + c - float(sole[over, 2].min()))
+    need[free] = need_free
     if not need.any():
         return lift
     dt = float(np.median(np.diff(times))) if T > 1 else 1.0
