@@ -6,7 +6,8 @@ benchmarks/run.py; ``python benchmarks/bench_retarget.py [--quick]`` prints a ta
 Ours: the IK figure of the retarget report (targets, support polygons and the per-frame
 whole-body QP with every constraint on: stance equalities, CoM balance, CoM speed, joint and
 velocity limits, self-collision and floor rows); the full call (plus sag compensation, time
-scaling, report with collision checks) is listed beside it.
+scaling, report with collision checks) is listed beside it, and the per-frame loop alone
+(``solve_sequence``, the part mink's figure covers) for a like-for-like ratio.
 
 mink (``pip install '.[bench]'``; skipped with a note when it is not installed): the IK
 library under GMR, given the same OP3 model, the same per-frame targets our IK tracks (both
@@ -17,7 +18,8 @@ first-frame iterations. Both trackers' contact errors are measured on their IK f
 function: per supporting site (soles; the seat, which mink is not given as a task), the worst
 distance to its frozen stance target over the frames it supports.
 
-Times are process CPU time (the machine may be shared), BLAS on one thread.
+Times are process CPU time (the machine may be shared), best of 3 runs of each tracker taken
+alternately, BLAS on one thread.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ import numpy as np  # after the thread settings above
 
 SCENARIOS = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
 QUICK = ("chair_sit", "chair_stand")
+REPEATS, QUICK_REPEATS = 3, 2  # ours and mink alternately, best of each
 MINK_TASK_SITES = ("l_sole", "r_sole", "l_hand", "r_hand")  # plus the root site (pelvis)
 
 
@@ -63,7 +66,9 @@ def _capture_retarget(motion: Any, robot: Any) -> tuple[dict[str, Any], dict[str
     solve_sequence = pipeline.solve_sequence
 
     def recording(kin, config, inputs, times, target_names=(), velocity_limit=None):  # type: ignore[no-untyped-def]
+        started = time.process_time()
         solved = solve_sequence(kin, config, inputs, times, target_names, velocity_limit)
+        captured["loop_seconds"] = time.process_time() - started
         captured.update(kin=kin, config=config, inputs=inputs, times=times, velocity_limit=velocity_limit)
         captured["qpos"] = solved.qpos.copy()
         return solved
@@ -170,14 +175,26 @@ def run(quick: bool = False) -> dict[str, Any]:
     retarget(synthesize(load_scenario(names[0]), fps=100.0).motion, robot)  # warm-up (imports, caches)
     for name in names:
         motion = synthesize(load_scenario(name), fps=100.0).motion
-        captured, report = _capture_retarget(motion, robot)
+        # ours and mink alternately, best of REPEATS each: a burst of load on a shared machine then
+        # hits both sides rather than one
+        ik_seconds, loop_seconds, total_seconds, mink_seconds = [], [], [], []
+        for _ in range(QUICK_REPEATS if quick else REPEATS):
+            captured, report = _capture_retarget(motion, robot)
+            ik_seconds.append(report["performance"]["ik_cpu_seconds"])
+            loop_seconds.append(captured["loop_seconds"])
+            total_seconds.append(captured["total_seconds"])
+            if mink_version is not None:
+                mink_qpos, seconds = run_mink(captured)
+                mink_seconds.append(seconds)
         perf = report["performance"]
+        T = motion.num_frames
         row: dict[str, Any] = {
             "scenario": name,
-            "frames": motion.num_frames,
-            "ik_frames_per_second": perf["frames_per_second"],
-            "total_frames_per_second": motion.num_frames / captured["total_seconds"],
-            "ik_steps_per_frame": perf["ik_iterations"] / motion.num_frames,
+            "frames": T,
+            "ik_frames_per_second": T / min(ik_seconds),
+            "loop_frames_per_second": T / min(loop_seconds),
+            "total_frames_per_second": T / min(total_seconds),
+            "ik_steps_per_frame": perf["ik_iterations"] / T,
             "time_scaling": report["time_scaling"]["factor"],
             "qp_fallback_frames": len(perf["qp_fallback_frames"]),
         }
@@ -185,9 +202,9 @@ def run(quick: bool = False) -> dict[str, Any]:
             stance_errors_mm(captured["kin"], captured["inputs"], captured["qpos"])
         )
         if mink_version is not None:
-            mink_qpos, mink_seconds = run_mink(captured)
-            row["mink_frames_per_second"] = motion.num_frames / mink_seconds
+            row["mink_frames_per_second"] = T / min(mink_seconds)
             row["ratio_to_mink"] = row["ik_frames_per_second"] / row["mink_frames_per_second"]
+            row["loop_ratio_to_mink"] = row["loop_frames_per_second"] / row["mink_frames_per_second"]
             row["mink_sole_error_mm"], row["mink_seat_error_mm"] = _sole_and_seat(
                 stance_errors_mm(captured["kin"], captured["inputs"], mink_qpos)
             )
@@ -220,7 +237,7 @@ def _table(result: dict[str, Any]) -> str:
     with_mink = result["mink"] is not None
     header = f"{'scenario':<15}{'frames':>7}{'ours IK/s':>11}{'end-to-end':>12}{'slow-down':>11}{'soles mm':>10}{'seat mm':>9}"
     if with_mink:
-        header += f"{'mink/s':>9}{'ours/mink':>11}{'mink soles mm':>15}{'mink seat mm':>14}"
+        header += f"{'mink/s':>9}{'ours/mink':>11}{'loop/mink':>11}{'mink soles mm':>15}{'mink seat mm':>14}"
     lines = [header]
     for r in result["scenarios"]:
         line = (
@@ -229,7 +246,7 @@ def _table(result: dict[str, Any]) -> str:
         )
         if with_mink:
             line += (
-                f"{r['mink_frames_per_second']:>9.0f}{r['ratio_to_mink']:>10.2f}x"
+                f"{r['mink_frames_per_second']:>9.0f}{r['ratio_to_mink']:>10.2f}x{r['loop_ratio_to_mink']:>10.2f}x"
                 f"{r['mink_sole_error_mm']:>15.2f}{r['mink_seat_error_mm']:>14.2f}"
             )
         lines.append(line)
