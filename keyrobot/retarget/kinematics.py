@@ -7,6 +7,9 @@ steps = base linear (3, world frame) [m], base angular (3, base frame) [rad], jo
 
 from __future__ import annotations
 
+import copy
+import json
+
 import mujoco
 import numpy as np
 
@@ -40,11 +43,37 @@ def add_scene(spec: mujoco.MjSpec, scene: dict, with_floor: bool = False) -> Non
             )
 
 
+_COMPILED: dict[tuple, mujoco.MjModel] = {}  # compiled models by their inputs; callers get copies
+_COMPILED_KEPT = 8
+
+
 def load_model(
     robot: RobotConfig, config: RetargetConfig, scene: dict | None = None, floor: bool = False
 ) -> mujoco.MjModel:
     """The robot's MJCF compiled with the ``[retarget.sites]`` the retargeting adds (and, given a
-    scene dict, the scene's geoms named ``scene/<object>/<geom>``; with ``floor``, the plane z = 0)."""
+    scene dict, the scene's geoms named ``scene/<object>/<geom>``; with ``floor``, the plane z = 0).
+
+    A fresh copy of a model compiled earlier in the process from the same file (path, size and
+    modification time), sites, scene and floor: a retarget builds two, and a process that
+    retargets several motions need not compile them again."""
+    try:
+        stat = robot.mjcf_path.stat()
+    except OSError:
+        return _compile(robot, config, scene, floor)  # reports the missing file
+    sites = tuple((site.name, site.body, tuple(site.pos)) for site in config.extra_sites)
+    scene_key = None if scene is None else json.dumps(scene, sort_keys=True, default=str)
+    key = (str(robot.mjcf_path), stat.st_mtime_ns, stat.st_size, sites, scene_key, floor)
+    model = _COMPILED.get(key)
+    if model is None:
+        model = _compile(robot, config, scene, floor)
+        if len(_COMPILED) >= _COMPILED_KEPT:
+            _COMPILED.pop(next(iter(_COMPILED)))
+        _COMPILED[key] = model
+    return copy.copy(model)
+
+
+def _compile(robot: RobotConfig, config: RetargetConfig, scene: dict | None, floor: bool) -> mujoco.MjModel:
+    """Compile the model :func:`load_model` describes."""
     try:
         spec = mujoco.MjSpec.from_file(str(robot.mjcf_path))
         if scene is not None or floor:
