@@ -81,6 +81,13 @@ def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
     return out
 
 
+def _contiguous(index: np.ndarray) -> np.ndarray | slice:
+    """``index`` as a slice when it is a contiguous ascending range, else unchanged."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
+
+
 def kinematic_chains(model: mujoco.MjModel) -> np.ndarray:
     """(nbody, nv) 1.0 where a dof moves the body (the dofs mj_jac walks from the body to the root)."""
     chains = np.zeros((model.nbody, model.nv))
@@ -112,6 +119,8 @@ class FrameSolver:
         self.upper_q[narrow] = middle[narrow]
         self.jq = kin.joint_qpos
         self.jd = kin.joint_dof
+        # the same as slices where they are contiguous (the OP3's): views instead of fancy indexing
+        self._jq_index, self._jd_index = _contiguous(self.jq), _contiguous(self.jd)
         self.max_step = np.full(nv, config.max_step)
         self._damping = config.damping * np.eye(nv)
         self._priors: dict[bytes, np.ndarray] = {}
@@ -353,7 +362,7 @@ class FrameSolver:
         m, d = kin.model, kin.data
         q = qpos.copy()
         nv = kin.nv
-        jd, jq = self.jd, self.jq
+        jd, jq = self._jd_index, self._jq_index
         # posture prior on the joints: w_p^2 |dq_j - (q_posture - q_j)|^2; a posture target beyond
         # a limit (minus margin) would keep that bound active in every step
         w_post2 = (cfg.posture_weight * posture_weights) ** 2

@@ -235,8 +235,8 @@ def solve_sequence(
         ignore = grasped[t] if grasped else []
         q_step = None
         if t > 0 and velocity_limit is not None:
-            step = velocity_limit * dt[t]
-            q_step = (q[kin.joint_qpos] - step, q[kin.joint_qpos] + step, base_step * dt[t])
+            step, q_joints = velocity_limit * dt[t], q[kin.joint_qpos]
+            q_step = (q_joints - step, q_joints + step, base_step * dt[t])
         iterations = config.first_frame_iterations if t == 0 else config.iterations
         q = solver.solve(
             q,
