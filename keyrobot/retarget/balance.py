@@ -21,14 +21,16 @@ class SupportPolygon(NamedTuple):
     vertices: np.ndarray
 
 
+_OUTWARD = np.array([1.0, -1.0])
+_CORNERS = np.array([[1.0, 1.0, 0.0], [-1.0, 1.0, 0.0], [-1.0, -1.0, 0.0], [1.0, -1.0, 0.0]])
+
+
 def convex_hull(points_xy: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull (h, 2) of points (n, 2) (Andrew's monotone chain)."""
-    rounded = np.round(points_xy, 12)
-    order = np.lexsort((rounded[:, 1], rounded[:, 0]))  # sorted by x, then y (as np.unique(axis=0))
-    ordered = rounded[order]
-    distinct = np.ones(len(ordered), dtype=bool)
-    distinct[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
-    pts = ordered[distinct]
+    rounded = points_xy.round(12)
+    ordered = rounded[np.lexsort((rounded[:, 1], rounded[:, 0]))]  # by x, then y (as np.unique(axis=0))
+    distinct = np.logical_or.reduce(ordered[1:] != ordered[:-1], axis=1)
+    pts = np.concatenate((ordered[:1], ordered[1:][distinct]))
     if len(pts) <= 2:
         return pts
 
@@ -54,7 +56,7 @@ def patch_corners(
 ) -> np.ndarray:
     """(4, 2) ground projection of a rectangle of half sizes (x, y) [m] in a site's x-y plane."""
     hx, hy = half_size
-    local = np.array([[hx, hy, 0.0], [-hx, hy, 0.0], [-hx, -hy, 0.0], [hx, -hy, 0.0]])
+    local = _CORNERS * (hx, hy, 0.0)
     return (p_site_world + local @ R_site_world.T)[:, :2]
 
 
@@ -63,10 +65,10 @@ def support_polygon(points_xy: np.ndarray) -> SupportPolygon | None:
     hull = convex_hull(points_xy)
     if len(hull) < 3:
         return None
-    edges = np.concatenate((hull[1:], hull[:1])) - hull  # to the next vertex (np.roll, without its overhead)
-    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    return SupportPolygon(normals, np.einsum("ij,ij->i", normals, hull), hull)
+    edges = np.concatenate((hull[1:], hull[:1])) - hull  # to the next vertex
+    normals = edges[:, ::-1] * _OUTWARD  # (e_y, -e_x): outward for a counter-clockwise hull
+    normals /= np.sqrt(np.add.reduce(normals * normals, axis=1))[:, None]
+    return SupportPolygon(normals, np.add.reduce(normals * hull, axis=1), hull)
 
 
 def signed_margin(polygon: SupportPolygon, p_xy: np.ndarray) -> float:
