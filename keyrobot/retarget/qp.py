@@ -67,7 +67,9 @@ def solve_qp(
         b_upper, b_lower = b, np.concatenate((b[:n_eq], -missing[: m - n_eq]))
     x, _, flag, info = daqp.solve(H, g, A.reshape(m, n), b_upper, b_lower, _sense(k, m, n_eq))
     if flag <= 0:
-        return QPResult(np.zeros(n), np.zeros(0, dtype=int), False, _STATUS.get(flag, f"daqp exit flag {flag}"))
+        return QPResult(
+            np.zeros(n), np.zeros(0, dtype=int), False, _STATUS.get(flag, f"daqp exit flag {flag}")
+        )
     return QPResult(np.asarray(x), info["lam"][k:].nonzero()[0], True, _STATUS[flag])
 
 

@@ -226,7 +226,11 @@ def solve_sequence(
             c = kin.com()[:2]
             hard = current is not None and qs[t]
             # the speed box must not conflict with a hard polygon the CoM has yet to enter
-            if current is None or not hard or float(np.minimum.reduce(current.b - current.A @ c)) >= config.com_margin:
+            if (
+                current is None
+                or not hard
+                or float(np.minimum.reduce(current.b - current.A @ c)) >= config.com_margin
+            ):
                 box = (c, config.com_speed * dt[t])
             if anticipated is not None and not (anticipated is current and qs[t]):
                 polygons.append((anticipated, anticipated.A @ c))
