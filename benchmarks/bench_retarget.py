@@ -38,6 +38,7 @@ import numpy as np  # after the thread settings above
 
 SCENARIOS = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
 QUICK = ("chair_sit", "chair_stand")
+GMR_FRAMES_PER_SECOND = "35-70 frames/s (GMR, desktop CPU)"
 REPEATS, QUICK_REPEATS = 3, 2  # ours and mink alternately, best of each
 MINK_TASK_SITES = ("l_sole", "r_sole", "l_hand", "r_hand")  # plus the root site (pelvis)
 
@@ -214,7 +215,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     total_seconds = sum(r["frames"] / r["total_frames_per_second"] for r in rows)
     figures = [
         {"name": "retarget IK, all scenarios", "value": round(frames / ik_seconds), "unit": "frames/s",
-         "reference": "goal >= 1000"},
+         "reference": f"goal >= 1000; {GMR_FRAMES_PER_SECOND}"},
         {"name": "retarget end to end (IK + time scaling + report)", "value": round(frames / total_seconds),
          "unit": "frames/s", "reference": "the IK figure plus sag compensation, time scaling and report"},
     ]  # fmt: skip
