@@ -215,7 +215,11 @@ def solve_sequence(
             c = kin.com()[:2]
             hard = current is not None and qs[t]
             # the speed box must not conflict with a hard polygon the CoM has yet to enter
-            if current is None or not hard or float(np.min(current.b - current.A @ c)) >= config.com_margin:
+            if (
+                current is None
+                or not hard
+                or float(np.minimum.reduce(current.b - current.A @ c)) >= config.com_margin
+            ):
                 box = (c, config.com_speed * dt[t])
             if anticipated is not None and not (anticipated is current and qs[t]):
                 polygons.append((anticipated, anticipated.A @ c))
@@ -224,8 +228,8 @@ def solve_sequence(
         ignore = grasped[t] if grasped else []
         q_step = None
         if t > 0 and velocity_limit is not None:
-            step = velocity_limit * dt[t]
-            q_step = (q[kin.joint_qpos] - step, q[kin.joint_qpos] + step, base_step * dt[t])
+            step, q_joints = velocity_limit * dt[t], q[kin.joint_qpos]
+            q_step = (q_joints - step, q_joints + step, base_step * dt[t])
         iterations = config.first_frame_iterations if t == 0 else config.iterations
         q = solver.solve(
             q,
@@ -238,6 +242,7 @@ def solve_sequence(
             ignore,
             q_step,
             protected_of(t),
+            kinematics_current=t > 0,  # set just above for the CoM
         )
         out[t] = q
         if solver.qp_fallbacks > fallbacks:
