@@ -78,7 +78,7 @@ def write_plots(run: DryRun, folder: str | Path) -> list[Path]:
     ax.axhline(run.thresholds.balance_margin, color="r", lw=0.8, label="threshold")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("margin inside support polygon [m]")
-    ax.set_title("balance margin in quasi-static periods")
+    ax.set_title("balance margin, every command period (multi-contact phases: CoP only)")
     ax.legend(fontsize=7)
     fig.tight_layout()
     paths.append(folder / "balance.png")

@@ -19,10 +19,11 @@ import mujoco
 import numpy as np
 
 from keyrobot.safety.context import Context
+from keyrobot.safety.run import DryRun, evaluate
 from keyrobot.safety.runner import initial_qpos, rest_on_floor, simulate
 
 if TYPE_CHECKING:
-    from keyrobot.safety.api import DryRun, DryRunOptions
+    from keyrobot.safety.options import DryRunOptions
 
 MASS_RANGE = (0.9, 1.1)
 FRICTION_RANGE = (0.5, 1.2)
@@ -101,8 +102,6 @@ def run_variant(run: DryRun, options: DryRunOptions, variant: int) -> dict[str, 
         qpos0=qpos,
     )
     variant_scene = dataclasses.replace(scene, model=model, mass=float(model.body_subtreemass[base]))
-    from keyrobot.safety.api import evaluate
-
     results = evaluate(Context(trace, variant_scene, run.motion, run.config, run.thresholds))
     worst = max(results, key=lambda r: r.utilisation())
     return {
@@ -115,13 +114,24 @@ def run_variant(run: DryRun, options: DryRunOptions, variant: int) -> dict[str, 
     }
 
 
+def variant_count(run: DryRun, options: DryRunOptions) -> int:
+    """How many variants to run: ``options.robust``, else the robot config's ``robust_variants``."""
+    return int(run.thresholds.robust_variants) if options.robust is None else int(options.robust)
+
+
 def run_robust(run: DryRun, options: DryRunOptions) -> dict[str, Any]:
-    """The report's ``robust`` field: ``options.robust`` variants with ``options.seed``."""
-    results = [run_variant(run, options, v) for v in range(options.robust)]
+    """The report's ``robust`` field: the variants with ``options.seed``, their pass rate, and whether it
+    reaches the config's ``min_robust_pass_rate`` (``passed``)."""
+    count = variant_count(run, options)
+    results = [run_variant(run, options, v) for v in range(count)]
     passed = sum(r["passed"] for r in results)
+    rate = round(passed / count, 6) if count else 0.0
+    required = float(run.thresholds.min_robust_pass_rate)
     return {
-        "variants": options.robust,
+        "variants": count,
         "seed": options.seed,
-        "pass_rate": round(passed / options.robust, 6) if options.robust else 0.0,
+        "pass_rate": rate,
+        "min_pass_rate": required,
+        "passed": bool(count) and rate >= required - 1e-9,
         "results": results,
     }

@@ -1,8 +1,10 @@
 """Playback in simulation as on hardware: the shared command stream, held between command instants.
 
 The command stream is built with ``keyrobot.streaming`` exactly as ``play`` builds
-it (``command_times`` + ``sample_positions``; ``soft_start`` from the ``stand``
-key-frame with ``start="stand"``), clamped to the configured joint limits like
+it: a settle at the start pose (the first frame, or the ``stand`` key-frame), the
+``soft_start`` ramp from that pose to the first frame (``play`` ramps from the pose
+it measures, which its gate holds to the report's start pose), then the motion
+resampled at the streaming rate (``command_times`` + ``sample_positions``), clamped to the configured joint limits like
 the servo bus clamps goals, and held constant between command instants
 (zero-order hold, as servos receive goal positions). Physics runs at a fixed
 time step with ``mujoco.rollout`` so no Python runs per step; every step's
@@ -43,9 +45,11 @@ class Trace:
         ctrl: (N, J) goal positions applied during each step (clamped) [rad].
         command_t: (K,) command instants [s]; command_q: (K, J) goals before clamping [rad].
         pre_time: length of the settle / soft start before the motion [s].
-        soft_start: (start, end) of the soft-start ramp [s] or None.
+        soft_start: (start, end) of the soft-start ramp [s] (always streamed, as ``play`` does).
         z_offset: simulated minus planned base height once resting on the floor at the first frame [m].
         initial_qpos: the state the run starts from.
+        start: the start procedure; start_pose: (J,) its joints [rad], where the soft start begins.
+        settle_rows, ramp_rows: command rows of the settle and of the soft start.
         placement: how the first frame had to be lifted out of scene objects it penetrates.
     """
 
@@ -58,10 +62,14 @@ class Trace:
     command_t: np.ndarray
     command_q: np.ndarray
     pre_time: float
-    soft_start: tuple[float, float] | None
+    soft_start: tuple[float, float]
     z_offset: float
     initial_qpos: np.ndarray
     placement: Placement
+    start: str = "first_frame"
+    start_pose: np.ndarray | None = None
+    settle_rows: int = 0
+    ramp_rows: int = 0
 
 
 def _lowest_point(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> float:
@@ -190,38 +198,68 @@ def _yaw_quat(quat: np.ndarray) -> np.ndarray:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
+class CommandPlan(NamedTuple):
+    """The goals a robot receives, one row per command period, as ``play`` streams them.
+
+    ``times`` (K,) on the motion clock [s] (row i of the motion at i / rate, the settle and soft start
+    before 0), ``goals`` (K, J) [rad] unclamped in config joint order, ``pre_time`` [s] (settle + soft
+    start), ``ramp`` (start, end) of the soft start [s], ``start_pose`` (J,) [rad] the pose the soft start
+    begins from, ``settle_rows`` and ``ramp_rows`` the number of rows of each.
+    """
+
+    times: np.ndarray
+    goals: np.ndarray
+    pre_time: float
+    ramp: tuple[float, float]
+    start_pose: np.ndarray
+    settle_rows: int
+    ramp_rows: int
+
+
+def motion_rows(motion: Motion, joint_names: tuple[str, ...], rate_hz: float) -> np.ndarray:
+    """(K, J) the motion resampled at ``rate_hz`` as playback resamples it (the last row is the last frame)."""
+    order = [motion.joint_names.index(n) for n in joint_names]
+    q = motion.joint_positions[:, order]
+    t_motion = command_times(motion.duration, rate_hz)
+    rows = np.asarray(sample_positions(motion.times - motion.times[0], q, t_motion), float)
+    rows = rows.reshape(len(t_motion), len(order))
+    rows[-1] = q[-1]
+    return rows
+
+
+def ramp_rows(start_pose: np.ndarray, first: np.ndarray, config: RobotConfig, rate_hz: float) -> np.ndarray:
+    """(M, J) the soft start from ``start_pose`` to ``first`` as playback streams it: the start clamped to
+    the limits, ``streaming.soft_start``, ending exactly on ``first``."""
+    start = np.clip(np.asarray(start_pose, float), config.lower, config.upper)
+    samples = np.asarray(soft_start(start, first, config.max_velocity, rate_hz).positions, float)
+    if samples.shape[0] == 0 or not np.allclose(samples[-1], first):
+        samples = np.vstack([samples, first])
+    return samples
+
+
 def plan_commands(
     motion: Motion,
     config: RobotConfig,
     scene: Scene,
-    start: str,
+    start_pose: np.ndarray,
     rate_hz: float,
     settle: float,
-    stand_q: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray, float, tuple[float, float] | None]:
-    """Command instants (K,) on the motion clock, goals (K, J) in config joint order (unclamped), the time
-    before the first frame [s] (the settle, whole command periods, plus the soft start) and the soft start span."""
-    order = [motion.joint_names.index(n) for n in scene.joint_names]
-    q = motion.joint_positions[:, order]
-    t_motion = command_times(motion.duration, rate_hz)
-    q_motion = sample_positions(motion.times - motion.times[0], q, t_motion)
+) -> CommandPlan:
+    """The settle at ``start_pose`` (whole command periods), the soft start to the first frame, the motion.
+
+    Every row is due one command period after the previous one, as on the bus, so the dry-run's goals
+    are playback's goals row for row (``tests/safety/test_stream_match.py``).
+    """
+    motion_q = motion_rows(motion, scene.joint_names, rate_hz)
+    ramp = ramp_rows(start_pose, motion_q[0], config, rate_hz)
     n_settle = round(settle * rate_hz)
-    if start == "first_frame":
-        pre_t = (np.arange(n_settle) - n_settle) / rate_hz
-        return (
-            np.concatenate([pre_t, t_motion]),
-            np.vstack([np.repeat(q[:1], n_settle, 0), q_motion]),
-            n_settle / rate_hz,
-            None,
-        )
-    if stand_q is None:
-        raise InputError("start 'stand' needs the joints of the stand key frame")
-    ramp = soft_start(stand_q, q[0], config.max_velocity, rate_hz)
-    ramp_t = ramp.times[:-1] - ramp.duration
-    pre_t = (np.arange(n_settle) - n_settle) / rate_hz + ramp_t[0]
-    times = np.concatenate([pre_t, ramp_t, t_motion])
-    goals = np.vstack([np.repeat(stand_q[None], n_settle, 0), ramp.positions[:-1], q_motion])
-    return times, goals, n_settle / rate_hz + ramp.duration, (-ramp.duration, 0.0)
+    goals = np.vstack([np.repeat(np.asarray(start_pose, float)[None], n_settle, 0), ramp, motion_q])
+    pre_rows = n_settle + len(ramp)
+    times = (np.arange(len(goals)) - pre_rows) / rate_hz
+    return CommandPlan(
+        times, goals, pre_rows / rate_hz, (-len(ramp) / rate_hz, 0.0), np.asarray(start_pose, float),
+        n_settle, len(ramp),
+    )  # fmt: skip
 
 
 def _supports(scene: Scene, motion: Motion) -> frozenset[tuple[str, str]]:
@@ -239,12 +277,63 @@ def _supports(scene: Scene, motion: Motion) -> frozenset[tuple[str, str]]:
 
 class Start(NamedTuple):
     """Initial state of a run: ``qpos``, ``z_offset`` (base height resting on the floor at the first frame minus
-    the planned one [m]), ``stand_q`` (joints of ``stand``, or None) and the ``placement`` of the first frame."""
+    the planned one [m]), ``pose`` (J,) the joints the run starts at (the soft start begins there) [rad],
+    config joint order, and the ``placement`` of the first frame."""
 
     qpos: np.ndarray
     z_offset: float
-    stand_q: np.ndarray | None
+    pose: np.ndarray
     placement: Placement
+
+
+MAX_LEVEL_RAD = 0.1  # never rotate a start pose by more: a plan further off its soles is left as planned
+
+
+def _grounded_feet(scene: Scene, motion: Motion) -> list[str]:
+    """Foot effectors (with a sole box) planned on the ground at the first frame."""
+    if "ground" not in motion.target_names:
+        return []
+    ground = motion.target_names.index("ground")
+    first = np.asarray(motion.contact_targets)[0]
+    return [
+        effector
+        for c, effector in enumerate(motion.contact_names)
+        if first[c] == ground and effector in scene.foot_boxes
+    ]
+
+
+def level_on_soles(scene: Scene, data: mujoco.MjData, qpos: np.ndarray, feet: list[str]) -> np.ndarray:
+    """``qpos`` rotated as a rigid body about the centre of the ``feet`` soles so that their mean sole normal
+    is vertical: a robot put down on its feet stands on its soles, whatever tilt (a degree or two) the
+    planned first frame's soles have. Rotations above ``MAX_LEVEL_RAD`` are not applied."""
+    if not feet:
+        return qpos
+    model = scene.model
+    data.qpos[:] = qpos
+    mujoco.mj_forward(model, data)
+    normals, centres = [], []
+    for effector in feet:
+        rotation = np.zeros(9)
+        mujoco.mju_quat2Mat(rotation, data.sensor(f"foot_quat/{effector}").data)
+        normals.append(rotation.reshape(3, 3)[:, 2])
+        centres.append(data.sensor(f"foot_pos/{effector}").data.copy())
+    normal = np.mean(normals, axis=0)
+    normal /= np.linalg.norm(normal)
+    axis = np.cross(normal, [0.0, 0.0, 1.0])
+    angle = float(np.arctan2(np.linalg.norm(axis), normal[2]))
+    if angle < 1e-6 or angle > MAX_LEVEL_RAD:
+        return qpos
+    turn = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(turn, axis / np.linalg.norm(axis), angle)
+    matrix = np.zeros(9)
+    mujoco.mju_quat2Mat(matrix, turn)
+    base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, scene.base_body)
+    adr = model.jnt_qposadr[model.body_jntadr[base]]
+    out = qpos.copy()
+    centre = np.mean(centres, axis=0)
+    out[adr : adr + 3] = centre + matrix.reshape(3, 3) @ (qpos[adr : adr + 3] - centre)
+    mujoco.mju_mulQuat(out[adr + 3 : adr + 7], turn, qpos[adr + 3 : adr + 7].copy())
+    return out
 
 
 def initial_qpos(scene: Scene, motion: Motion, start: str) -> Start:
@@ -255,18 +344,16 @@ def initial_qpos(scene: Scene, motion: Motion, start: str) -> Start:
     targets = np.asarray(motion.contact_targets)
     on_floor = bool(np.any(targets[0] == ground)) or targets.shape[1] == 0
     root_pos, root_quat = motion.root_position[0], motion.root_orientation[0]
+    planned = _first_frame_qpos(scene, motion.joint_positions[0, order], root_pos, root_quat)
     first = rest_on_floor(
-        scene,
-        data,
-        _first_frame_qpos(scene, motion.joint_positions[0, order], root_pos, root_quat),
-        on_floor,
+        scene, data, level_on_soles(scene, data, planned, _grounded_feet(scene, motion)), on_floor,
         _supports(scene, motion),
-    )
+    )  # fmt: skip
     base = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, scene.base_body)
     zadr = scene.model.jnt_qposadr[scene.model.body_jntadr[base]] + 2
     z_offset = float(first.qpos[zadr] - first.lift - root_pos[2])
     if start == "first_frame":
-        return Start(first.qpos, z_offset, None, first)
+        return Start(first.qpos, z_offset, first.qpos[scene.qpos_adr].copy(), first)
     if start != "stand":
         raise InputError(f"start '{start}' is unknown; allowed: {', '.join(STARTS)}")
     key = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_KEY, "stand")
@@ -304,8 +391,9 @@ def simulate(
     model.opt.timestep = timestep
     begin = initial_qpos(scene, motion, start)
     qpos_init = begin.qpos if qpos0 is None else qpos0
-    cmd_t, cmd_q, pre, ramp = plan_commands(motion, config, scene, start, rate_hz, settle, begin.stand_q)
-    steps = int(np.ceil((pre + motion.duration + tail) / timestep - 1e-9))
+    plan = plan_commands(motion, config, scene, begin.pose, rate_hz, settle)
+    cmd_t, cmd_q, pre = plan.times, plan.goals, plan.pre_time
+    steps = int(np.ceil((pre + float(cmd_t[-1]) + tail) / timestep - 1e-9))
     step_start = np.arange(steps) * timestep - pre
     index = np.searchsorted(cmd_t, step_start - delay_cycles / rate_hz + 1e-9, side="right") - 1
     goals = np.clip(cmd_q, config.lower, config.upper)
@@ -333,8 +421,12 @@ def simulate(
         command_t=cmd_t,
         command_q=cmd_q,
         pre_time=pre,
-        soft_start=ramp,
+        soft_start=plan.ramp,
         z_offset=begin.z_offset,
         placement=begin.placement,
         initial_qpos=qpos_init,
+        start=start,
+        start_pose=plan.start_pose,
+        settle_rows=plan.settle_rows,
+        ramp_rows=plan.ramp_rows,
     )

@@ -1,6 +1,6 @@
 """The dry-run checks, one small class each; ``ALL_CHECKS`` is the order of the report."""
 
-from keyrobot.safety.checks.balance import Balance
+from keyrobot.safety.checks.balance import Balance, ContactLoad
 from keyrobot.safety.checks.base import Check, CheckResult
 from keyrobot.safety.checks.contacts import (
     GroundContact,
@@ -27,6 +27,7 @@ ALL_CHECKS: tuple[type[Check], ...] = (
     FallHeight,
     GroundContact,
     Balance,
+    ContactLoad,
     Tracking,
     Slip,
     Impact,

@@ -1,4 +1,15 @@
-"""Balance: centre of mass and centre of pressure inside the support polygon, in quasi-static periods.
+"""Balance on every sample of the run (settle and soft start included), each under a stated criterion.
+
+Phases come from the motion's planned contacts at each sample (``classify_phases``, a function of its
+own so the multi-contact criterion can be swapped for a static-equilibrium test):
+
+* ``feet`` (only feet planned, on the floor or on an object) and ``none`` (nothing planned): criterion
+  ``com_cop`` (check ``balance``): the CoM projection and the CoP inside the support polygon by
+  ``balance_margin``;
+* ``multi`` (a seat, a hand or a knee planned besides the feet): criterion ``contact_forces`` (check
+  ``contact_load``), a clearly named placeholder until a static-equilibrium test replaces it: the planned
+  contacts' measured vertical forces carry at least ``contact_load_fraction`` of the robot's weight.
+  (A CoP test is degenerate there: each body's contact is one centre of pressure, a seat is a point.)
 
 The support polygon at a step is the convex hull (horizontal plane) of the sole
 corners of each foot that carries load, plus the centre of pressure of every
@@ -8,14 +19,13 @@ samples at once through the hull's support function h(n) = max_i n.p_i:
 margin(q) = min over directions n of h(n) - n.q (exact as the directions get
 dense; 48 directions, 7.5 degrees apart, overestimate it by at most r (1/cos(3.75 deg) - 1),
 0.2 % of the polygon's radius r: 0.2 mm on a 0.1 m foot).
-Quasi-static motion changes slowly, so the check samples one step per command
-period (8 ms at 125 Hz); the first 0.1 s of the run (dropping onto the floor)
-is skipped.
+The check samples the last physics step of every command period (8 ms at 125 Hz): the goals change
+once per period.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -24,7 +34,13 @@ from keyrobot.safety.context import Context
 
 LOAD_FRACTION = 0.05  # of the robot's weight, for a contact to count as support
 NO_SUPPORT = -1.0  # margin [m] reported when nothing supports the robot
-_SKIP_START_S = 0.1
+CRITERIA = {
+    "feet": "com_cop (check balance): CoM and CoP margins inside the feet's support polygon",
+    "none": "com_cop (check balance): CoM and CoP margins inside the polygon of whatever carries load",
+    "multi": "contact_forces (check contact_load, placeholder for a static-equilibrium test): the planned "
+    "contacts' measured vertical forces carry >= contact_load_fraction of the weight",
+}
+FOOT_EFFECTORS = ("l_foot", "r_foot")
 _ANGLES = np.linspace(0.0, 2 * np.pi, 48, endpoint=False)
 _DIRECTIONS = np.column_stack([np.cos(_ANGLES), np.sin(_ANGLES)])  # (D, 2)
 _CORNERS = np.array([[1, 1, -1], [1, -1, -1], [-1, -1, -1], [-1, 1, -1]], float)
@@ -70,21 +86,51 @@ def margins_from_support(support: np.ndarray, supported: np.ndarray, query: np.n
 
 
 class BalanceSeries(NamedTuple):
-    """Margins at the sampled steps: ``rows`` (R,) step indices, ``com`` and ``cop`` (R,) [m] (cop inf unloaded)."""
+    """Margins at the sampled steps: ``rows`` (R,) step indices, ``com`` and ``cop`` (R,) [m] (cop inf unloaded),
+    ``phase`` (R,) phase names, ``planned_load`` (R,) share of the weight carried by planned contacts."""
 
     rows: np.ndarray
     com: np.ndarray
     cop: np.ndarray
+    phase: np.ndarray
+    planned_load: np.ndarray
+
+
+def sample_rows(ctx: Context) -> np.ndarray:
+    """(R,) the last physics step of every command period of the run."""
+    trace = ctx.trace
+    rate = 1.0 / float(np.median(np.diff(trace.command_t))) if len(trace.command_t) > 1 else 1.0 / trace.dt
+    stride = max(1, round(1.0 / (trace.dt * rate)))
+    return np.arange(stride - 1, len(trace.t), stride)
+
+
+def classify_phases(ctx: Context, rows: np.ndarray) -> np.ndarray:
+    """(R,) ``feet``, ``multi`` or ``none`` at each sampled step, from the contacts planned at the motion
+    frame in effect (frame 0 during the settle and the soft start)."""
+    targets = np.asarray(ctx.motion.contact_targets)[ctx.frames[rows]]  # (R, C)
+    active = targets >= 0
+    feet = np.array([name in FOOT_EFFECTORS for name in ctx.motion.contact_names], bool)
+    anything = active.any(axis=1) if active.size else np.zeros(len(rows), bool)
+    other = (active & ~feet).any(axis=1) if active.size else np.zeros(len(rows), bool)
+    return np.where(other, "multi", np.where(anything, "feet", "none"))
 
 
 def balance_series(ctx: Context) -> BalanceSeries:
-    """CoM and CoP margins at one step per command period inside the quasi-static periods."""
-    trace, scene = ctx.trace, ctx.scene
-    rate = 1.0 / float(np.median(np.diff(trace.command_t))) if len(trace.command_t) > 1 else 1.0 / trace.dt
-    stride = max(1, round(1.0 / (trace.dt * rate)))
-    rows = np.flatnonzero(ctx.quasi_static & (trace.t >= trace.t[0] + _SKIP_START_S))[::stride]
+    """CoM and CoP margins, phase and planned load share at one step per command period over the whole run."""
+    cached = getattr(ctx, "_balance_series", None)
+    if cached is not None:
+        return cached
+    series = _balance_series(ctx)
+    ctx._balance_series = series  # type: ignore[attr-defined]
+    return series
+
+
+def _balance_series(ctx: Context) -> BalanceSeries:
+    scene = ctx.scene
+    rows = sample_rows(ctx)
     if len(rows) == 0:
-        return BalanceSeries(rows, np.zeros(0), np.zeros(0))
+        empty = np.zeros(0)
+        return BalanceSeries(rows, empty, empty, np.zeros(0, "<U5"), empty)
     fz = ctx.contact_fz[rows]  # (R, B, K)
     load = fz.sum(axis=2)  # (R, B)
     loaded = load > LOAD_FRACTION * ctx.weight
@@ -109,27 +155,88 @@ def balance_series(ctx: Context) -> BalanceSeries:
     h, supported = support_function(support, valid), np.asarray(valid.any(axis=1))
     margin_com = margins_from_support(h, supported, ctx.sensor("com")[rows, :2])
     margin_cop = np.where(total > LOAD_FRACTION * ctx.weight, margins_from_support(h, supported, cop), np.inf)
-    return BalanceSeries(rows, margin_com, margin_cop)
+    planned_load = (fz * ctx.planned[rows]).sum(axis=(1, 2)) / ctx.weight
+    return BalanceSeries(rows, margin_com, margin_cop, classify_phases(ctx, rows), planned_load)
+
+
+def criterion_margin(series: BalanceSeries) -> np.ndarray:
+    """(R,) min(CoM, CoP) margin [m] of each sample (nothing loaded: the no-support margin); ``balance``
+    judges it in ``feet`` and ``none`` samples."""
+    cop = np.where(np.isfinite(series.cop), series.cop, NO_SUPPORT)
+    return np.minimum(series.com, cop)
+
+
+def phase_table(ctx: Context) -> list[dict[str, Any]]:
+    """The report's ``balance_phases``: each run of consecutive samples of one phase, its span [s], criterion
+    and the contacts planned at its start."""
+    rows = sample_rows(ctx)
+    if len(rows) == 0:
+        return []
+    phase = classify_phases(ctx, rows)
+    edges = np.flatnonzero(np.concatenate([[True], phase[1:] != phase[:-1], [True]]))
+    t, out = ctx.trace.t, []
+    for start, end in zip(edges[:-1], edges[1:], strict=True):
+        planned = ctx.planned_frames[ctx.frames[rows[start]]]
+        contacts = [
+            f"{ctx.scene.bodies[b]}/{ctx.scene.targets[k]}" for b, k in zip(*np.nonzero(planned), strict=True)
+        ]
+        out.append(
+            {
+                "start_s": round(float(t[rows[start]]), 6),
+                "end_s": round(float(t[rows[end - 1]]), 6),
+                "samples": int(end - start),
+                "phase": str(phase[start]),
+                "criterion": CRITERIA[str(phase[start])],
+                "planned_contacts": contacts,
+            }
+        )
+    return out
 
 
 class Balance(Check):
-    """Smallest margin of the CoM projection and of the CoP inside the support polygon."""
+    """Smallest margin over every sample of the run, under each sample's phase criterion (see module doc)."""
 
     name, unit, threshold_key, direction = "balance", "m", "balance_margin", "min"
 
     def evaluate(self, ctx: Context) -> CheckResult:
         series = balance_series(ctx)
+        counts = {p: int(np.count_nonzero(series.phase == p)) for p in ("feet", "multi", "none")}
+        summary = f"{len(series.rows)} samples: feet {counts['feet']}, none {counts['none']} judged here"
         if len(series.rows) == 0:
-            return self.result(ctx, 0.0, -1, "", "no quasi-static period", threshold=-np.inf)
-        i_com, i_cop = int(np.argmin(series.com)), int(np.argmin(series.cop))
-        if series.com[i_com] <= series.cop[i_cop]:
-            worst, row, where = series.com[i_com], series.rows[i_com], "com"
-        else:
-            worst, row, where = series.cop[i_cop], series.rows[i_cop], "cop"
+            return self.result(ctx, NO_SUPPORT, -1, "", "no sample to check: an empty window fails")
+        judged = np.flatnonzero(series.phase != "multi")
+        if len(judged) == 0:  # every sample is multi-contact: contact_load judges them all
+            limit = float(ctx.thresholds.balance_margin)
+            return self.result(ctx, limit, -1, "", f"{summary}; all multi-contact (check contact_load)")
+        margin = criterion_margin(series)
+        i = judged[int(np.argmin(margin[judged]))]
+        where = "cop" if series.cop[i] <= series.com[i] else "com"
         return self.result(
             ctx,
-            worst,
-            int(row),
-            where,
-            f"{len(series.rows)} quasi-static samples; min CoM margin {series.com.min():.4f} m",
+            float(margin[i]),
+            int(series.rows[i]),
+            f"{where} ({series.phase[i]})",
+            f"{summary}, multi {counts['multi']} by contact_load; min CoM margin "
+            f"{series.com[judged].min():.4f} m, min CoP margin {series.cop[judged].min():.4f} m",
+        )
+
+
+class ContactLoad(Check):
+    """Multi-contact phases: the smallest share of the robot's weight the planned contacts carry (measured
+    vertical forces); the placeholder multi-contact criterion until a static-equilibrium test replaces it."""
+
+    name, unit, threshold_key, direction = "contact_load", "x weight", "contact_load_fraction", "min"
+
+    def evaluate(self, ctx: Context) -> CheckResult:
+        series = balance_series(ctx)
+        multi = np.flatnonzero(series.phase == "multi")
+        if len(multi) == 0:
+            return self.result(ctx, 1.0, -1, "", "no multi-contact phase")
+        i = multi[int(np.argmin(series.planned_load[multi]))]
+        return self.result(
+            ctx,
+            float(series.planned_load[i]),
+            int(series.rows[i]),
+            "planned contacts",
+            f"{len(multi)} multi-contact samples; measured vertical force of the planned contacts / weight",
         )

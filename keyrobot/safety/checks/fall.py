@@ -46,7 +46,7 @@ class FallHeight(Check):
         adr = _root_adr(ctx)
         plan = ctx.motion.root_position[ctx.frames, 2] + ctx.trace.z_offset
         drop = plan - ctx.trace.qpos[:, adr + 2]
-        if ctx.trace.soft_start is not None:
+        if ctx.trace.start == "stand":
             drop[ctx.trace.t < ctx.trace.soft_start[1]] = 0.0
         row = int(np.argmax(drop))
         return self.result(
