@@ -10,6 +10,7 @@ that does not follow the schema, with a message naming the file and the field.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import tempfile
@@ -231,14 +232,18 @@ def save_motion(motion: Motion, path: str | Path) -> Path:
     return path
 
 
-def load_motion(path: str | Path, kind: MotionKind | None = None) -> Motion:
-    """Read and validate a motion file; with ``kind``, also require that kind."""
+def load_motion(path: str | Path, kind: MotionKind | None = None, *, data: bytes | None = None) -> Motion:
+    """Read and validate a motion file; with ``kind``, also require that kind.
+
+    With ``data`` the motion is parsed from those bytes (the file's content read once by the caller,
+    e.g. the bytes the playback gate hashed) and ``path`` only names it in messages.
+    """
     path = Path(path)
     source = str(path)
-    if not path.is_file():
+    if data is None and not path.is_file():
         raise MotionFormatError(f"{source}: no such motion file")
     try:
-        with np.load(path, allow_pickle=False) as archive:
+        with np.load(io.BytesIO(data) if data is not None else path, allow_pickle=False) as archive:
             contents = {name: archive[name] for name in archive.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
         raise MotionFormatError(f"{source}: not a readable motion .npz file ({error})") from None

@@ -145,12 +145,16 @@ def _retarget_summary(report: dict[str, Any]) -> str:
 
 
 def _dry_run(robot_path: Path, robot: Any) -> tuple[dict[str, Any], Any]:
+    """The dry-run at the rate play streams, always with the robot config's robust variants."""
+    from keyrobot.cli.play_cmd import stream_rate
     from keyrobot.safety.api import dry_run_full
+    from keyrobot.safety.options import DryRunOptions
 
-    return dry_run_full(robot_path, robot)
+    return dry_run_full(robot_path, robot, DryRunOptions(rate_hz=stream_rate(None, robot), robust=None))
 
 
 def _play(robot_path: Path, report_path: Path, robot: Any, log_path: Path, result: DemoResult) -> str:
+    from keyrobot.cli.play_cmd import emulated_setups, read_motion_once, stream_rate
     from keyrobot.dynamixel.bus import DynamixelBus
     from keyrobot.dynamixel.emulator import emulated_bus
     from keyrobot.errors import GateRefusedError
@@ -158,14 +162,18 @@ def _play(robot_path: Path, report_path: Path, robot: Any, log_path: Path, resul
     from keyrobot.playback.gate import check_gate
 
     t0 = _stage(4, "play", "streaming on a fresh emulated Protocol 2.0 bus (real dynamixel-sdk over a pty)")
+    data, motion = read_motion_once(robot_path)
+    rate = stream_rate(None, robot)
     try:
-        gate = check_gate(robot_path, robot.path, report_path, None)
+        gate = check_gate(robot_path, robot, report_path, None, rate_hz=rate, motion_bytes=data)
     except GateRefusedError as refusal:
         print(f"      not played: {refusal}")
         return "refused by the gate"
-    with emulated_bus(robot) as emulator:
+    # the emulated robot is put down at the dry-run's start pose, as a real one must be
+    with emulated_bus(emulated_setups(robot, None, gate.start_pose)) as emulator:
         bus = DynamixelBus(emulator.port, robot)
-        outcome = play(robot_path, robot, bus, PlaybackOptions(gate=gate, log_path=log_path, quiet=True))
+        options = PlaybackOptions(rate_hz=rate, gate=gate, log_path=log_path, quiet=True)
+        outcome = play(motion, robot, bus, options)
     if outcome.log_path is not None:
         result.files.append(outcome.log_path)
     summary = outcome.summary

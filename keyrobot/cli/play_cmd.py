@@ -20,7 +20,6 @@ from keyrobot.errors import InputError, KeyrobotError
 from keyrobot.playback.exit_codes import EXIT_CODES_EPILOG, ExitCode
 
 SKIP_FLAG = "--skip-safety-check-i-accept-the-risk"
-ROBUST_VARIANTS = 8  # robust dry-run variants run by --simulate-first with --min-robust-pass-rate
 
 _BANNER = f"""
 !!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!
@@ -55,7 +54,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--report", type=Path, help="dry-run report (default <motion stem>.report.json)")
     parser.add_argument("--robot", help="robot config path or shipped name (default: the motion's robot)")
     parser.add_argument(
-        "--min-robust-pass-rate", type=float, metavar="X", help="require a robust pass rate >= X"
+        "--min-robust-pass-rate",
+        type=float,
+        metavar="X",
+        help="require a robust pass rate >= X in [0, 1] (default and floor: the robot config's [safety] "
+        "min_robust_pass_rate); 0 plays a report without a robust sweep, recorded in the playlog",
     )
     parser.add_argument(
         "--simulate-first", action="store_true", help="run the dry-run first, write its report"
@@ -88,59 +91,55 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def robot_config_for(motion_path: Path, spec: str | None) -> Any:
-    """The robot config: ``--robot``, else the motion's ``metadata.robot.name``, else its provenance path."""
+def read_motion_once(path: Path) -> tuple[bytes, Any]:
+    """The motion file's bytes, read once, and the motion parsed from those very bytes (what is hashed by the
+    gate is what is played)."""
     from keyrobot.motion import load_motion
-    from keyrobot.resources import robot_config_path
-    from keyrobot.robot_config import load_robot_config
 
-    if spec:
-        return load_robot_config(spec)
-    motion = load_motion(motion_path)
-    name = (motion.metadata.get("robot") or {}).get("name")
-    if name:
-        try:
-            return load_robot_config(robot_config_path(name))
-        except InputError:
-            pass
-    recorded = motion.provenance.get("robot_config")
-    if recorded and Path(recorded).is_file():
-        return load_robot_config(recorded)
-    raise InputError(
-        f"{motion_path} names no robot config that can be found (metadata robot name {name!r}, "
-        f"provenance robot_config {recorded!r}); pass --robot"
-    )
+    if not path.is_file():
+        raise InputError(f"motion file {path} does not exist")
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        raise InputError(f"motion file {path} is unreadable: {error}") from None
+    return data, load_motion(path, data=data)
 
 
-def _simulate_first(
-    motion_path: Path, robot_config: Any, report: Path | None, rate: float | None, robust: bool
-) -> Path:
+def robot_config_for(motion: Any, motion_path: Path, spec: str | None) -> Any:
+    """The robot config: ``--robot``, else the one the motion was made for (path and SHA-256 in its
+    provenance); never a shipped config of the same name."""
+    from keyrobot.safety.config_source import config_for_motion
+
+    return config_for_motion(motion, spec, str(motion_path))
+
+
+def stream_rate(args_rate: float | None, robot_config: Any) -> float:
+    """The rate play will stream at: ``--rate``, else the config's ``[playback] rate_hz``, else 125 Hz."""
+    from keyrobot.playback.player import DEFAULT_RATE_HZ
+
+    if args_rate is not None:
+        return float(args_rate)
+    return float(robot_config.section("playback").get("rate_hz", DEFAULT_RATE_HZ))
+
+
+def _simulate_first(motion_path: Path, robot_config: Any, report: Path | None, rate: float) -> Path:
     """Run the dry-run through ``keyrobot.safety`` and write its report; returns the report path.
 
-    The dry-run streams at the playback rate (``--rate``) and, when a robust pass rate is demanded,
-    runs robust variants too.
+    The dry-run streams at the playback rate and always runs the robot config's robust variants.
     """
     try:
         from keyrobot import safety
 
         dry_run, write_report = safety.dry_run, safety.write_report
+        options_type = safety.DryRunOptions
     except (ImportError, AttributeError) as error:
         raise InputError(
             "--simulate-first needs the safety stage (keyrobot.safety.dry_run), which this install does "
             f"not provide ({error}); run `keyrobot simulate` where MuJoCo is installed and copy the report"
         ) from None
     path = report or motion_path.with_name(f"{motion_path.stem}.report.json")
-    settings: dict[str, Any] = {}
-    if rate:
-        settings["rate_hz"] = rate
-    if robust:
-        settings["robust"] = ROBUST_VARIANTS
-    options_type = getattr(safety, "DryRunOptions", None)
-    print(f"keyrobot play: running the dry-run of {motion_path.name} ...", file=sys.stderr)
-    if settings and options_type is not None:
-        result = dry_run(motion_path, robot_config, options_type(**settings))
-    else:
-        result = dry_run(motion_path, robot_config)
+    print(f"keyrobot play: running the dry-run of {motion_path.name} (with its robust variants) ...", file=sys.stderr)
+    result = dry_run(motion_path, robot_config, options_type(rate_hz=rate))
     write_report(result, path)
     print(f"keyrobot play: dry-run verdict {result.get('verdict')!r}, report {path}", file=sys.stderr)
     return path
@@ -159,9 +158,34 @@ def _confirm_on_tty(countdown_s: int = 3) -> Callable[[float], bool]:
     return confirm
 
 
+def emulated_setups(robot_config: Any, baud: int | None, pose: dict[str, float] | None) -> Any:
+    """Servo setups of an emulated bus whose servos start at ``pose`` (joint -> rad), the dry-run's start
+    pose: the emulated robot is put down where the simulated one was."""
+    from dataclasses import replace
+
+    from keyrobot.dynamixel.emulator import setups_from
+    from keyrobot.dynamixel.joints import resolve_joints
+
+    setups = setups_from(robot_config, baud)
+    if not pose:
+        return setups
+    joints = {j.servo_id: j for j in resolve_joints(robot_config)}
+    out = []
+    for setup in setups:
+        joint = joints.get(setup.servo_id)
+        if joint is not None and joint.name in pose:
+            ticks = round(joint.ticks(min(max(pose[joint.name], joint.min_position), joint.max_position)))
+            setup = replace(setup, position=int(ticks))
+        out.append(setup)
+    return out
+
+
 @contextmanager
-def open_port(port: str | None, robot_config: Any, baud: int | None = None) -> Iterator[str]:
-    """The given port, or the pty of a fresh emulated bus for ``robot_config`` (stopped afterwards)."""
+def open_port(
+    port: str | None, robot_config: Any, baud: int | None = None, start_pose: dict[str, float] | None = None
+) -> Iterator[str]:
+    """The given port, or the pty of a fresh emulated bus for ``robot_config`` (stopped afterwards), its
+    servos at ``start_pose`` when given."""
     if port:
         yield port
         return
@@ -172,30 +196,33 @@ def open_port(port: str | None, robot_config: Any, baud: int | None = None) -> I
             f"no --port given and the bus emulator is not available ({error}); pass --port"
         ) from None
     print("keyrobot play: no --port: playing on a fresh emulated bus", file=sys.stderr)
-    with emulated_bus(robot_config, baud=baud) as emulator:
+    with emulated_bus(emulated_setups(robot_config, baud, start_pose)) as emulator:
         yield emulator.port
 
 
 def run(args: argparse.Namespace) -> int:
     """Gate, confirm, play, print the summary; returns the exit code."""
     from keyrobot.playback import PlaybackOptions, play
-    from keyrobot.playback.gate import check_gate, skipped_gate
+    from keyrobot.playback.gate import check_gate, check_pass_rate_option, skipped_gate
 
-    if not args.motion.is_file():
-        raise InputError(f"motion file {args.motion} does not exist")
     if args.read_every < 1:
         raise InputError(f"--read-every must be >= 1, got {args.read_every}")
-    robot_config = robot_config_for(args.motion, args.robot)
+    check_pass_rate_option(args.min_robust_pass_rate)
+    data, motion = read_motion_once(args.motion)
+    robot_config = robot_config_for(motion, args.motion, args.robot)
+    rate = stream_rate(args.rate, robot_config)
     report = args.report
     if args.skip_gate:
         print(_BANNER, file=sys.stderr)
-        gate = skipped_gate(args.motion, robot_config.path)
+        gate = skipped_gate(args.motion, robot_config.path, motion_bytes=data)
     else:
         if args.simulate_first:
-            robust = args.min_robust_pass_rate is not None
-            report = _simulate_first(args.motion, robot_config, report, args.rate, robust)
-        gate = check_gate(args.motion, robot_config.path, report, args.min_robust_pass_rate)
-        print(f"keyrobot play: gate passed ({gate.report_path})", file=sys.stderr)
+            report = _simulate_first(args.motion, robot_config, report, rate)
+        gate = check_gate(
+            args.motion, robot_config, report, args.min_robust_pass_rate, rate_hz=rate, motion_bytes=data
+        )
+        waived = " (robust sweep waived by --min-robust-pass-rate 0)" if gate.robust_waived else ""
+        print(f"keyrobot play: gate passed ({gate.report_path}){waived}", file=sys.stderr)
     confirm = None
     if not args.yes:
         if not sys.stdin.isatty():
@@ -207,21 +234,21 @@ def run(args: argparse.Namespace) -> int:
             return int(ExitCode.USAGE)
         confirm = _confirm_on_tty()
     options = PlaybackOptions(
-        rate_hz=args.rate,
+        rate_hz=rate,
         read_every=args.read_every,
         max_comm_failures=args.max_comm_failures,
         max_tracking_error=args.max_tracking_error,
         max_temperature_c=args.max_temperature,
         on_stop=args.on_stop,
         hold_last_s=args.hold_last,
-        log_path=args.log,
+        log_path=args.log or args.motion.with_name(f"{args.motion.stem}.playlog.npz"),
         confirm=confirm,
         gate=gate,
         quiet=args.quiet,
     )
-    with open_port(args.port, robot_config, args.baud) as port:
+    with open_port(args.port, robot_config, args.baud, gate.start_pose) as port:
         bus = _make_bus(port, robot_config, args.baud)
-        result = play(args.motion, robot_config, bus, options)
+        result = play(motion, robot_config, bus, options)  # the bytes the gate hashed
     print(result.summary.format())
     print(f"stop policy {result.stop.policy}: {result.stop.detail}")
     if result.log_path is not None:

@@ -31,7 +31,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "checks and write <stem>.report.json beside each motion. Exit 0 safe, 1 unsafe, 2 bad input.",
     )
     parser.add_argument("motions", nargs="+", type=Path, help="robot motion .npz file(s)")
-    parser.add_argument("--robot", help="robot config path or shipped name (default: the motion's robot)")
+    parser.add_argument(
+        "--robot",
+        help="robot config path or shipped name (default: the one the motion was made for, by the path and "
+        "SHA-256 in its provenance; its SHA-256 must match in either case)",
+    )
     parser.add_argument(
         "--report", type=Path, help="report path (one motion only; default <stem>.report.json)"
     )
@@ -49,7 +53,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--start", choices=STARTS, default="first_frame", help="start procedure (default first_frame)"
     )
-    parser.add_argument("--robust", type=int, default=0, metavar="N", help="also run N perturbed variants")
+    parser.add_argument(
+        "--robust",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run N perturbed variants (default: the robot config's [safety] robust_variants; 0: none, "
+        "and play then refuses the report unless given --min-robust-pass-rate 0)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the robust variants (default 0)")
     parser.add_argument("-j", "--jobs", type=int, default=1, help="worker processes for several motions")
     parser.add_argument(
@@ -116,8 +127,8 @@ def run(args: argparse.Namespace) -> int:
     from keyrobot.safety.batch import batch_exit_code, format_batch, run_batch
     from keyrobot.safety.options import DryRunOptions
 
-    if args.robust < 0 or args.jobs < 1:
-        raise InputError("--robust must be >= 0 and --jobs >= 1")
+    if (args.robust is not None and not 0 <= args.robust <= 100) or args.jobs < 1:
+        raise InputError(f"--robust is {args.robust}, allowed [0, 100]; --jobs is {args.jobs}, allowed >= 1")
     options = DryRunOptions(
         rate_hz=args.rate,
         timestep=args.timestep,

@@ -137,7 +137,9 @@ def _resolve(motion: Any, robot_config: Any) -> tuple[Any, Path | None, Any]:
     return motion, motion_path, robot_config
 
 
-def _gate(motion_path: Path | None, robot_config: Any, options: PlaybackOptions) -> GateDecision | None:
+def _gate(
+    motion_path: Path | None, robot_config: Any, options: PlaybackOptions, rate_hz: float
+) -> GateDecision | None:
     if options.gate is not None:
         return options.gate
     if options.skip_safety_check_i_accept_the_risk:
@@ -147,7 +149,9 @@ def _gate(motion_path: Path | None, robot_config: Any, options: PlaybackOptions)
             "play() got an in-memory motion and no gate decision: pass the motion's path, or "
             "options.gate=check_gate(motion_path, robot_config.path)"
         )
-    return check_gate(motion_path, robot_config.path, options.report_path, options.min_robust_pass_rate)
+    return check_gate(
+        motion_path, robot_config, options.report_path, options.min_robust_pass_rate, rate_hz=rate_hz
+    )
 
 
 def play(
@@ -186,7 +190,9 @@ def play(
         ),
         float(_setting(options.max_temperature_c, section, "max_temperature_c", DEFAULT_MAX_TEMPERATURE_C)),
     )
-    gate = _gate(motion_path, robot_config, options)
+    gate = _gate(motion_path, robot_config, options, rate_hz)
+    if gate is not None and gate.rate_hz is not None and abs(gate.rate_hz - rate_hz) > 1e-9:
+        raise GateRefusedError(f"the gate passed a report for {gate.rate_hz:g} Hz, play streams at {rate_hz:g} Hz")
     commands = build_command_stream(motion, robot_config, rate_hz)
     watchdog_ms = int(getattr(robot_config.bus, "watchdog_ms", 0) or 0)
     settings = LoopSettings(
@@ -205,6 +211,7 @@ def play(
         motion=str(motion_path) if motion_path else None,
         robot_config=str(robot_config.path),
         gate="skipped" if gate is None or gate.skipped else str(gate.report_path),
+        gate_record=gate.record() if gate is not None else None,
         on_stop=on_stop,
         limits={
             "max_comm_failures": limits.max_comm_failures,
@@ -221,6 +228,8 @@ def play(
         bus.verify()
         bus.configure()
         present = np.asarray(bus.read_present_positions(), float)
+        if gate is not None:
+            gate.check_start_pose(present, names)  # the soft start from here is the one simulated
         ramp = plan_ramp(present, commands.first, robot_config, rate_hz)
         outside = (present < robot_config.lower - 0.05) | (present > robot_config.upper + 0.05)
         if np.any(outside):

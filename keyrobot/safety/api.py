@@ -22,8 +22,8 @@ __all__ = ["DryRun", "dry_run", "dry_run_full", "evaluate", "resolve_config", "r
 def warnings(run: DryRun) -> list[str]:
     """Things worth knowing that do not fail the dry-run (the report's ``warnings``)."""
     out = []
-    if not run.motion.metadata.get("quasi_static"):
-        out.append("the motion has no 'quasi_static' intervals")
+    if run.trace.placement.lift > 0:
+        out.append(f"the first frame was raised {1000 * run.trace.placement.lift:.1f} mm onto its supports")
     return out
 
 

@@ -90,6 +90,24 @@ SPECS: dict[str, Spec] = {
     ),
 }
 
+# The report's checks whose threshold is a key's value as such (impact is in N, joint_limits is 0).
+CHECK_THRESHOLD_KEYS = {
+    "joint_limits_sim": "joint_limit_tolerance",
+    "joint_velocity": "velocity_fraction",
+    "torque_saturation": "max_torque",
+    "torque_thermal": "continuous_torque",
+    "self_collision": "self_collision_force",
+    "unplanned_contact": "unplanned_contact_force",
+    "penetration": "penetration",
+    "fall_tilt": "tilt_error",
+    "fall_height": "height_drop",
+    "ground_contact": "ground_contact_force",
+    "balance": "balance_margin",
+    "contact_load": "contact_load_fraction",
+    "tracking": "tracking_error",
+    "slip": "slip",
+}
+
 # Keys that count, not measure: whole numbers only.
 INTEGER_KEYS = {"robust_variants"}
 

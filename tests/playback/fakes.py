@@ -76,16 +76,35 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+PASSING_ROBUST = {"variants": 6, "seed": 0, "pass_rate": 1.0, "min_pass_rate": 0.8, "passed": True, "results": []}
+
+
 def write_report(
     motion_path: Path,
     config_path: Path,
     verdict: str = "pass",
-    robust: dict[str, Any] | None = None,
+    robust: dict[str, Any] | None | str = "passing",
     path: Path | None = None,
     motion_sha: str | None = None,
+    thresholds: dict[str, float] | None = None,
+    settings: dict[str, Any] | None = None,
+    start_pose: dict[str, float] | None = None,
 ) -> Path:
-    """A dry-run report bound to these files (or to ``motion_sha`` when given)."""
+    """A dry-run report bound to these files (or to ``motion_sha`` when given), complete as ``simulate``
+    writes it: the config's thresholds (``thresholds`` overrides some), 125 Hz / 2 ms / first_frame
+    (``settings`` overrides some), a start pose (default: every joint at 0, where the fake bus starts)
+    and a passing robust sweep (``robust=None``: none)."""
+    from keyrobot.safety.thresholds import config_thresholds
+
+    config = load_robot_config(config_path)
     path = path or motion_path.with_name(f"{motion_path.stem}.report.json")
+    if robust == "passing":
+        robust = dict(PASSING_ROBUST)
+    values = config_thresholds(config.section("safety")).as_dict()
+    values.update(thresholds or {})
+    run_settings = {"rate_hz": 125.0, "timestep": 0.002, "start": "first_frame", "thresholds": {}}
+    run_settings.update(settings or {})
+    pose = {name: 0.0 for name in config.joint_names} if start_pose is None else start_pose
     report = {
         "schema_version": 1,
         "kind": "keyrobot.dryrun_report",
@@ -95,7 +114,9 @@ def write_report(
         "simulator": {"name": "mujoco", "version": "4.0.1"},
         "keyrobot_version": "0.1.0",
         "created": "2026-12-14T00:00:00Z",
-        "settings": {"rate_hz": 125, "timestep": 0.002, "start": "first_frame"},
+        "settings": run_settings,
+        "thresholds": values,
+        "start": {"procedure": run_settings["start"], "pose": pose, "settle_s": 0.496, "soft_start_s": 0.512},
         "checks": [
             {
                 "name": "joint_limits",
@@ -116,13 +137,20 @@ def write_report(
 
 
 def make_played_files(
-    folder: Path, duration: float = 3.0, joints: int = 4, playback: str = ""
+    folder: Path, duration: float = 3.0, joints: int = 4, playback: str = "", start_pose: str = "zero"
 ) -> tuple[Path, Path]:
-    """A robot config, a robot motion and a passing report for them; returns (motion path, config path)."""
+    """A robot config, a robot motion and a passing report for them; returns (motion path, config path).
+
+    The report's start pose is every joint at 0 (``start_pose="zero"``: where a fresh emulated bus and
+    the default fake bus start) or the motion's first frame (``"first"``)."""
     config_path = write_robot_config(folder, joints=joints, playback=playback)
     config = load_robot_config(config_path)
-    motion_path = save_motion(make_robot_motion(config, duration), folder / "robot_motion.npz")
-    write_report(motion_path, config_path)
+    motion = make_robot_motion(config, duration)
+    motion_path = save_motion(motion, folder / "robot_motion.npz")
+    pose = None
+    if start_pose == "first":
+        pose = {n: float(q) for n, q in zip(config.joint_names, motion.joint_positions[0], strict=True)}
+    write_report(motion_path, config_path, start_pose=pose)
     return Path(motion_path), config_path
 
 

@@ -20,7 +20,7 @@ from tests.playback.fakes import quiet_options as options
 @pytest.fixture
 def setup(tmp_path):
     # 0.6 s of motion (76 slots at 125 Hz), the servos starting at the first frame (0.5 s soft start)
-    motion_path, config_path = make_played_files(tmp_path, duration=0.6)
+    motion_path, config_path = make_played_files(tmp_path, duration=0.6, start_pose="first")
     config = load_robot_config(config_path)
     first = load_motion(motion_path).joint_positions[0]
     return motion_path, config, InMemoryFakeBus(config, start=first)

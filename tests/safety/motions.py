@@ -53,7 +53,7 @@ def robot_motion(
         contact_names=("l_foot", "r_foot"),
         target_names=("ground",),
         contact_targets=contacts,
-        provenance={"tool_version": "test"},
+        provenance={"tool_version": "test", "robot_config": str(config.path)},
         metadata=meta,
     )
 

@@ -29,7 +29,8 @@ def test_squat_from_stand_start_passes(saved):
 @pytest.mark.parametrize(
     "name, builder, args, expected, where, only",
     [
-        ("beyond_limit", M.beyond_limit, (), "joint_limits", "head_pan", True),
+        # the clamped head also hits its range stop: 3.56 N m, above the 3.3 N m max_torque
+        ("beyond_limit", M.beyond_limit, (), "joint_limits", "head_pan", False),
         ("too_fast", M.too_fast, (), "joint_velocity", "head_pan", False),
         ("self_colliding", M.self_colliding, (), "self_collision", "l_el_link/r_el_link", True),
         ("arm_into_box", M.arm_into_box, (), "unplanned_contact", "l_el_link/box", True),

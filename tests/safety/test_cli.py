@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from keyrobot.cli import main
-from keyrobot.motion import Motion, save_motion
+from keyrobot.motion import Motion, load_motion, save_motion, sha256_file
 
 
 def test_safe_motion_exits_0_and_writes_the_report_beside_it(saved, capsys, tmp_path):
@@ -25,7 +25,7 @@ def test_safe_motion_exits_0_and_writes_the_report_beside_it(saved, capsys, tmp_
 def test_unsafe_motion_exits_1_and_still_writes_the_report(saved, capsys, tmp_path):
     report_path = tmp_path / "out" / "r.json"
     assert main(["simulate", str(saved("beyond_limit", M.beyond_limit)), "--report", str(report_path)]) == 1
-    assert "verdict: FAIL (joint_limits)" in capsys.readouterr().out
+    assert "verdict: FAIL (joint_limits" in capsys.readouterr().out
     assert json.loads(report_path.read_text())["verdict"] == "fail"
 
 
@@ -136,13 +136,34 @@ def test_corrupt_file_is_bad_input(capsys, tmp_path):
     assert "not a readable motion" in capsys.readouterr().err
 
 
-def test_motion_without_robot_name_needs_robot_option(op3, capsys, tmp_path):
+def test_motion_without_a_recorded_config_needs_robot_option(op3, capsys, tmp_path):
     motion = M.hold_stand(op3)
-    motion.metadata = {"scene": {"objects": []}}
+    motion.provenance = {"tool_version": "test"}
     path = save_motion(motion, tmp_path / "anon.npz")
     assert main(["simulate", str(path)]) == 2
-    assert "--robot" in capsys.readouterr().err
-    assert main(["simulate", str(path), "--robot", "op3", "-q"]) == 0
+    assert "its provenance names no robot config (provenance.robot_config); pass --robot" in capsys.readouterr().err
+    assert main(["simulate", str(path), "--robot", "op3", "--robust", "0", "-q"]) == 0
+
+
+def test_the_recorded_config_is_used_never_a_shipped_namesake(op3, capsys, tmp_path):
+    custom = tmp_path / "op3.toml"  # a custom config that is also named op3
+    custom.write_text(
+        op3.path.read_text().replace('mjcf = "../../sim/robots/op3/op3.xml"', f'mjcf = "{op3.mjcf_path}"')
+    )
+    motion = M.hold_stand(op3)
+    motion.provenance = {"tool_version": "test", "robot_config": str(custom)}
+    motion.metadata["robot"]["config_sha256"] = sha256_file(custom)
+    path = save_motion(motion, tmp_path / "custom.npz")
+    assert main(["simulate", str(path), "--robust", "0", "-q"]) == 0
+    report = json.loads((tmp_path / "custom.report.json").read_text())
+    assert report["robot_config"]["path"] == str(custom.resolve())
+    custom.write_text(custom.read_text() + "\n# edited\n")  # its bytes changed: not the config it was made for
+    assert main(["simulate", str(path), "--robust", "0"]) == 2
+    assert "was made with robot config" in capsys.readouterr().err
+    custom.unlink()  # gone: exit 2, and no shipped op3 in its place
+    assert main(["simulate", str(path), "--robust", "0"]) == 2
+    assert f"the robot config it was made for, {custom}, does not exist" in capsys.readouterr().err
+    assert main(["simulate", str(path), "--robot", "op3", "--robust", "0"]) == 2  # another SHA-256
 
 
 def test_bad_scene_geom_is_bad_input(op3, capsys, tmp_path):
@@ -193,18 +214,12 @@ def test_stand_start_without_stand_keyframe_is_bad_input(op3, saved, capsys, tmp
     xml = op3.mjcf_path.read_text()
     (tmp_path / "op3.xml").write_text(re.sub(r"<keyframe>.*?</keyframe>", "", xml, flags=re.S))
     toml = op3.path.read_text().replace('mjcf = "../../sim/robots/op3/op3.xml"', 'mjcf = "op3.xml"')
-    (tmp_path / "op3.toml").write_text(toml)
-    code = main(
-        [
-            "simulate",
-            str(saved("stand", M.hold_stand)),
-            "--robot",
-            str(tmp_path / "op3.toml"),
-            "--start",
-            "stand",
-            "--report",
-            str(tmp_path / "r.json"),
-        ]
-    )
+    config = tmp_path / "op3.toml"
+    config.write_text(toml)
+    motion = load_motion(saved("stand", M.hold_stand))
+    motion.provenance = {"tool_version": "test", "robot_config": str(config)}
+    motion.metadata["robot"]["config_sha256"] = sha256_file(config)
+    path = save_motion(motion, tmp_path / "stand.npz")
+    code = main(["simulate", str(path), "--start", "stand", "--report", str(tmp_path / "r.json")])
     assert code == 2
     assert "--start stand needs a 'stand' keyframe in the robot MJCF; it has: none" in capsys.readouterr().err

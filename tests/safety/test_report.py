@@ -33,13 +33,17 @@ def test_report_follows_the_interface(saved, op3, tmp_path):
         "thresholds": {},
     }
     assert [c["name"] for c in report["checks"]] == [c.name for c in ALL_CHECKS]
-    assert report["warnings"] == [
-        "the motion has no 'quasi_static' intervals: balance was checked over the whole run"
-    ]
+    assert report["warnings"] == []
+    assert report["thresholds"]["max_torque"] == 3.3 and report["thresholds"]["slip"] == 0.005
+    assert report["start"]["procedure"] == "first_frame"
+    assert set(report["start"]["pose"]) == set(op3.joint_names)
+    assert report["start"]["settle_s"] == pytest.approx(0.496) and report["start"]["soft_start_s"] > 0.5
+    assert [p["phase"] for p in report["balance_phases"]] == ["placement", "feet"]
     for check in report["checks"]:
         assert set(check) == CHECK_KEYS
         assert isinstance(check["frame"], int) and 0 <= check["frame"] < 101
-    assert report["robust"] is None
+    assert report["robust"]["variants"] == 6 and report["robust"]["min_pass_rate"] == 0.8
+    assert report["robust"]["passed"] is True
     written = write_report(report, tmp_path / "r.json")
     assert json.loads(written.read_text()) == report
 

@@ -95,7 +95,7 @@ def test_scene_rejects_bad_geoms(op3, geom, message):
 
 
 def test_thresholds_defaults_table_and_overrides():
-    assert Thresholds().max_torque == SPECS["max_torque"].default == 4.1
+    assert Thresholds().max_torque == SPECS["max_torque"].default == 3.3
     loaded = load_thresholds({"max_torque": 3.0, "effector_bodies": {}}, {"slip": 0.05})
     assert loaded.max_torque == 3.0 and loaded.slip == 0.05
     with pytest.raises(ConfigError, match="unknown safety threshold 'torque'; allowed: "):
@@ -113,7 +113,9 @@ def test_goals_are_held_between_command_instants(op3):
     changes = np.flatnonzero(np.diff(trace.ctrl[:, column]) != 0) + 1
     assert len(changes) > 5
     assert np.all(changes % steps_per_command == 0)  # goals change only on 8 ms command instants
-    assert trace.t[0] == pytest.approx(-62 / 125 + 0.002)  # settle: whole command periods
+    # settle: whole command periods, then the soft start's rows, one per period as play streams them
+    assert trace.settle_rows == 62 and trace.ramp_rows == 64
+    assert trace.t[0] == pytest.approx(-(62 + 64) / 125 + 0.002)
 
 
 def test_command_delay_shifts_the_goals(op3):

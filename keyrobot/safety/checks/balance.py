@@ -41,6 +41,12 @@ CRITERIA = {
     "contacts' measured vertical forces carry >= contact_load_fraction of the weight",
 }
 FOOT_EFFECTORS = ("l_foot", "r_foot")
+CRITERIA["placement"] = (
+    "support (first PLACEMENT_S of the settle: the model put down at its start pose comes to rest on its "
+    "soles, a robust variant tilted by up to 0.03 rad rocks flat): some contact carries load; "
+    "fall_tilt and fall_height judge the rest"
+)
+PLACEMENT_S = 0.25  # [s] at the start of the settle, as for impact
 _ANGLES = np.linspace(0.0, 2 * np.pi, 48, endpoint=False)
 _DIRECTIONS = np.column_stack([np.cos(_ANGLES), np.sin(_ANGLES)])  # (D, 2)
 _CORNERS = np.array([[1, 1, -1], [1, -1, -1], [-1, -1, -1], [-1, 1, -1]], float)
@@ -112,7 +118,10 @@ def classify_phases(ctx: Context, rows: np.ndarray) -> np.ndarray:
     feet = np.array([name in FOOT_EFFECTORS for name in ctx.motion.contact_names], bool)
     anything = active.any(axis=1) if active.size else np.zeros(len(rows), bool)
     other = (active & ~feet).any(axis=1) if active.size else np.zeros(len(rows), bool)
-    return np.where(other, "multi", np.where(anything, "feet", "none"))
+    t = ctx.trace.t[rows]
+    placement = (t < ctx.trace.t[0] + PLACEMENT_S) & (t < 0)
+    phase = np.where(other, "multi", np.where(anything, "feet", "none"))
+    return np.where(placement, "placement", phase).astype("<U9")
 
 
 def balance_series(ctx: Context) -> BalanceSeries:
@@ -130,7 +139,7 @@ def _balance_series(ctx: Context) -> BalanceSeries:
     rows = sample_rows(ctx)
     if len(rows) == 0:
         empty = np.zeros(0)
-        return BalanceSeries(rows, empty, empty, np.zeros(0, "<U5"), empty)
+        return BalanceSeries(rows, empty, empty, np.zeros(0, "<U9"), empty)
     fz = ctx.contact_fz[rows]  # (R, B, K)
     load = fz.sum(axis=2)  # (R, B)
     loaded = load > LOAD_FRACTION * ctx.weight
@@ -200,15 +209,19 @@ class Balance(Check):
 
     def evaluate(self, ctx: Context) -> CheckResult:
         series = balance_series(ctx)
-        counts = {p: int(np.count_nonzero(series.phase == p)) for p in ("feet", "multi", "none")}
+        counts = {p: int(np.count_nonzero(series.phase == p)) for p in CRITERIA}
         summary = f"{len(series.rows)} samples: feet {counts['feet']}, none {counts['none']} judged here"
         if len(series.rows) == 0:
             return self.result(ctx, NO_SUPPORT, -1, "", "no sample to check: an empty window fails")
-        judged = np.flatnonzero(series.phase != "multi")
+        margin = criterion_margin(series)
+        unsupported = np.flatnonzero((series.phase == "placement") & (margin <= NO_SUPPORT))
+        if len(unsupported):
+            i = unsupported[0]
+            return self.result(ctx, NO_SUPPORT, int(series.rows[i]), "placement", "nothing supports the robot")
+        judged = np.flatnonzero((series.phase == "feet") | (series.phase == "none"))
         if len(judged) == 0:  # every sample is multi-contact: contact_load judges them all
             limit = float(ctx.thresholds.balance_margin)
             return self.result(ctx, limit, -1, "", f"{summary}; all multi-contact (check contact_load)")
-        margin = criterion_margin(series)
         i = judged[int(np.argmin(margin[judged]))]
         where = "cop" if series.cop[i] <= series.com[i] else "com"
         return self.result(
@@ -216,7 +229,8 @@ class Balance(Check):
             float(margin[i]),
             int(series.rows[i]),
             f"{where} ({series.phase[i]})",
-            f"{summary}, multi {counts['multi']} by contact_load; min CoM margin "
+            f"{summary}, multi {counts['multi']} by contact_load, placement {counts['placement']} by support; "
+            "min CoM margin "
             f"{series.com[judged].min():.4f} m, min CoP margin {series.cop[judged].min():.4f} m",
         )
 

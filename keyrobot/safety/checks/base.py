@@ -39,8 +39,8 @@ class CheckResult(NamedTuple):
             if self.worst <= 0:
                 return 1.0 + abs(self.worst) / max(abs(self.threshold), 1e-3)
             return max(self.threshold, 1e-3) / self.worst
-        if self.name == "contact_load":  # a share that must stay above its threshold
-            return self.threshold / max(self.worst, 1e-6)
+        if self.name == "contact_load":  # the share of the weight missing, against the share allowed missing
+            return max(0.0, 1.0 - self.worst) / max(1.0 - self.threshold, 1e-6)
         if self.threshold > 0:
             return self.worst / self.threshold
         return 0.0 if self.worst <= 0 else 1.0 + self.worst

@@ -10,6 +10,7 @@ from keyrobot.safety.checks.base import Check, CheckResult, argmax2
 from keyrobot.safety.context import Context
 
 PLACEMENT_TRANSIENT_S = 0.25  # [s] of the settle, see Impact
+LOADED_FRACTION = 0.05  # of the robot's weight: a contact carrying less cannot slip (see Slip)
 
 
 def _owner(model: mujoco.MjModel, geom: int) -> str:
@@ -149,31 +150,86 @@ class Impact(Check):
         )
 
 
+def loaded_runs(loaded: np.ndarray, max_gap: int) -> list[tuple[int, int]]:
+    """(start, end) index pairs (end exclusive) of the runs of True in ``loaded``, runs separated by fewer
+    than ``max_gap`` False entries merged (a contact that chatters is one contact)."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], loaded.astype(int), [0]])))
+    runs: list[tuple[int, int]] = []
+    for start, end in zip(edges[::2], edges[1::2], strict=True):
+        if runs and start - runs[-1][1] < max_gap:
+            runs[-1] = (runs[-1][0], int(end))
+        else:
+            runs.append((int(start), int(end)))
+    return runs
+
+
+def _material_drift(
+    ctx: Context, effector: str, bodies: list[int], k: int, run: np.ndarray, loaded: np.ndarray
+) -> np.ndarray:
+    """(n,) horizontal displacement [m] of the sole's material point under the centre of pressure, summed
+    step by step over the consecutive steps ``run``: a foot rolling about its toe (a planned heel lift)
+    does not move that point, a sliding foot does. Unloaded steps keep the last loaded point."""
+    from keyrobot.safety.checks.balance import rotation_matrices
+
+    pos = ctx.sensor(f"foot_pos/{effector}")[run]
+    rot = rotation_matrices(ctx.sensor(f"foot_quat/{effector}")[run])
+    fz = ctx.contact_fz[run][:, bodies, k]  # (n, b)
+    cop = np.einsum("nb,nbd->nd", fz, ctx.contact_point[run][:, bodies, k]) / np.maximum(
+        fz.sum(axis=1), 1e-12
+    )[:, None]
+    local = np.einsum("nji,nj->ni", rot, cop - pos)  # R^T (p - x): the point in the sole frame
+    index = np.maximum.accumulate(np.where(loaded, np.arange(len(run)), 0))
+    local = local[index]
+    world_now = pos[1:] + np.einsum("nij,nj->ni", rot[1:], local[:-1])
+    world_before = pos[:-1] + np.einsum("nij,nj->ni", rot[:-1], local[:-1])
+    steps = (world_now - world_before)[:, :2]
+    return np.concatenate([[0.0], np.linalg.norm(np.cumsum(steps, axis=0), axis=1)])
+
+
 class Slip(Check):
-    """Horizontal drift of an effector's contact site during each planned contact (ends trimmed by the
-    contact time tolerance so touchdown and lift-off are not counted)."""
+    """Horizontal drift of a planned contact while it carries load (ends trimmed by the contact time tolerance
+    so touchdown and lift-off are not counted): for a foot, of the sole's material point under its centre
+    of pressure (rolling about the toe is not slip); for other effectors, of the contact site. An effector above its target
+    (planned on a seat, held by the feet) cannot slip: drift is measured within each loaded stretch, from
+    its start; unloaded gaps shorter than the contact time tolerance do not split a stretch."""
 
     name, unit, threshold_key = "slip", "m", "slip"
 
     def evaluate(self, ctx: Context) -> CheckResult:
         motion, tol = ctx.motion, ctx.thresholds.contact_time_tolerance
         best = (0.0, -1, "")
+        min_load = LOADED_FRACTION * ctx.weight
+        max_gap = max(1, round(tol / ctx.trace.dt))
         for c, effector in enumerate(motion.contact_names):
             if effector not in ctx.scene.effector_sites:
                 continue
             site = ctx.sensor(f"site/{effector}")[:, :2]
+            bodies = ctx.scene.effector_bodies.get(effector, [])
             column = np.asarray(motion.contact_targets)[:, c]
             active = column >= 0
             edges = np.flatnonzero(np.diff(np.concatenate([[0], active.astype(int), [0]])))
             for start, end in zip(edges[::2], edges[1::2], strict=True):
+                target = motion.target_names[column[start]]
+                k = ctx.target_index(target)
                 t0 = max(ctx.motion_t[start], 0.0) + (tol if start > 0 else 0.0)
+                if start == 0:
+                    t0 = float(ctx.trace.t[0])  # a contact held from the first frame: settle and soft start too
                 t1 = ctx.motion_t[end - 1] + (ctx.thresholds.tail_time if end == len(active) else -tol)
                 rows = np.flatnonzero((ctx.trace.t >= t0) & (ctx.trace.t <= t1))
-                if len(rows) < 2:
+                if len(rows) < 2 or k < 0 or not bodies:
                     continue
-                drift = np.linalg.norm(site[rows] - site[rows[0]], axis=1)
-                i = int(np.argmax(drift))
-                if drift[i] > best[0]:
-                    target = motion.target_names[column[start]]
-                    best = (float(drift[i]), int(rows[i]), f"{effector}/{target}")
-        return self.result(ctx, best[0], best[1], best[2], "horizontal drift of the contact site")
+                load = ctx.contact_force[rows][:, bodies, k].sum(axis=1)
+                for a, b in loaded_runs(load > min_load, max_gap):
+                    run = rows[a:b]
+                    if len(run) < 2:
+                        continue
+                    if effector in ctx.scene.foot_boxes:
+                        drift = _material_drift(ctx, effector, bodies, k, run, load[a:b] > min_load)
+                    else:
+                        drift = np.linalg.norm(site[run] - site[run[0]], axis=1)
+                    i = int(np.argmax(drift))
+                    if drift[i] > best[0]:
+                        best = (float(drift[i]), int(run[i]), f"{effector}/{target}")
+        return self.result(
+            ctx, best[0], best[1], best[2], "horizontal drift of the contact site while the contact carries load"
+        )
