@@ -20,7 +20,7 @@ import numpy as np
 
 from keyrobot.safety.context import Context
 from keyrobot.safety.run import DryRun, evaluate
-from keyrobot.safety.runner import initial_qpos, rest_on_floor, simulate
+from keyrobot.safety.runner import initial_qpos, planned_supports, rest_on_floor, simulate
 
 if TYPE_CHECKING:
     from keyrobot.safety.options import DryRunOptions
@@ -87,7 +87,8 @@ def run_variant(run: DryRun, options: DryRunOptions, variant: int) -> dict[str, 
     mujoco.mju_axisAngle2Quat(tilt, np.asarray(p["tilt_axis"]), p["tilt_rad"])
     quat = qpos[adr + 3 : adr + 7].copy()
     mujoco.mju_mulQuat(qpos[adr + 3 : adr + 7], tilt, quat)
-    qpos = rest_on_floor(scene, mujoco.MjData(scene.model), qpos, True).qpos
+    # re-rested as the nominal start is: on the floor, out of the seat it is planned to rest on
+    qpos = rest_on_floor(scene, mujoco.MjData(scene.model), qpos, True, planned_supports(scene, run.motion)).qpos
     trace = simulate(
         scene,
         run.motion,

@@ -262,7 +262,7 @@ def plan_commands(
     )  # fmt: skip
 
 
-def _supports(scene: Scene, motion: Motion) -> frozenset[tuple[str, str]]:
+def planned_supports(scene: Scene, motion: Motion) -> frozenset[tuple[str, str]]:
     """(robot body, object) pairs the first frame plans to rest on (an effector on ``chair.seat``)."""
     pairs: set[tuple[str, str]] = set()
     targets = np.asarray(motion.contact_targets)
@@ -347,7 +347,7 @@ def initial_qpos(scene: Scene, motion: Motion, start: str) -> Start:
     planned = _first_frame_qpos(scene, motion.joint_positions[0, order], root_pos, root_quat)
     first = rest_on_floor(
         scene, data, level_on_soles(scene, data, planned, _grounded_feet(scene, motion)), on_floor,
-        _supports(scene, motion),
+        planned_supports(scene, motion),
     )  # fmt: skip
     base = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, scene.base_body)
     zadr = scene.model.jnt_qposadr[scene.model.body_jntadr[base]] + 2

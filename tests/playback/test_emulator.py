@@ -207,7 +207,7 @@ def test_simulate_first_writes_the_report_then_plays(tmp_path, capsys, monkeypat
 
     import keyrobot.safety
     from keyrobot.cli import main
-    from tests.playback.fakes import sha256
+    from tests.playback.fakes import write_report as complete_report
 
     motion_path, config_path = make_played_files(tmp_path, duration=0.5)
     motion_path.with_name("robot_motion.report.json").unlink()
@@ -215,25 +215,14 @@ def test_simulate_first_writes_the_report_then_plays(tmp_path, capsys, monkeypat
 
     def dry_run(path, robot_config, options=None):
         calls.append((Path(path), robot_config.name, options))
-        return {"schema_version": 1, "kind": "keyrobot.dryrun_report", "verdict": "pass",
-                "motion": {"path": Path(path).name, "sha256": sha256(path)},
-                "robot_config": {"path": str(robot_config.path), "sha256": robot_config.sha256},
-                "checks": [], "robust": {"variants": 8, "seed": 0, "pass_rate": 1.0, "results": []}}  # fmt: skip
+        rate = getattr(options, "kw", {}).get("rate_hz", 125.0)
+        scratch = complete_report(Path(path), robot_config.path, path=tmp_path / "scratch.json",
+                                  settings={"rate_hz": rate})  # fmt: skip
+        return json.loads(scratch.read_text())
 
     def write_report(report, path):
         Path(path).write_text(json.dumps(report))
         return Path(path)
-
-    monkeypatch.setattr(keyrobot.safety, "dry_run", dry_run, raising=False)
-    monkeypatch.setattr(keyrobot.safety, "write_report", write_report, raising=False)
-    code = main(
-        ["play", str(motion_path), "--robot", str(config_path), "--simulate-first", "--yes", "--quiet"]
-    )
-    err = capsys.readouterr().err
-    assert code == 0, err
-    assert calls == [(motion_path, "tiny", None)]
-    assert motion_path.with_name("robot_motion.report.json").is_file()
-    assert "dry-run verdict 'pass'" in err
 
     class DryRunOptions:  # stands in for keyrobot.safety.DryRunOptions
         def __init__(self, **kw):
@@ -242,11 +231,22 @@ def test_simulate_first_writes_the_report_then_plays(tmp_path, capsys, monkeypat
         def __eq__(self, other):
             return isinstance(other, DryRunOptions) and other.kw == self.kw
 
+    monkeypatch.setattr(keyrobot.safety, "dry_run", dry_run, raising=False)
+    monkeypatch.setattr(keyrobot.safety, "write_report", write_report, raising=False)
     monkeypatch.setattr(keyrobot.safety, "DryRunOptions", DryRunOptions, raising=False)
+    code = main(
+        ["play", str(motion_path), "--robot", str(config_path), "--simulate-first", "--yes", "--quiet"]
+    )
+    err = capsys.readouterr().err
+    assert code == 0, err
+    # the dry-run streams at play's rate and runs the config's robust variants (robust left to the config)
+    assert calls == [(motion_path, "tiny", DryRunOptions(rate_hz=125.0))]
+    assert motion_path.with_name("robot_motion.report.json").is_file()
+    assert "dry-run verdict 'pass'" in err
     code = main(["play", str(motion_path), "--robot", str(config_path), "--simulate-first", "--yes", "--quiet",
                  "--rate", "100", "--min-robust-pass-rate", "0.9"])  # fmt: skip
     assert code == 0, capsys.readouterr().err
-    assert calls[-1][2] == DryRunOptions(rate_hz=100.0, robust=8)
+    assert calls[-1][2] == DryRunOptions(rate_hz=100.0)
 
 
 def test_a_missing_servo_refuses_before_torque_exit_3(files, capsys):
