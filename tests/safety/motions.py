@@ -364,3 +364,12 @@ def _fields(motion: Motion) -> dict[str, Any]:
 def save(motion: Motion, folder: Path, name: str) -> Path:
     """Save ``motion`` as ``folder/name.npz``."""
     return save_motion(motion, folder / f"{name}.npz")
+
+
+def topple_with_hand_planned(config: RobotConfig) -> Motion:
+    """``topple_forward`` with a left hand planned on the ground throughout (a multi-contact plan): the fall
+    leaves the planned contacts carrying less than the robot's weight."""
+    motion = topple_forward(config)
+    frames = motion.num_frames
+    contacts = np.zeros((frames, 3), np.int32)
+    return Motion(**{**_fields(motion), "contact_names": ("l_foot", "r_foot", "l_hand"), "contact_targets": contacts})
