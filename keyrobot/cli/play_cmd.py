@@ -138,7 +138,10 @@ def _simulate_first(motion_path: Path, robot_config: Any, report: Path | None, r
             f"not provide ({error}); run `keyrobot simulate` where MuJoCo is installed and copy the report"
         ) from None
     path = report or motion_path.with_name(f"{motion_path.stem}.report.json")
-    print(f"keyrobot play: running the dry-run of {motion_path.name} (with its robust variants) ...", file=sys.stderr)
+    print(
+        f"keyrobot play: running the dry-run of {motion_path.name} (with its robust variants) ...",
+        file=sys.stderr,
+    )
     result = dry_run(motion_path, robot_config, options_type(rate_hz=rate))
     write_report(result, path)
     print(f"keyrobot play: dry-run verdict {result.get('verdict')!r}, report {path}", file=sys.stderr)

@@ -82,7 +82,9 @@ class GateDecision:
         for name, q in zip(joint_names, present, strict=True):
             planned = self.start_pose.get(name)
             if planned is None or not math.isfinite(q) or abs(q - planned) > self.start_tolerance:
-                off.append(f"{name} {q:+.3f} (start pose {planned if planned is None else f'{planned:+.3f}'})")
+                off.append(
+                    f"{name} {q:+.3f} (start pose {planned if planned is None else f'{planned:+.3f}'})"
+                )
         if off:
             raise GateRefusedError(
                 f"the present pose differs from the dry-run's start pose by more than {self.start_tolerance:g} rad "
@@ -123,8 +125,10 @@ def check_pass_rate_option(value: float | None, option: str = "--min-robust-pass
     """``InputError`` (exit 2) unless ``value`` is None or a finite number in [0, 1]."""
     if value is None:
         return
-    if isinstance(value, bool) or not isinstance(value, int | float) or not (
-        math.isfinite(value) and 0.0 <= value <= 1.0
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not (math.isfinite(value) and 0.0 <= value <= 1.0)
     ):
         raise InputError(f"{option} is {value!r}, allowed range [0, 1]")
 
@@ -241,9 +245,17 @@ def _robust_problem(
         )
     count, rate = _number(robust.get("variants")), _number(robust.get("pass_rate"))
     if count is None or count < variants:
-        return f"the report's robust sweep has {robust.get('variants')!r} variants, the config asks for >= {variants}", required, False
+        return (
+            f"the report's robust sweep has {robust.get('variants')!r} variants, the config asks for >= {variants}",
+            required,
+            False,
+        )
     if rate is None or rate < required - 1e-9:
-        return f"robust pass rate {robust.get('pass_rate')!r} is below the required {required:g}", required, False
+        return (
+            f"robust pass rate {robust.get('pass_rate')!r} is below the required {required:g}",
+            required,
+            False,
+        )
     return None, required, False
 
 
@@ -289,7 +301,9 @@ def check_gate(
         raise GateRefusedError(
             f"dry-run report {report_path} has verdict {verdict!r}, not 'pass'{_failed_checks(report)}"
         )
-    motion_sha = hashlib.sha256(motion_bytes).hexdigest() if motion_bytes is not None else sha256_file(motion_path)
+    motion_sha = (
+        hashlib.sha256(motion_bytes).hexdigest() if motion_bytes is not None else sha256_file(motion_path)
+    )
     config_sha = config.sha256
     motion_entry, config_entry = _entry(report, "motion"), _entry(report, "robot_config")
     reported_motion = motion_entry.get("sha256")
@@ -315,7 +329,9 @@ def check_gate(
         )
     mismatch = _settings_mismatch(report, config, rate_hz)
     if mismatch:
-        raise GateRefusedError(f"dry-run report {report_path} is not what play will stream: " + "; ".join(mismatch))
+        raise GateRefusedError(
+            f"dry-run report {report_path} is not what play will stream: " + "; ".join(mismatch)
+        )
     problem, required, waived = _robust_problem(report, config, min_robust_pass_rate)
     if problem:
         raise GateRefusedError(f"dry-run report {report_path}: {problem}")

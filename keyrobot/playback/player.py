@@ -192,7 +192,9 @@ def play(
     )
     gate = _gate(motion_path, robot_config, options, rate_hz)
     if gate is not None and gate.rate_hz is not None and abs(gate.rate_hz - rate_hz) > 1e-9:
-        raise GateRefusedError(f"the gate passed a report for {gate.rate_hz:g} Hz, play streams at {rate_hz:g} Hz")
+        raise GateRefusedError(
+            f"the gate passed a report for {gate.rate_hz:g} Hz, play streams at {rate_hz:g} Hz"
+        )
     commands = build_command_stream(motion, robot_config, rate_hz)
     watchdog_ms = int(getattr(robot_config.bus, "watchdog_ms", 0) or 0)
     settings = LoopSettings(

@@ -50,7 +50,9 @@ class DryRunOptions:
 
 def _in_range(name: str, value: Any, bounds: tuple[float, float], unit: str) -> None:
     low, high = bounds
-    if isinstance(value, bool) or not isinstance(value, int | float) or not (
-        math.isfinite(value) and low <= value <= high
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not (math.isfinite(value) and low <= value <= high)
     ):
         raise InputError(f"{name} is {value!r}, allowed range [{low:g}, {high:g}] {unit}")

@@ -88,7 +88,9 @@ def run_variant(run: DryRun, options: DryRunOptions, variant: int) -> dict[str, 
     quat = qpos[adr + 3 : adr + 7].copy()
     mujoco.mju_mulQuat(qpos[adr + 3 : adr + 7], tilt, quat)
     # re-rested as the nominal start is: on the floor, out of the seat it is planned to rest on
-    qpos = rest_on_floor(scene, mujoco.MjData(scene.model), qpos, True, planned_supports(scene, run.motion)).qpos
+    qpos = rest_on_floor(
+        scene, mujoco.MjData(scene.model), qpos, True, planned_supports(scene, run.motion)
+    ).qpos
     trace = simulate(
         scene,
         run.motion,

@@ -54,7 +54,9 @@ SPECS: dict[str, Spec] = {
     "self_collision_force": Spec(
         0.0, "N", 0.0, 100.0, "max", "any force-producing self contact is a collision"
     ),
-    "unplanned_contact_force": Spec(1.0, "N", 0.0, 100.0, "max", "decided: ~3 % of the OP3's weight, a graze"),
+    "unplanned_contact_force": Spec(
+        1.0, "N", 0.0, 100.0, "max", "decided: ~3 % of the OP3's weight, a graze"
+    ),
     "contact_time_tolerance": Spec(
         0.15, "s", 0.0, 2.0, "max", "decided: touchdown/lift-off timing slack around planned contact changes"
     ),
@@ -66,18 +68,30 @@ SPECS: dict[str, Spec] = {
     "ground_contact_force": Spec(0.0, "N", 0.0, 100.0, "max", "a non-effector body on the floor is a fall"),
     "balance_margin": Spec(0.005, "m", -0.1, 0.1, "min", "decided: 5 mm inside the support polygon edge"),
     "contact_load_fraction": Spec(
-        0.9, "", 0.0, 1.0, "min",
+        0.9,
+        "",
+        0.0,
+        1.0,
+        "min",
         "placeholder multi-contact criterion: planned contacts carry >= 90 % of the weight",
     ),
     "tracking_error": Spec(
-        0.18, "rad", 0.001, 3.0, "max",
+        0.18,
+        "rad",
+        0.001,
+        3.0,
+        "max",
         "max_torque / kp (3.3 / 21.1 = 0.156 rad) + 0.02 rad allowance (gain scatter, encoder, delay)",
     ),
-    "slip": Spec(0.005, "m", 0.0, 1.0, "max", "decided: 5 mm drift of a planned contact (retarget plans < 2 mm)"),
+    "slip": Spec(
+        0.005, "m", 0.0, 1.0, "max", "decided: 5 mm drift of a planned contact (retarget plans < 2 mm)"
+    ),
     "impact_force_bw": Spec(
         2.5, "body weights", 0.1, 100.0, "max", "decided: peak contact force in robot weights"
     ),
-    "settle_time": Spec(0.5, "s", 0.0, 10.0, "exact", "time to settle at the start pose before the soft start"),
+    "settle_time": Spec(
+        0.5, "s", 0.0, 10.0, "exact", "time to settle at the start pose before the soft start"
+    ),
     "tail_time": Spec(0.5, "s", 0.0, 10.0, "min", "hold of the last frame after the motion"),
     "floor_friction": Spec(1.0, "", 0.05, 3.0, "exact", "rubber foot on a hard floor (~1.0)"),
     "robust_variants": Spec(6, "variants", 0, 100, "min", "decided: 6 seeded perturbations of the model"),
@@ -85,7 +99,11 @@ SPECS: dict[str, Spec] = {
         0.8, "", 0.0, 1.0, "min", "decided: at least 5 of the 6 perturbed variants pass"
     ),
     "start_pose_tolerance": Spec(
-        0.1, "rad", 0.001, 0.5, "max",
+        0.1,
+        "rad",
+        0.001,
+        0.5,
+        "max",
         "decided: the measured pose may differ from the simulated start pose by this much per joint",
     ),
 }

@@ -76,14 +76,21 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-PASSING_ROBUST = {"variants": 6, "seed": 0, "pass_rate": 1.0, "min_pass_rate": 0.8, "passed": True, "results": []}
+PASSING_ROBUST = {
+    "variants": 6,
+    "seed": 0,
+    "pass_rate": 1.0,
+    "min_pass_rate": 0.8,
+    "passed": True,
+    "results": [],
+}
 
 
 def write_report(
     motion_path: Path,
     config_path: Path,
     verdict: str = "pass",
-    robust: dict[str, Any] | None | str = "passing",
+    robust: dict[str, Any] | str | None = "passing",
     path: Path | None = None,
     motion_sha: str | None = None,
     thresholds: dict[str, float] | None = None,

@@ -55,7 +55,9 @@ def test_a_loosened_report_exit_3_naming_what_differs(files, capsys):
     code, err = run(capsys, motion, "--robot", config, "--yes")
     assert code == 3
     (line,) = _error_lines(err)
-    assert "less strict than robot config tiny.toml [safety]: max_torque 5 N m is above the config's 3.3" in line
+    assert (
+        "less strict than robot config tiny.toml [safety]: max_torque 5 N m is above the config's 3.3" in line
+    )
     assert "balance_margin -0.1 m is below the config's 0.005" in line and "slip 0.1 m is above" in line
 
 

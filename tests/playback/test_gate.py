@@ -70,7 +70,9 @@ def _looser(key: str) -> float:
 def test_every_threshold_loosened_is_refused_naming_it(files, key):
     motion, config = files
     write_report(motion, config, thresholds={key: _looser(key)})
-    with pytest.raises(GateRefusedError, match=rf"less strict than robot config tiny.toml \[safety\]: {key} "):
+    with pytest.raises(
+        GateRefusedError, match=rf"less strict than robot config tiny.toml \[safety\]: {key} "
+    ):
         check_gate(motion, config)
 
 

@@ -372,4 +372,6 @@ def topple_with_hand_planned(config: RobotConfig) -> Motion:
     motion = topple_forward(config)
     frames = motion.num_frames
     contacts = np.zeros((frames, 3), np.int32)
-    return Motion(**{**_fields(motion), "contact_names": ("l_foot", "r_foot", "l_hand"), "contact_targets": contacts})
+    return Motion(
+        **{**_fields(motion), "contact_names": ("l_foot", "r_foot", "l_hand"), "contact_targets": contacts}
+    )

@@ -141,7 +141,10 @@ def test_motion_without_a_recorded_config_needs_robot_option(op3, capsys, tmp_pa
     motion.provenance = {"tool_version": "test"}
     path = save_motion(motion, tmp_path / "anon.npz")
     assert main(["simulate", str(path)]) == 2
-    assert "its provenance names no robot config (provenance.robot_config); pass --robot" in capsys.readouterr().err
+    assert (
+        "its provenance names no robot config (provenance.robot_config); pass --robot"
+        in capsys.readouterr().err
+    )
     assert main(["simulate", str(path), "--robot", "op3", "--robust", "0", "-q"]) == 0
 
 
@@ -157,7 +160,9 @@ def test_the_recorded_config_is_used_never_a_shipped_namesake(op3, capsys, tmp_p
     assert main(["simulate", str(path), "--robust", "0", "-q"]) == 0
     report = json.loads((tmp_path / "custom.report.json").read_text())
     assert report["robot_config"]["path"] == str(custom.resolve())
-    custom.write_text(custom.read_text() + "\n# edited\n")  # its bytes changed: not the config it was made for
+    custom.write_text(
+        custom.read_text() + "\n# edited\n"
+    )  # its bytes changed: not the config it was made for
     assert main(["simulate", str(path), "--robust", "0"]) == 2
     assert "was made with robot config" in capsys.readouterr().err
     custom.unlink()  # gone: exit 2, and no shipped op3 in its place

@@ -25,6 +25,7 @@ once per period.
 
 from __future__ import annotations
 
+import itertools
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -184,7 +185,7 @@ def phase_table(ctx: Context) -> list[dict[str, Any]]:
     phase = classify_phases(ctx, rows)
     edges = np.flatnonzero(np.concatenate([[True], phase[1:] != phase[:-1], [True]]))
     t, out = ctx.trace.t, []
-    for start, end in zip(edges[:-1], edges[1:], strict=True):
+    for start, end in itertools.pairwise(edges):
         planned = ctx.planned_frames[ctx.frames[rows[start]]]
         contacts = [
             f"{ctx.scene.bodies[b]}/{ctx.scene.targets[k]}" for b, k in zip(*np.nonzero(planned), strict=True)
@@ -217,7 +218,9 @@ class Balance(Check):
         unsupported = np.flatnonzero((series.phase == "placement") & (margin <= NO_SUPPORT))
         if len(unsupported):
             i = unsupported[0]
-            return self.result(ctx, NO_SUPPORT, int(series.rows[i]), "placement", "nothing supports the robot")
+            return self.result(
+                ctx, NO_SUPPORT, int(series.rows[i]), "placement", "nothing supports the robot"
+            )
         judged = np.flatnonzero((series.phase == "feet") | (series.phase == "none"))
         if len(judged) == 0:  # every sample is multi-contact: contact_load judges them all
             limit = float(ctx.thresholds.balance_margin)

@@ -174,9 +174,10 @@ def _material_drift(
     pos = ctx.sensor(f"foot_pos/{effector}")[run]
     rot = rotation_matrices(ctx.sensor(f"foot_quat/{effector}")[run])
     fz = ctx.contact_fz[run][:, bodies, k]  # (n, b)
-    cop = np.einsum("nb,nbd->nd", fz, ctx.contact_point[run][:, bodies, k]) / np.maximum(
-        fz.sum(axis=1), 1e-12
-    )[:, None]
+    cop = (
+        np.einsum("nb,nbd->nd", fz, ctx.contact_point[run][:, bodies, k])
+        / np.maximum(fz.sum(axis=1), 1e-12)[:, None]
+    )
     local = np.einsum("nji,nj->ni", rot, cop - pos)  # R^T (p - x): the point in the sole frame
     index = np.maximum.accumulate(np.where(loaded, np.arange(len(run)), 0))
     local = local[index]
@@ -213,7 +214,9 @@ class Slip(Check):
                 k = ctx.target_index(target)
                 t0 = max(ctx.motion_t[start], 0.0) + (tol if start > 0 else 0.0)
                 if start == 0:
-                    t0 = float(ctx.trace.t[0])  # a contact held from the first frame: settle and soft start too
+                    t0 = float(
+                        ctx.trace.t[0]
+                    )  # a contact held from the first frame: settle and soft start too
                 t1 = ctx.motion_t[end - 1] + (ctx.thresholds.tail_time if end == len(active) else -tol)
                 rows = np.flatnonzero((ctx.trace.t >= t0) & (ctx.trace.t <= t1))
                 if len(rows) < 2 or k < 0 or not bodies:
@@ -231,5 +234,9 @@ class Slip(Check):
                     if drift[i] > best[0]:
                         best = (float(drift[i]), int(run[i]), f"{effector}/{target}")
         return self.result(
-            ctx, best[0], best[1], best[2], "horizontal drift of the contact site while the contact carries load"
+            ctx,
+            best[0],
+            best[1],
+            best[2],
+            "horizontal drift of the contact site while the contact carries load",
         )
