@@ -103,14 +103,20 @@ def format_table(report: dict[str, Any]) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip() for row in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
-    failed = failed_checks(report)
+    robust = report.get("robust")
+    failed = failed_checks(report) + (["robust"] if robust and robust.get("passed") is False else [])
     verdict = report["verdict"].upper() + (f" ({', '.join(failed)})" if failed else "")
     lines.append(f"verdict: {verdict}   motion: {report['motion']['path']}")
     for warning in report.get("warnings", []):
         lines.append(f"warning: {warning}")
-    robust = report.get("robust")
     if robust:
+        required = robust.get("min_pass_rate")
+        need = (
+            f" (required >= {required:g}: {'pass' if robust.get('passed') else 'FAIL'})"
+            if required is not None
+            else ""
+        )
         lines.append(
-            f"robust: {robust['variants']} variants, seed {robust['seed']}, pass rate {robust['pass_rate']:.3f}"
+            f"robust: {robust['variants']} variants, seed {robust['seed']}, pass rate {robust['pass_rate']:.3f}{need}"
         )
     return "\n".join(lines)

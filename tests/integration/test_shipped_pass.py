@@ -1,5 +1,6 @@
 """Acceptance: the shipped ground scenarios, synthesised, retargeted onto the OP3 and dry-run in
-MuJoCo with every check at the op3.toml thresholds, get the verdict "pass".
+MuJoCo with every check at the op3.toml thresholds and the default robust sweep (6 variants, 5 must pass), get
+the verdict "pass".
 
 Each test runs the whole pipeline from the scenario file (nothing cached between runs): synth ->
 retarget -> simulate, through the library calls the CLI uses. A failing check is named in the
@@ -20,7 +21,13 @@ from keyrobot.robot_config import load_robot_config
 from keyrobot.safety import dry_run
 
 # scenarios that do not pass yet, with the measured reason (strict: a pass fails the xfail)
-NOT_YET: dict[str, str] = {}
+NOT_YET: dict[str, str] = {
+    "box_step_up": "robust sweep 0/6 (5 of 6 must pass): the variants' CoP margin on the box foot falls to 1-3 mm "
+    "at 20.6 s (single support), variant 1 falls at 21.3 s; the nominal run's trailing floor foot, carrying 12 % "
+    "of the weight, is dragged 6.5 mm at 15.9 s (slip 5 mm). com_speed 0.2 fixes the nominal slip (3.3 mm), "
+    "not the sweep; single_support_margin 0.034-0.036, sag_smoothing 0.3, contact_ramp 0.4, support_lookahead "
+    "0.6-2.0 do not fix either",
+}
 
 
 def _params(names: list[str]) -> list:
@@ -46,4 +53,7 @@ def test_shipped_scenario_passes_the_dry_run(name: str, tmp_path: Path) -> None:
         for c in report["checks"]
         if not c["passed"]
     ]
+    robust = report["robust"]
+    assert robust["variants"] == 6 and robust["min_pass_rate"] == 0.8  # the default sweep of op3.toml
+    failed += [f"robust pass rate {robust['pass_rate']:.3f}: " + str([v["failed"] for v in robust["results"]])]
     assert report["verdict"] == "pass", f"{name}: " + "; ".join(failed)

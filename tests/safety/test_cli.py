@@ -20,6 +20,25 @@ def test_safe_motion_exits_0_and_writes_the_report_beside_it(saved, capsys, tmp_
     assert "verdict: PASS" in out and "balance" in out
     report = json.loads((tmp_path / "stand.report.json").read_text())
     assert report["verdict"] == "pass"
+    # the robust sweep runs unless told otherwise: op3.toml's [safety] robust_variants
+    assert report["robust"]["variants"] == 6 and report["robust"]["passed"] is True
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--robust", "-1"], "--robust is -1, allowed [0, 100]"),
+        (["--timestep", "1"], "timestep (--timestep) is 1.0, allowed range [0.0005, 0.005] s"),
+        (["--rate", "nan"], "rate_hz (--rate) is nan, allowed range [10, 1000] Hz"),
+    ],
+)
+def test_options_are_range_checked(saved, capsys, tmp_path, argv, message):
+    assert (
+        main(["simulate", str(saved("stand", M.hold_stand)), "--report", str(tmp_path / "r.json"), *argv])
+        == 2
+    )
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "r.json").exists()
 
 
 def test_unsafe_motion_exits_1_and_still_writes_the_report(saved, capsys, tmp_path):
