@@ -55,5 +55,7 @@ def test_shipped_scenario_passes_the_dry_run(name: str, tmp_path: Path) -> None:
     ]
     robust = report["robust"]
     assert robust["variants"] == 6 and robust["min_pass_rate"] == 0.8  # the default sweep of op3.toml
-    failed += [f"robust pass rate {robust['pass_rate']:.3f}: " + str([v["failed"] for v in robust["results"]])]
+    failed += [
+        f"robust pass rate {robust['pass_rate']:.3f}: " + str([v["failed"] for v in robust["results"]])
+    ]
     assert report["verdict"] == "pass", f"{name}: " + "; ".join(failed)

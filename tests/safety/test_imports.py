@@ -29,7 +29,9 @@ def _module(path: Path) -> str:
 
 def test_no_import_cycles_in_the_safety_package():
     modules = {_module(p): p for p in PACKAGE.rglob("*.py")}
-    graph = {name: {m for m in _imports(path) if m in modules and m != name} for name, path in modules.items()}
+    graph = {
+        name: {m for m in _imports(path) if m in modules and m != name} for name, path in modules.items()
+    }
     graph["keyrobot.safety"] = set()  # the package's lazy __getattr__ loads api on first use, not at import
     assert "keyrobot.safety.api" not in graph["keyrobot.safety.robust"]
     state: dict[str, int] = {}
