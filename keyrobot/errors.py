@@ -44,6 +44,14 @@ class CommError(KeyrobotError, ConnectionError):
     exit_code = 4
 
 
+class PortLostError(CommError):
+    """The serial port itself failed (adapter unplugged, the other end closed): nothing on it answers."""
+
+
+class PortBusyError(CommError):
+    """The serial port is held by another program (another ``keyrobot play``, a terminal, ...)."""
+
+
 class ServoHardwareError(KeyrobotError, RuntimeError):
     """A servo latched a hardware error (overload, overheating, voltage, ...)."""
 

@@ -100,7 +100,7 @@ class DynamixelBus(GroupIO):
         if not self.is_open:
             return
         try:
-            if torque_off:
+            if torque_off and self._transport.lost is None:  # a failed port reaches no servo
                 self.write_group("torque_enable", np.zeros(len(self.joints), dtype=int))
         except KeyrobotError as error:
             log.warning("torque off on close failed: %s", error)

@@ -8,6 +8,8 @@ it. Bytes go through the descriptor of the SDK's ``PortHandler`` (pyserial) with
 per cycle; a read sleeps in ``select`` until shortly before its reply is due on the wire, then polls.
 While a read is open the port is marked in use (the SDK's own ``is_using``), and every other
 transaction first :meth:`settles <StreamChannel.settle>` it, so nothing is ever sent over a reply.
+An OS or termios error from the port is a port that went away: it is raised as the transport's
+``PortLostError`` (through ``lose``), never retried.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import Any, NamedTuple
 
 import dynamixel_sdk as sdk  # type: ignore[import-untyped]
 
+from keyrobot.dynamixel.port_errors import PORT_ERRORS
 from keyrobot.dynamixel.protocol import (
     BROADCAST_ID,
     Instruction,
@@ -48,11 +51,16 @@ class StreamChannel:
     """Split streaming transactions on one SDK ``PortHandler``.
 
     ``timeout_ms(nbytes, replies)`` gives a transaction's packet timeout; ``baud()`` the port's
-    rate (wire time is booked at 10 bits per byte to predict when a reply is due).
+    rate (wire time is booked at 10 bits per byte to predict when a reply is due); ``lose(what,
+    error)`` returns the exception to raise when the port itself fails.
     """
 
-    def __init__(self, port: Any, baud: Callable[[], int], timeout_ms: Callable[[int, int], float]) -> None:
+    def __init__(
+        self, port: Any, baud: Callable[[], int], timeout_ms: Callable[[int, int], float],
+        lose: Callable[[str, BaseException], Exception] | None = None,
+    ) -> None:  # fmt: skip
         self._port = port
+        self._lose = lose
         self._baud = baud
         self._timeout_ms = timeout_ms
         self._write_frames: dict[tuple[int, int, tuple[int, ...]], SyncWriteFrame] = {}
@@ -108,8 +116,10 @@ class StreamChannel:
                 port.clearPort()  # a late reply to a failed read must not pass for this one
                 self._unclean = False
             written = _write_all(port, packet, self._fd)
-        except OSError:  # the adapter went away (pyserial's SerialException is an OSError)
+        except PORT_ERRORS as error:  # the adapter went away (SerialException is an OSError)
             port.is_using = False
+            if self._lose is not None:
+                raise self._lose("a streaming write", error) from None
             return sdk.COMM_TX_FAIL
         if written != len(packet):
             port.is_using = False
@@ -131,8 +141,10 @@ class StreamChannel:
         port = self._port
         try:
             raw = _read_until(port, reply.nbytes, due, self._fd)
-        except OSError:  # the adapter went away: a failed transaction, for the caller's retry and monitor
+        except PORT_ERRORS as error:  # the adapter went away
             self._unclean = True
+            if self._lose is not None:
+                raise self._lose("a streaming read", error) from None
             return BlockRead(sdk.COMM_RX_FAIL, None, {})
         finally:
             port.is_using = False

@@ -12,18 +12,21 @@ transaction here first settles a read it left open.
 
 from __future__ import annotations
 
+import functools
 import os
 import select
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 import dynamixel_sdk as sdk  # type: ignore[import-untyped]
+import serial  # type: ignore[import-untyped]
 from dynamixel_sdk import port_handler as sdk_port  # type: ignore[import-untyped]
 
+from keyrobot.dynamixel.port_errors import PORT_ERRORS, open_failure, port_lost
 from keyrobot.dynamixel.protocol import Instruction, PacketParser, split_fast_blocks
 from keyrobot.dynamixel.stream_channel import StreamChannel
-from keyrobot.errors import CommError, InputError
+from keyrobot.errors import CommError, InputError, KeyrobotError, PortLostError
 
 SUCCESS = sdk.COMM_SUCCESS
 RX_TIMEOUT = sdk.COMM_RX_TIMEOUT
@@ -60,11 +63,27 @@ def describe_result(result: int) -> str:
 
 
 class _Port(sdk.PortHandler):
-    """PortHandler whose packet timeout uses an instance latency instead of the module's 16 ms."""
+    """PortHandler whose packet timeout uses an instance latency instead of the module's 16 ms,
+    that opens its device exclusively (``flock``, so a second opener is refused instead of both
+    reading each other's replies), and changes the baud rate in place (the SDK closes and reopens
+    the device, which would drop the lock for a moment)."""
 
     def __init__(self, name: str, latency_ms: float) -> None:
         super().__init__(name)
         self.latency_ms = latency_ms
+
+    def setupPort(self, cflag_baud: int) -> bool:  # SDK override
+        if self.is_open and self.ser is not None:
+            self.ser.baudrate = self.baudrate
+        else:
+            self.ser = serial.Serial(
+                port=self.port_name, baudrate=self.baudrate, bytesize=serial.EIGHTBITS, timeout=0,
+                exclusive=True,
+            )  # fmt: skip
+            self.is_open = True
+        self.ser.reset_input_buffer()
+        self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+        return True
 
     def setPacketTimeout(self, packet_length: int) -> None:  # SDK override
         self.packet_start_time = self.getCurrentTime()
@@ -94,6 +113,30 @@ def default_latency_ms(path: str) -> float:
     return max(1.0, measured) if measured is not None else float(sdk_port.LATENCY_TIMER)
 
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _guarded(method: _F) -> _F:
+    """Turn an OS, termios or pyserial error from the port into ``PortLostError`` (and remember it:
+    every later call on this transport fails at once with the same error, without touching the port)."""
+
+    @functools.wraps(method)
+    def call(self: Transport, *args: Any, **kwargs: Any) -> Any:
+        if self.lost is not None:
+            raise self.lost
+        try:
+            return method(self, *args, **kwargs)
+        except KeyrobotError:
+            raise
+        except PORT_ERRORS as error:
+            self._port.is_using = False
+            self.stream.reset()
+            self.lost = port_lost(self.port_name, method.__name__.upper(), error)
+            raise self.lost from None
+
+    return call  # type: ignore[return-value]
+
+
 class Transport:
     """One serial port speaking Protocol 2.0 through the SDK.
 
@@ -114,27 +157,49 @@ class Transport:
         self._ph = sdk.PacketHandler(2.0)
         self._sync_reads: dict[tuple[int, int, tuple[int, ...]], sdk.GroupSyncRead] = {}
         self.is_open = False
-        self.stream = StreamChannel(self._port, lambda: self.baud, self._timeout_ms)
+        self.lost: PortLostError | None = None  # set once the port failed; then every call raises it
+        self.stream = StreamChannel(self._port, lambda: self.baud, self._timeout_ms, self._lose)
 
     # -- port ---------------------------------------------------------------------------------
+    def _lose(self, what: str, error: BaseException) -> PortLostError:
+        """Record that the port failed during ``what`` (the stream channel reports here)."""
+        self._port.is_using = False
+        if self.lost is None:
+            self.lost = port_lost(self.port_name, what, error)
+        return self.lost
+
     def open(self) -> None:
-        """Open the port at ``self.baud``; ``CommError`` when the device cannot be opened."""
+        """Open the port at ``self.baud`` exclusively: ``PortBusyError`` when another program holds it,
+        ``PortLostError`` (a ``CommError``) when the device cannot be opened."""
+        if self._port.getCFlagBaud(self.baud) <= 0:
+            raise InputError(f"baud {self.baud} is not a rate the Dynamixel SDK supports")
+        self._port.baudrate = self.baud
         try:
             self._port.openPort()
-        except Exception as error:  # pyserial raises SerialException (an OSError) or ValueError
-            raise CommError(f"cannot open port '{self.port_name}': {error}") from None
+        except (*PORT_ERRORS, ValueError) as error:  # pyserial: SerialException (an OSError), ValueError
+            self._port.is_open = False
+            raise open_failure(self.port_name, error) from None
         self.is_open = True
+        self.lost = None
         self.stream.reset()
-        self.set_baud(self.baud)
 
     def close(self) -> None:
-        """Close the port (idempotent)."""
-        if self.is_open:
-            self.stream.settle()
-            self.stream.reset()
+        """Close the port (idempotent; never raises: a port that already failed is closed all the same)."""
+        if not self.is_open:
+            return
+        try:
+            if self.lost is None:
+                self.stream.settle()
+        except (CommError, *PORT_ERRORS):
+            pass
+        self.stream.reset()
+        self.is_open = False
+        try:
             self._port.closePort()
-            self.is_open = False
+        except PORT_ERRORS:
+            self._port.is_open = False
 
+    @_guarded
     def set_baud(self, baud: int) -> None:
         """Switch the port's baud rate [bit/s] (one of the SDK's standard rates)."""
         self.stream.hand_over()  # an open read belongs to the old rate
@@ -149,6 +214,7 @@ class Transport:
         return p.tx_time_per_byte * nbytes + 1000.0 * self.return_delay_s * replies + 2.0 * p.latency_ms + 2.0
 
     # -- single servo -------------------------------------------------------------------------
+    @_guarded
     def ping(self, servo_id: int) -> tuple[int, int, int, int]:
         """Ping one servo: (result, ERR, model number, firmware version)."""
         self.stream.hand_over()
@@ -162,12 +228,14 @@ class Transport:
         p = PKT_PARAMETER0
         return result, error, rx[p + 1] | (rx[p + 2] << 8), rx[p + 3]
 
+    @_guarded
     def broadcast_ping(self) -> tuple[int, dict[int, tuple[int, int]]]:
         """Broadcast ping: (result, {id: (model number, firmware)}); waits the SDK's full window."""
         self.stream.hand_over()
         found, result = self._ph.broadcastPing(self._port)
         return result, {int(k): (int(v[0]), int(v[1])) for k, v in found.items()}
 
+    @_guarded
     def read(self, servo_id: int, address: int, length: int) -> tuple[int, int, bytes]:
         """Read: (result, ERR, data). A late reply of another length (a stale packet) is ignored."""
         self.stream.hand_over()
@@ -181,37 +249,44 @@ class Transport:
         error, data = got[servo_id]
         return SUCCESS, error, data
 
+    @_guarded
     def write(self, servo_id: int, address: int, data: bytes) -> tuple[int, int]:
         """Write with a status reply: (result, ERR)."""
         self.stream.hand_over()
         return self._ph.writeTxRx(self._port, servo_id, address, len(data), list(data))
 
+    @_guarded
     def reg_write(self, servo_id: int, address: int, data: bytes) -> tuple[int, int]:
         """Reg Write (applied on Action): (result, ERR)."""
         self.stream.hand_over()
         return self._ph.regWriteTxRx(self._port, servo_id, address, len(data), list(data))
 
+    @_guarded
     def action(self, servo_id: int = sdk.BROADCAST_ID) -> int:
         """Action: apply registered writes (no status reply is awaited)."""
         self.stream.hand_over()
         return self._ph.action(self._port, servo_id)
 
+    @_guarded
     def reboot(self, servo_id: int) -> tuple[int, int]:
         """Reboot: (result, ERR)."""
         self.stream.hand_over()
         return self._ph.reboot(self._port, servo_id)
 
+    @_guarded
     def factory_reset(self, servo_id: int, option: int) -> tuple[int, int]:
         """Factory reset (0xFF all, 0x01 keep ID, 0x02 keep ID and baud): (result, ERR)."""
         self.stream.hand_over()
         return self._ph.factoryReset(self._port, servo_id, option)
 
+    @_guarded
     def clear_multiturn(self, servo_id: int) -> tuple[int, int]:
         """Clear instruction (multi-turn position reset): (result, ERR)."""
         self.stream.hand_over()
         return self._ph.clearMultiTurn(self._port, servo_id)
 
     # -- groups -------------------------------------------------------------------------------
+    @_guarded
     def sync_write(self, address: int, length: int, data: Mapping[int, bytes]) -> int:
         """Sync Write the same register on several servos (no status replies): result."""
         self.stream.hand_over()
@@ -220,6 +295,7 @@ class Transport:
             group.addParam(servo_id, list(raw))
         return group.txPacket()
 
+    @_guarded
     def bulk_write(self, items: Sequence[tuple[int, int, bytes]]) -> int:
         """Bulk Write ``[(id, address, data)]`` (different registers per servo): result."""
         self.stream.hand_over()
@@ -228,6 +304,7 @@ class Transport:
             group.addParam(servo_id, address, len(raw), list(raw))
         return group.txPacket()
 
+    @_guarded
     def sync_read(
         self, address: int, length: int, ids: Sequence[int], *, fast: bool = False
     ) -> tuple[int, dict[int, tuple[int, bytes]]]:
@@ -251,6 +328,7 @@ class Transport:
         self._port.setPacketTimeoutMillis(self._timeout_ms(n * (11 + length), n))
         return SUCCESS, self._collect(ids, {i: length for i in ids})
 
+    @_guarded
     def bulk_read(
         self, items: Sequence[tuple[int, int, int]], *, fast: bool = False
     ) -> tuple[int, dict[int, tuple[int, bytes]]]:

@@ -243,6 +243,7 @@ def play(
                 bus, commands, ramp, robot_config, limits, telemetry, settings, flag, options
             )
             stop = execute_stop(on_stop, bus, last, robot_config, commands.first, rate_hz, options.spin_ns)
+            verdict = _worst(verdict, stop)
     except BaseException as error:
         # An unexpected error (a driver bug, a bad value): still run the policy and keep the log.
         if torque_was_on and not telemetry.stop_reason:
@@ -285,6 +286,8 @@ def _run(
         "cycles": ramp_outcome.cycles,
         "comm_errors": ramp_outcome.comm_errors,
     }
+    if ramp_outcome.port_lost is not None:
+        return Verdict(StopReason.COMM_LOSS, f"soft start: {ramp_outcome.port_lost}"), ramp_outcome.last_goal
     if ramp_outcome.interrupted:
         return signal_verdict(flag), ramp_outcome.last_goal
     progress = ProgressLine(options.progress_stream, enabled=not options.quiet)
@@ -303,6 +306,18 @@ def _run(
     finally:
         progress.finish()
     return verdict, streamer.last_commanded
+
+
+def _worst(verdict: Verdict, stop: StopOutcome) -> Verdict:
+    """A stop whose policy could not reach the servos because the port failed is a communication loss,
+    whatever ended the stream (a signal, a tracking error): the robot is not in the policy's state."""
+    if not stop.port_lost or verdict.reason is StopReason.COMM_LOSS:
+        return verdict
+    return Verdict(
+        StopReason.COMM_LOSS,
+        f"{verdict.detail}; then the port failed, so the {stop.policy} policy did not reach the servos: "
+        f"{stop.port_lost}",
+    )
 
 
 def _last_commanded(telemetry: Telemetry, fallback: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from keyrobot.errors import CommError
+from keyrobot.errors import CommError, PortLostError
 from keyrobot.playback.bus_protocol import ServoBus
 from keyrobot.playback.clock import DeadlineClock
 
@@ -42,12 +42,14 @@ def plan_ramp(start: np.ndarray, goal: np.ndarray, robot_config: Any, rate_hz: f
 
 @dataclass(frozen=True)
 class RampOutcome:
-    """How a streamed ramp went: cycles written, write failures, and whether it was cut short."""
+    """How a streamed ramp went: cycles written, write failures, whether it was cut short, and the
+    port failure that ended it (None while the port works)."""
 
     cycles: int
     comm_errors: int
     interrupted: bool
     last_goal: np.ndarray
+    port_lost: PortLostError | None = None
 
 
 def stream_ramp(
@@ -59,8 +61,9 @@ def stream_ramp(
 ) -> RampOutcome:
     """Write the ramp's samples at its rate on absolute deadlines (write only, no reads).
 
-    Write failures are counted and skipped (a ramp is best effort when the bus is failing);
-    ``should_stop`` is polled once per cycle and cuts the ramp short.
+    Write failures are counted and skipped (a ramp is best effort when the bus is failing), except a
+    failed port: nothing more can be sent, so the ramp ends there; ``should_stop`` is polled once per
+    cycle and cuts the ramp short.
     """
     clock = DeadlineClock(ramp.rate_hz, spin_ns=spin_ns)
     clock.start()
@@ -76,6 +79,10 @@ def stream_ramp(
         try:
             bus.write_goal_positions(ramp.samples[index])
             last = ramp.samples[index]
+        except PortLostError as error:
+            if on_error is not None:
+                on_error(str(error))
+            return RampOutcome(cycles + 1, errors + 1, True, last, error)
         except CommError as error:
             errors += 1
             if on_error is not None:

@@ -3,7 +3,9 @@
 ``hold`` keeps the last commanded pose with torque on (the default: a humanoid that goes
 limp falls). ``relax`` ramps to a safe pose within the velocity limits, then switches
 torque off. Both disarm the bus watchdog first (so a held pose is not cut by it), and both
-are best effort: a failing bus must not stop the remaining servos from being made safe.
+are best effort: a failing bus must not stop the remaining servos from being made safe. When the
+port itself failed (``PortLostError``) every step is still tried, fails at once, and the outcome
+says so in one note (``port_lost``): the caller reports that stop as a communication loss.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from keyrobot.errors import InputError, KeyrobotError
+from keyrobot.errors import InputError, KeyrobotError, PortLostError
 from keyrobot.playback.bus_protocol import ServoBus
 from keyrobot.playback.ramp import plan_ramp, stream_ramp
 
@@ -23,12 +25,36 @@ POLICIES = ("hold", "relax")
 
 @dataclass(frozen=True)
 class StopOutcome:
-    """Which policy ran, whether it fully succeeded, whether torque is still on, and notes."""
+    """Which policy ran, whether it fully succeeded, whether torque is still on, notes, and the port
+    failure that kept it from reaching the servos ("" when the port worked)."""
 
     policy: str
     ok: bool
     torque_on: bool
     detail: str
+    port_lost: str = ""
+
+
+class _Notes(list[str]):
+    """What went wrong during a stop; a failed port is noted once, with every step it blocked."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.lost: PortLostError | None = None
+        self.blocked: list[str] = []
+
+    def failed(self, what: str, error: BaseException) -> None:
+        if isinstance(error, PortLostError):
+            self.lost = self.lost or error
+            self.blocked.append(what)
+        else:
+            self.append(f"sending {what} failed: {error}")
+
+    def text(self) -> str:
+        notes = list(self)
+        if self.lost is not None:
+            notes.insert(0, f"could not send {', '.join(dict.fromkeys(self.blocked))}: {self.lost}")
+        return "; ".join(notes)
 
 
 def safe_pose(robot_config: Any, first_frame: np.ndarray) -> np.ndarray:
@@ -52,42 +78,50 @@ def safe_pose(robot_config: Any, first_frame: np.ndarray) -> np.ndarray:
     return np.clip(pose, robot_config.lower, robot_config.upper)
 
 
-def _try(notes: list[str], what: str, action: Callable[[], Any]) -> bool:
+def _try(notes: _Notes, what: str, action: Callable[[], Any]) -> bool:
     try:
         action()
         return True
     except (KeyrobotError, OSError) as error:
-        notes.append(f"{what} failed: {error}")
+        notes.failed(what, error)
         return False
 
 
 def _per_joint(
-    bus: ServoBus, robot_config: Any, notes: list[str], what: str, action: Callable[[str], Any]
+    bus: ServoBus, robot_config: Any, notes: _Notes, what: str, action: Callable[[str], Any]
 ) -> bool:
-    """Repeat an all-servo action joint by joint, so one missing servo does not leave the others as they were."""
+    """Repeat an all-servo action joint by joint, so one missing servo does not leave the others as they
+    were (not when the port itself failed: then no joint can be reached)."""
+    if notes.lost is not None:
+        return False
     failed = []
     for name in robot_config.joint_names:
         try:
             action(name)
+        except PortLostError as error:
+            notes.failed(what, error)
+            return False
         except (KeyrobotError, OSError):
             failed.append(name)
         except (TypeError, AttributeError):  # a bus without per-joint calls: nothing more can be done
             return False
-    if failed:
-        notes.append(f"{what} failed on {', '.join(failed)}; done on the others")
+    if len(failed) == len(robot_config.joint_names):
+        notes.append(f"sending {what} failed on every joint")
+    elif failed:
+        notes.append(f"sending {what} failed on {', '.join(failed)}; done on the others")
     return not failed
 
 
-def _disarm_watchdog(bus: ServoBus, robot_config: Any, notes: list[str]) -> bool:
-    if _try(notes, "disarming the watchdog", lambda: bus.set_watchdog(0)):
+def _disarm_watchdog(bus: ServoBus, robot_config: Any, notes: _Notes) -> bool:
+    if _try(notes, "the watchdog disarm", lambda: bus.set_watchdog(0)):
         return True
     write = getattr(bus, "write_register", None)
     return write is not None and _per_joint(
-        bus, robot_config, notes, "disarming the watchdog", lambda name: write(name, "bus_watchdog", 0)
+        bus, robot_config, notes, "the watchdog disarm", lambda name: write(name, "bus_watchdog", 0)
     )
 
 
-def _torque_off(bus: ServoBus, robot_config: Any, notes: list[str]) -> bool:
+def _torque_off(bus: ServoBus, robot_config: Any, notes: _Notes) -> bool:
     if _try(notes, "torque off", lambda: bus.set_torque(False)):
         return True
     return _per_joint(
@@ -111,17 +145,21 @@ def execute_stop(
     """Run ``policy`` from the last commanded pose; never raises for bus errors (they go in ``detail``)."""
     if policy not in POLICIES:
         raise InputError(f"unknown stop policy '{policy}': choose one of {', '.join(POLICIES)}")
-    notes: list[str] = []
+    notes = _Notes()
     ok = _disarm_watchdog(bus, robot_config, notes)
     if policy == "hold":
-        ok &= _try(notes, "re-sending the held pose", lambda: bus.write_goal_positions(last_commanded))
-        return StopOutcome("hold", ok, True, "; ".join(notes) or "holding the last commanded pose, torque on")
+        ok &= _try(notes, "the held pose", lambda: bus.write_goal_positions(last_commanded))
+        detail = notes.text() or "holding the last commanded pose, torque on"
+        return StopOutcome("hold", ok, True, detail, str(notes.lost or ""))
     target = safe_pose(robot_config, first_frame)
     ramp = plan_ramp(last_commanded, target, robot_config, rate_hz)
     outcome = stream_ramp(bus, ramp, spin_ns, on_error=lambda m: None)
-    if outcome.comm_errors:
+    if outcome.port_lost is not None:
+        notes.failed("the ramp to the safe pose", outcome.port_lost)
+        ok = False
+    elif outcome.comm_errors:
         notes.append(f"{outcome.comm_errors} of {outcome.cycles} ramp writes failed")
         ok = False
     ok &= _torque_off(bus, robot_config, notes)
-    detail = "; ".join(notes) or f"ramped to the safe pose in {ramp.duration_s:.2f} s, torque off"
-    return StopOutcome("relax", ok, not ok, detail)
+    detail = notes.text() or f"ramped to the safe pose in {ramp.duration_s:.2f} s, torque off"
+    return StopOutcome("relax", ok, not ok, detail, str(notes.lost or ""))

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from keyrobot.errors import CommError, ServoHardwareError
+from keyrobot.errors import CommError, PortLostError, ServoHardwareError
 from keyrobot.playback.bus_protocol import ServoBus
 from keyrobot.playback.clock import DeadlineClock
 from keyrobot.playback.exit_codes import StopReason
@@ -152,6 +152,8 @@ class Streamer:
             self.last_commanded = goal
         except ServoHardwareError as error:
             return self._hardware(row, error)
+        except PortLostError as error:
+            return self._port_lost(row, goal, "goal write", error)
         except CommError as error:
             failed = f"goal write: {error}"
         tel.written_ns[row] = self._last_write_ns if failed is None else self.clock.now_ns()
@@ -166,6 +168,8 @@ class Streamer:
                 tel.tracking_error[row] = error_rad
             except ServoHardwareError as error:
                 return self._hardware(row, error)
+            except PortLostError as error:
+                return self._port_lost(row, goal, "position read", error)
             except CommError as error:
                 failed = f"position read: {error}"
         alert = bool(getattr(self.bus, "alerts", None)) and row - self._health_row >= _ALERT_HEALTH_EVERY
@@ -180,6 +184,8 @@ class Streamer:
                 verdict = self.monitor.health(health) or verdict
             except ServoHardwareError as error:
                 return self._hardware(row, error)
+            except PortLostError as error:
+                return self._port_lost(row, goal, "health read", error)
             except CommError as error:
                 failed = f"health read: {error}"
         if failed is not None:
@@ -202,6 +208,15 @@ class Streamer:
         goal_row = min(goal_row, self.commands.n - 1)
         if self._next is None or self._next[0] != goal_row:
             self._next = (goal_row, self.cycle.prepare(self.commands.positions[goal_row]))
+
+    def _port_lost(self, row: int, goal: np.ndarray, what: str, error: PortLostError) -> Verdict:
+        """The port failed: no retry can help, so the stream stops at once (a communication loss)."""
+        tel = self.telemetry
+        if not np.isfinite(tel.commanded[row]).all():
+            tel.commanded[row] = goal
+            tel.written_ns[row] = self.clock.now_ns()
+        tel.record_comm_error(row, f"{what}: {error}")
+        return Verdict(StopReason.COMM_LOSS, f"{what}: {error}")
 
     def _hardware(self, row: int, error: Exception) -> Verdict:
         self.telemetry.commanded[row] = self.last_commanded

@@ -1,0 +1,180 @@
+"""A port that dies or is taken: a named stop with exit 4, the policy attempted, the log complete.
+
+The emulator process is the far end of the pty; killing it is what pulling a USB adapter looks
+like to the driver (reads and writes fail with EIO, termios calls with ``termios.error``).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from keyrobot.cli import main
+from keyrobot.dynamixel.bus import DynamixelBus
+from keyrobot.dynamixel.emulator import emulated_bus
+from keyrobot.errors import CommError, PortBusyError, PortLostError
+from keyrobot.playback import PlaybackOptions, StopReason, play
+from keyrobot.playback.telemetry import load_playlog
+from keyrobot.robot_config import load_robot_config
+from tests.playback.fakes import make_played_files
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def kill_far_end(emulator) -> None:
+    """End the emulator process at once (the pty master closes with it)."""
+    emulator._process.kill()
+    emulator._process.wait()
+
+
+class DyingBus(DynamixelBus):
+    """A real bus whose far end is killed just before the goals of streaming cycle ``at`` are sent."""
+
+    def __init__(self, emulator, config, at: int) -> None:
+        super().__init__(emulator.port, config)
+        self.emulator, self.at, self.sent = emulator, at, 0
+
+    def send_goals(self, goals, read_positions=False):
+        self.sent += bool(read_positions)  # the streaming loop asks for positions; the soft start does not
+        if self.sent == self.at:
+            kill_far_end(self.emulator)
+        return super().send_goals(goals, read_positions)
+
+
+@pytest.fixture
+def files(tmp_path):
+    motion_path, config_path = make_played_files(tmp_path, duration=2.0)
+    return motion_path, load_robot_config(config_path)
+
+
+@pytest.mark.parametrize("policy", ["hold", "relax"])
+def test_a_port_that_dies_mid_motion_is_comm_loss_with_the_policy_attempted_and_the_log_complete(
+    files, policy
+):
+    motion_path, config = files
+    with emulated_bus(config) as emulator:
+        bus = DyingBus(emulator, config, at=60)
+        result = play(
+            motion_path, config, bus, PlaybackOptions(quiet=True, on_stop=policy, out=lambda m: None)
+        )
+    assert result.stop_reason is StopReason.COMM_LOSS and int(result.exit_code) == 4, result.detail
+    assert "Input/output error" in result.detail or "returned no data" in result.detail, result.detail
+    assert result.stop.policy == policy and not result.stop.ok
+    assert result.stop.port_lost and "could not send the watchdog disarm" in result.stop.detail
+    assert not bus.is_open
+    log = load_playlog(result.log_path)
+    assert log["stop_reason"] == "comm_loss"
+    assert log["meta"]["stop_policy"] == policy and log["meta"]["stop_outcome"] == result.stop.detail
+    assert log["slot"].size == result.summary.cycles >= 59  # every cycle up to the failure is in the log
+    assert np.isfinite(log["commanded"]).all()
+
+
+def test_a_failed_port_raises_port_lost_at_once_and_every_later_call_too(files):
+    _, config = files
+    with emulated_bus(config) as emulator:
+        bus = DynamixelBus(emulator.port, config).open()
+        bus.read_present_positions()
+        kill_far_end(emulator)
+        with pytest.raises(PortLostError, match="failed during") as first:
+            bus.read_present_positions()
+        with pytest.raises(PortLostError) as second:
+            bus.write_goal_positions(np.zeros(len(config.joint_names)))
+        assert second.value is first.value and isinstance(first.value, CommError)
+        assert bus.stats.retries == 0  # a dead port is not retried
+        bus.close()  # does not raise
+        assert not bus.is_open
+
+
+def test_sigterm_to_the_process_group_while_streaming_is_exit_4_with_the_log(tmp_path):
+    """``timeout keyrobot play`` sends SIGTERM to the whole group: the command's own emulated bus dies
+    with it, so the policy cannot reach the servos, and that is reported, not a traceback."""
+    motion_path, config_path = make_played_files(tmp_path, duration=3.0)
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "keyrobot", "play", str(motion_path), "--robot", str(config_path), "--yes",
+         "--quiet", "--on-stop", "relax"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        seen = []
+        for line in process.stderr:  # the handlers are installed right after this line
+            seen.append(line)
+            if line.startswith("soft start:"):
+                break
+        time.sleep(1.0)  # the soft start lasts 0.7 s and the motion 3 s: the signal lands while it streams
+        os.killpg(process.pid, signal.SIGTERM)
+        out, err = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    err = "".join(seen) + err
+    assert process.returncode == 4, err
+    assert "Traceback" not in err and "termios" not in err
+    assert "terminated (SIGTERM); then the port failed, so the relax policy did not reach the servos" in err
+    log = load_playlog(motion_path.with_name("robot_motion.playlog.npz"))
+    assert log["stop_reason"] == "comm_loss" and log["meta"]["stop_policy"] == "relax"
+    assert "stop: comm_loss" in out
+
+
+def test_a_second_opener_of_a_port_is_refused_as_busy(files):
+    _, config = files
+    with emulated_bus(config) as emulator:
+        with DynamixelBus(emulator.port, config) as first:
+            with pytest.raises(PortBusyError, match=f"port '{emulator.port}' is busy"):
+                DynamixelBus(emulator.port, config).open()
+            first.read_present_positions()  # the holder is not disturbed
+            first._transport.set_baud(57600)  # a baud change does not reopen (and so unlock) the port
+            with pytest.raises(PortBusyError):
+                DynamixelBus(emulator.port, config).open()
+        with DynamixelBus(emulator.port, config) as again:  # free once closed
+            again.read_present_positions()
+
+
+def test_play_on_a_port_held_by_another_program_exits_4_naming_it_busy(files, capsys):
+    motion_path, config = files
+    with emulated_bus(config) as emulator, DynamixelBus(emulator.port, config) as holder:
+        code = main(["play", str(motion_path), "--robot", str(config.path), "--port", emulator.port, "--yes",
+                     "-q"])  # fmt: skip
+        holder.read_present_positions()
+        torque = [emulator.register(i, "torque_enable") for i in (1, 2, 3, 4)]
+    err = capsys.readouterr().err
+    assert code == 4, err
+    assert err.count("\n") == 2 and f"port '{emulator.port}' is busy" in err.splitlines()[-1], err
+    assert torque == [0, 0, 0, 0]
+    assert not motion_path.with_name("robot_motion.playlog.npz").exists()
+
+
+def test_two_play_commands_on_one_port_the_second_is_refused_the_first_completes(files):
+    motion_path, config = files
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    with emulated_bus(config) as emulator:
+
+        def command(log: str) -> list[str]:
+            return [sys.executable, "-m", "keyrobot", "play", str(motion_path), "--robot", str(config.path),
+                    "--port", emulator.port, "--yes", "-q", "--log", str(motion_path.with_name(log))]  # fmt: skip
+
+        first = subprocess.Popen(command("first.npz"), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+        try:
+            for line in first.stderr:  # the port is open (and locked) once the soft start is planned
+                if line.startswith("soft start:"):
+                    break
+            second = subprocess.run(command("second.npz"), stdin=subprocess.DEVNULL, capture_output=True,
+                                    text=True, env=env, timeout=60)  # fmt: skip
+            _out, err = first.communicate(timeout=60)
+        finally:
+            if first.poll() is None:
+                first.kill()
+    assert second.returncode == 4, second.stderr
+    assert "is busy" in second.stderr and "Traceback" not in second.stderr
+    assert first.returncode == 0, err
+    assert load_playlog(motion_path.with_name("first.npz"))["stop_reason"] == "completed"
+    assert not motion_path.with_name("second.npz").exists()
