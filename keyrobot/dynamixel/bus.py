@@ -213,12 +213,14 @@ class DynamixelBus(GroupIO):
         return tuple(found)
 
     def configure(self) -> None:
-        """Verify, then write drive mode, operating mode, return delay, limits, profile and watchdog.
+        """Verify, then write drive mode, operating mode, return delay, limits and profile; disarm the watchdog.
 
         EEPROM values are written with torque off (it is switched off first). Position limits go
         into each servo's own Min/Max Position Limit registers as a second line of defence. Drive
         Mode is set to 0 (normal direction: the config's ``sign`` is the only direction flip;
-        velocity-based profile). A non-zero Homing Offset is left alone and logged.
+        velocity-based profile). A non-zero Homing Offset is left alone and logged. The Bus Watchdog
+        is cleared and left off: the caller arms it (:meth:`set_watchdog`) when streaming begins, so
+        a slow setup (retries under packet loss, a confirmation prompt) cannot trip it.
         """
         self.verify()
         self.set_torque(False)
@@ -247,7 +249,7 @@ class DynamixelBus(GroupIO):
                 self.write_register(j.servo_id, "profile_acceleration", min(int(acceleration[k]), 32767))
             elif m.has("moving_speed"):
                 self.write_register(j.servo_id, "moving_speed", max(1, min(int(velocity[k]), 1023)))
-        self.set_watchdog(self.settings.watchdog_ms)
+        self.set_watchdog(0)
 
     def set_torque(self, on: bool, joints: Sequence[str | int] | None = None) -> None:
         """Torque on or off (every joint, or the ones named); ``ServoHardwareError`` if one is latched."""
@@ -288,15 +290,46 @@ class DynamixelBus(GroupIO):
         """Bus Watchdog on every servo that has one: ``ms`` a multiple of 20 in 20..2540, 0 = off.
 
         A tripped watchdog (register -1) is cleared first; while it is tripped goal writes are refused.
+        When every servo has the register, all are cleared and armed at once (two Sync Writes, so no
+        servo waits for the others' transactions with its watchdog running) and read back, the
+        write repeated for the servos that missed it; ``CommError`` names the ones never set.
         """
         ms = int(ms)
         if ms and (ms % 20 or not 20 <= ms <= 2540):
             raise InputError(f"watchdog {ms} ms must be 0 (off) or a multiple of 20 ms in 20..2540")
-        for j in self.joints:
-            if j.model.has("bus_watchdog"):
-                self.write_register(j.servo_id, "bus_watchdog", 0)
-                if ms:
-                    self.write_register(j.servo_id, "bus_watchdog", ms // 20)
+        value = ms // 20
+        if not all(j.model.has("bus_watchdog") for j in self.joints):
+            for j in self.joints:
+                if j.model.has("bus_watchdog"):
+                    self.write_register(j.servo_id, "bus_watchdog", 0)
+                    if ms:
+                        self.write_register(j.servo_id, "bus_watchdog", value)
+            return
+        zeros = np.zeros(len(self.joints), dtype=int)
+        wrong = np.ones(len(self.joints), dtype=bool)
+        for _attempt in range(self.retries + 1):
+            self.write_group("bus_watchdog", zeros)
+            if ms:
+                self.write_group("bus_watchdog", np.full(len(self.joints), value))
+            wrong = self.read_group(("bus_watchdog",))["bus_watchdog"] != value
+            if not wrong.any():
+                return
+            self.stats.retries += 1
+        names = ", ".join(self.label(j.servo_id) for j, w in zip(self.joints, wrong, strict=True) if w)
+        raise BusCommError(
+            f"Bus Watchdog not set to {ms} ms on {names} after {self.retries + 1} attempts "
+            f"[port {self.port} at {self.baud} bit/s]",
+            servo_ids=tuple(j.servo_id for j, w in zip(self.joints, wrong, strict=True) if w),
+            instruction="SYNC_WRITE",
+        )
+
+    def tripped_watchdogs(self) -> tuple[str, ...]:
+        """Joints whose Bus Watchdog has tripped (register -1: they stopped and refuse goals until it
+        is cleared), in joint order; one group read."""
+        if not any(j.model.has("bus_watchdog") for j in self.joints):
+            return ()
+        values = self.read_group(("bus_watchdog",))["bus_watchdog"]
+        return tuple(j.name for j, v in zip(self.joints, values, strict=True) if v < 0)
 
     # -- streaming --------------------------------------------------------------------------------
     def write_goal_positions(self, q: ArrayLike) -> NDArray[np.bool_]:

@@ -24,6 +24,7 @@ class StopReason(StrEnum):
 
     COMPLETED = "completed"
     COMM_LOSS = "comm_loss"
+    WATCHDOG = "watchdog"
     HARDWARE_ERROR = "hardware_error"
     TRACKING_ERROR = "tracking_error"
     OVER_TEMPERATURE = "over_temperature"
@@ -39,6 +40,7 @@ class StopReason(StrEnum):
 _EXIT_CODES = {
     StopReason.COMPLETED: ExitCode.COMPLETED,
     StopReason.COMM_LOSS: ExitCode.COMM_LOSS,
+    StopReason.WATCHDOG: ExitCode.COMM_LOSS,
     StopReason.HARDWARE_ERROR: ExitCode.HARDWARE_ERROR,
     StopReason.TRACKING_ERROR: ExitCode.TRACKING_ERROR,
     StopReason.OVER_TEMPERATURE: ExitCode.OVER_TEMPERATURE,
@@ -51,7 +53,8 @@ EXIT_CODES_EPILOG = """exit codes:
   2    bad input, or no TTY to confirm on and no --yes
   3    gate refused (no passing dry-run report for this motion and robot config),
        or the servos on the bus are not the configured ones
-  4    communication lost (--max-comm-failures consecutive failed cycles)
+  4    communication lost (--max-comm-failures consecutive failed cycles, the port failed
+       or is busy, or a servo's bus watchdog tripped: no packet reached it in time)
   5    a servo reported a hardware error (overload, overheating, voltage, ...)
   6    tracking error above its threshold
   7    a servo over its temperature limit

@@ -252,10 +252,11 @@ def play(
             last = _last_commanded(telemetry, commands.first)
             outcome = execute_stop(on_stop, bus, last, robot_config, commands.first, rate_hz, options.spin_ns)
             telemetry.stop_policy, telemetry.stop_outcome = outcome.policy, outcome.detail
+            _count_bus_errors(telemetry, bus)
             _save(telemetry, log_path, say)
         _close(bus, opened_here, torque_off=not torque_was_on or on_stop == "relax", say=say)
         raise
-    telemetry.bus_retries = int(getattr(getattr(bus, "stats", None), "retries", 0))
+    _count_bus_errors(telemetry, bus)
     telemetry.stop_reason = verdict.reason.value
     telemetry.stop_detail = verdict.detail
     telemetry.stop_policy = stop.policy
@@ -306,6 +307,15 @@ def _run(
     finally:
         progress.finish()
     return verdict, streamer.last_commanded
+
+
+def _count_bus_errors(telemetry: Telemetry, bus: ServoBus) -> None:
+    """Copy the bus's counters since open (setup, soft start, stream and stop) into the telemetry:
+    retried transactions, and every transaction that went unanswered or corrupt (retried or failed)."""
+    stats = getattr(bus, "stats", None)
+    retries, failures = int(getattr(stats, "retries", 0)), int(getattr(stats, "failures", 0))
+    telemetry.bus_retries = retries
+    telemetry.lost_packets = retries + failures
 
 
 def _worst(verdict: Verdict, stop: StopOutcome) -> Verdict:

@@ -131,7 +131,7 @@ class Streamer:
         gap_ns = woke_ns - self._last_write_ns
         if self._watchdog_ns and self._last_write_ns and gap_ns > self._watchdog_ns:
             return Verdict(
-                StopReason.COMM_LOSS,
+                StopReason.WATCHDOG,
                 f"no goal written for {gap_ns / 1e6:.0f} ms, longer than the {self._watchdog_ns / 1e6:.0f} ms bus "
                 "watchdog: the servos have stopped on their own (host stalled)",
             )
@@ -182,6 +182,8 @@ class Streamer:
                 self._health_row = row
                 tel.record_health(self.clock.now_ns(), health)
                 verdict = self.monitor.health(health) or verdict
+                if verdict is None and health_due:
+                    verdict = self._watchdog_verdict()
             except ServoHardwareError as error:
                 return self._hardware(row, error)
             except PortLostError as error:
@@ -193,6 +195,10 @@ class Streamer:
             verdict = self.monitor.comm_failed(failed) or verdict
         else:
             self.monitor.comm_ok()
+        if verdict is not None and verdict.reason in (StopReason.TRACKING_ERROR, StopReason.COMM_LOSS):
+            # a servo whose watchdog tripped stops and refuses goals: it lags (tracking) or, on a
+            # lossy bus, it is what the failed cycles did; name the true cause
+            verdict = self._watchdog_verdict() or verdict
         if self.progress is not None and self.progress.enabled:
             self._show(index, tel)
         return verdict
@@ -208,6 +214,24 @@ class Streamer:
         goal_row = min(goal_row, self.commands.n - 1)
         if self._next is None or self._next[0] != goal_row:
             self._next = (goal_row, self.cycle.prepare(self.commands.positions[goal_row]))
+
+    def _watchdog_verdict(self) -> Verdict | None:
+        """A watchdog verdict when a servo's Bus Watchdog has tripped (on a bus that can tell)."""
+        tripped_watchdogs = getattr(self.bus, "tripped_watchdogs", None)
+        if tripped_watchdogs is None or not self._watchdog_ns:
+            return None
+        try:
+            tripped = tripped_watchdogs()
+        except CommError:
+            return None
+        if not tripped:
+            return None
+        return Verdict(
+            StopReason.WATCHDOG,
+            f"the bus watchdog tripped on {', '.join(tripped)}: no packet reached "
+            f"{'it' if len(tripped) == 1 else 'them'} within {self._watchdog_ns / 1e6:.0f} ms, so "
+            f"{'it' if len(tripped) == 1 else 'they'} stopped and refused goals (packet loss or a stalled host)",
+        )
 
     def _port_lost(self, row: int, goal: np.ndarray, what: str, error: PortLostError) -> Verdict:
         """The port failed: no retry can help, so the stream stops at once (a communication loss)."""

@@ -34,8 +34,9 @@ class TelemetrySummary:
     late_max_ms: float
     overruns: int
     skipped_slots: int
-    comm_errors: int
-    bus_retries: int
+    comm_errors: int  # cycles whose goal write or read failed after the bus's retries
+    bus_retries: int  # transactions the bus repeated after a lost or corrupt reply
+    lost_packets: int  # transactions that went unanswered or came back corrupt (retried or not)
     clamped_cycles: int
     worst_tracking_error_rad: float
     worst_tracking_joint: str
@@ -54,7 +55,8 @@ class TelemetrySummary:
             f"cycles {self.cycles} (of {self.slots} slots, {self.skipped_slots} skipped, {self.overruns} overruns), "
             f"rate {self.achieved_rate_hz:.2f} Hz (target {self.target_rate_hz:g})\n"
             f"period jitter p50 {self.jitter_p50_ms:.3f} ms, p99 {self.jitter_p99_ms:.3f} ms, "
-            f"max {self.jitter_max_ms:.3f} ms; comm errors {self.comm_errors} (bus retries {self.bus_retries}); "
+            f"max {self.jitter_max_ms:.3f} ms; comm errors {self.lost_packets} packets lost or corrupt "
+            f"({self.bus_retries} retried, {self.comm_errors} cycles failed); "
             f"worst tracking error {self.worst_tracking_error_rad:.3f} rad ({self.worst_tracking_joint or '-'})\n"
             f"stop: {self.stop_reason}"
         )
@@ -82,6 +84,7 @@ class Telemetry:
         self.skipped_slots = 0
         self.comm_errors = 0
         self.bus_retries = 0  # transactions the bus repeated (and recovered) below the comm-error level
+        self.lost_packets = 0  # transactions without a valid reply, as the bus counted them
         self.comm_error_messages: list[str] = []
         self.health_time_ns: list[int] = []
         self.health_temperature: list[np.ndarray] = []
@@ -160,6 +163,7 @@ class Telemetry:
             skipped_slots=self.skipped_slots,
             comm_errors=self.comm_errors,
             bus_retries=self.bus_retries,
+            lost_packets=max(self.lost_packets, self.bus_retries, self.comm_errors),
             clamped_cycles=int(self.clamped[:n].sum()),
             worst_tracking_error_rad=worst,
             worst_tracking_joint=worst_joint,

@@ -65,8 +65,11 @@ def test_configure_writes_the_config_into_the_servos(joints20):
         assert emu.register(j.servo_id, "profile_acceleration") == round(
             20.0 / (214.577 * 2 * math.pi / 3600)
         )
-        assert emu.register(j.servo_id, "bus_watchdog") == 5
+        # the watchdog is left off: a slow setup must not trip it; playback arms it as streaming begins
+        assert [emu.register(i, "bus_watchdog") for i in bus.servo_ids] == [0] * len(bus.servo_ids)
         assert emu.register(j.servo_id, "torque_enable") == 0
+        bus.set_watchdog(100)  # every servo at once (one Sync Write), read back
+        assert [emu.register(i, "bus_watchdog") for i in bus.servo_ids] == [5] * len(bus.servo_ids)
 
 
 def test_torque_block_switches_off_even_on_error(bus, emu):
@@ -214,7 +217,7 @@ def test_a_robot_config_from_the_loader_drives_the_emulator():
         assert bus.joint_names == robot.joint_names
         j = bus.joint("l_knee")
         assert emu.register(j.servo_id, "min_position_limit") == j.tick_low
-        assert emu.register(j.servo_id, "bus_watchdog") == robot.bus.watchdog_ms // 20
+        assert emu.register(j.servo_id, "bus_watchdog") == 0
         np.testing.assert_allclose(bus.read_present_positions(), 0.0, atol=1e-12)
 
 

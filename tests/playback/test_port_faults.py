@@ -178,3 +178,64 @@ def test_two_play_commands_on_one_port_the_second_is_refused_the_first_completes
     assert first.returncode == 0, err
     assert load_playlog(motion_path.with_name("first.npz"))["stop_reason"] == "completed"
     assert not motion_path.with_name("second.npz").exists()
+
+
+class TrippingBus(DynamixelBus):
+    """A real bus on which servo ``servo_id``'s Bus Watchdog trips at streaming cycle ``at``."""
+
+    def __init__(self, emulator, config, at: int, servo_id: int) -> None:
+        super().__init__(emulator.port, config)
+        self.emulator, self.at, self.servo_id, self.sent = emulator, at, servo_id, 0
+
+    def send_goals(self, goals, read_positions=False):
+        self.sent += bool(read_positions)
+        if self.sent == self.at:
+            self.emulator.trip_watchdog(self.servo_id)
+        return super().send_goals(goals, read_positions)
+
+
+def test_a_tripped_watchdog_is_named_as_the_cause_not_tracking(files):
+    motion_path, config = files
+    with emulated_bus(config) as emulator:
+        bus = TrippingBus(emulator, config, at=40, servo_id=2)
+        result = play(motion_path, config, bus, PlaybackOptions(quiet=True, out=lambda m: None))
+        cleared = [emulator.register(i, "bus_watchdog") for i in (1, 2, 3, 4)]
+    assert result.stop_reason is StopReason.WATCHDOG and int(result.exit_code) == 4, result.detail
+    assert "bus watchdog tripped on l_sho_pitch" in result.detail and "tracking" not in result.detail
+    assert result.stop.ok and cleared == [0, 0, 0, 0]  # the hold policy cleared it and re-sent the pose
+    assert load_playlog(result.log_path)["stop_reason"] == "watchdog"
+
+
+def test_the_watchdog_is_armed_only_as_streaming_begins(files):
+    """A slow setup (retries under loss, a long confirmation) cannot trip it: it is off until then."""
+    motion_path, config = files
+    seen = {}
+
+    def confirm(soft_start_s: float) -> bool:
+        seen["at confirm"] = [emulator.register(i, "bus_watchdog") for i in (1, 2, 3, 4)]
+        return True
+
+    with emulated_bus(config) as emulator:
+        result = play(motion_path, config, DynamixelBus(emulator.port, config),
+                      PlaybackOptions(quiet=True, confirm=confirm, hold_last_s=0.0, out=lambda m: None))  # fmt: skip
+    assert result.completed, result.detail
+    assert seen["at confirm"] == [0, 0, 0, 0]
+
+
+def test_the_summary_counts_the_packets_lost_under_injected_loss(files):
+    motion_path, config = files
+    with emulated_bus(config) as emulator:
+        emulator.inject(drop=0.05, seed=2)
+        bus = DynamixelBus(emulator.port, config)
+        result = play(
+            motion_path, config, bus, PlaybackOptions(quiet=True, hold_last_s=0.0, out=lambda m: None)
+        )
+        dropped = emulator.fault_counts()["drop"]
+    s = result.summary
+    assert result.completed, result.detail
+    # the host sees a lost reply (a retry) but not a lost Sync Write, which has none
+    assert 0 < s.bus_retries <= s.lost_packets <= dropped
+    text = s.format()
+    assert f"comm errors {s.lost_packets} packets lost or corrupt ({s.bus_retries} retried" in text, text
+    assert f"{s.skipped_slots} skipped" in text
+    assert load_playlog(result.log_path)["meta"]["summary"]["lost_packets"] == s.lost_packets

@@ -165,6 +165,11 @@ class EmulatedBus:
         """Latch Hardware Error Status ``bit`` on a servo (torque off until reboot)."""
         self._call("trip", servo_id, bit)
 
+    def trip_watchdog(self, servo_id: int) -> None:
+        """Trip a servo's Bus Watchdog (as a silence longer than it would): it stops and refuses goals
+        until the register is cleared."""
+        self._call("trip_watchdog", servo_id)
+
     def stall(self, servo_id: int, stalled: bool = True) -> None:
         """Block (or free) a servo's output shaft: it draws stall current and eventually overloads."""
         self._call("stall", servo_id, stalled)

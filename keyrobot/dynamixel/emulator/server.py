@@ -415,6 +415,8 @@ def _control(server: BusServer, conn: Any, message: tuple) -> bool:
             server.servos[args[0]].present = True
         elif command == "trip":
             server.servos[args[0]].trip(args[1], now)
+        elif command == "trip_watchdog":
+            server.servos[args[0]].trip_watchdog(now)
         elif command == "stall":
             server.servos[args[0]].stalled = bool(args[1])
         elif command == "wire_timing":

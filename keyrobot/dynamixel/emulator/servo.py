@@ -299,6 +299,13 @@ class EmulatedServo:
         self.update(now)
         self._latch(bit)
 
+    def trip_watchdog(self, now: float) -> None:
+        """Trip the Bus Watchdog now, as a silence longer than it does (the servo stops where it is)."""
+        self.update(now)
+        self.set("bus_watchdog", -1)
+        self.set("goal_position", round(self.position))
+        self._refresh()
+
     # -- physics ------------------------------------------------------------------------------
     def _refresh(self) -> None:
         """Recompute the cached control parameters from the registers (after any write)."""
