@@ -231,17 +231,38 @@ def save_motion(motion: Motion, path: str | Path) -> Path:
     return path
 
 
+MAX_ARCHIVE_BYTES = 1 << 30  # uncompressed: an hour of 20 joints at 1 kHz is about 0.6 GB
+
+
+def _read_archive(path: Path, source: str) -> dict[str, np.ndarray]:
+    """Every array of a ``.npz``, or ``MotionFormatError``: whatever a damaged or foreign archive raises
+    (``BadZipFile``, ``NotImplementedError`` for an unknown compression, ``zlib.error``, an encrypted
+    member's ``RuntimeError``, a truncated array's ``ValueError``) is a file that is not a motion.
+    Sizes are checked before anything is inflated, so a zip bomb is refused, not allocated."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            size = sum(member.file_size for member in archive.infolist())
+        if size > MAX_ARCHIVE_BYTES:
+            raise MotionFormatError(
+                f"{source}: the archive inflates to {size / 2**20:.0f} MiB, more than the "
+                f"{MAX_ARCHIVE_BYTES / 2**20:.0f} MiB a motion file may hold"
+            )
+        with np.load(path, allow_pickle=False) as archive:
+            return {name: archive[name] for name in archive.files}
+    except MotionFormatError:
+        raise
+    except Exception as error:  # any failure to read the archive means the same
+        reason = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
+        raise MotionFormatError(f"{source}: not a readable motion .npz file ({reason})") from None
+
+
 def load_motion(path: str | Path, kind: MotionKind | None = None) -> Motion:
     """Read and validate a motion file; with ``kind``, also require that kind."""
     path = Path(path)
     source = str(path)
     if not path.is_file():
         raise MotionFormatError(f"{source}: no such motion file")
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            contents = {name: archive[name] for name in archive.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
-        raise MotionFormatError(f"{source}: not a readable motion .npz file ({error})") from None
+    contents = _read_archive(path, source)
     missing = sorted(set(_ALL_FIELDS) - set(contents))
     if missing:
         raise MotionFormatError(

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from keyrobot import __version__
 from keyrobot.errors import KeyrobotError
@@ -17,11 +18,20 @@ from keyrobot.errors import KeyrobotError
 _SUBCOMMANDS = ("synth", "retarget", "simulate", "play", "scan", "mockbus", "demo")
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit 2), like every other keyrobot error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser with every subcommand registered."""
+    """The full argument parser with every subcommand registered, numeric options range-checked."""
     from importlib import import_module
 
-    parser = argparse.ArgumentParser(
+    from keyrobot.cli.ranges import apply
+
+    parser = _Parser(
         prog="keyrobot",
         description="Synthesise multi-contact motions, retarget them onto a servo humanoid, "
         "dry-run them in MuJoCo and play them on Dynamixel servos.",
@@ -31,14 +41,23 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers.required = True
     for name in _SUBCOMMANDS:
         import_module(f"keyrobot.cli.{name}_cmd").register(subparsers)
+        apply(name, subparsers.choices[name])
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``keyrobot`` console script; returns the exit code."""
+    from keyrobot.cli.outputs import check_outputs
+    from keyrobot.cli.ranges import OptionRangeError
+
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        args = parser.parse_args(argv)
+    except OptionRangeError as error:
+        print(f"keyrobot {error.command}: error: {error}", file=sys.stderr)
+        return 2
+    try:
+        check_outputs(args)
         return int(args.func(args) or 0)
     except KeyrobotError as error:
         print(f"keyrobot {args.command}: error: {error}", file=sys.stderr)

@@ -8,6 +8,7 @@ written into one folder. The play stage goes through the same safety gate as
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -175,16 +176,26 @@ def _play(robot_path: Path, report_path: Path, robot: Any, log_path: Path, resul
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo on one scenario (or all with --all); exit 0 only when every motion passed and played."""
+    from keyrobot.cli.outputs import created_folders
     from keyrobot.resources import shipped_scenarios
 
     names = shipped_scenarios() if args.all else [args.scenario]
     if not names:
         raise InputError("no shipped scenarios found in the installed package")
     results = []
+    fresh = created_folders(args.out)  # a demo that fails removes the folders it made
     for name in names:
         folder = args.out / Path(name).stem if args.all else args.out
         print(f"== keyrobot demo: {Path(name).stem} -> {folder}/", file=sys.stderr)
-        results.append(run_scenario(name, args.robot, folder, video=not args.no_video, play=not args.no_play))
+        made = fresh or created_folders(folder)
+        try:
+            results.append(
+                run_scenario(name, args.robot, folder, video=not args.no_video, play=not args.no_play)
+            )
+        except BaseException:
+            if made:
+                shutil.rmtree(made[0], ignore_errors=True)
+            raise
     print()
     print(f"{'scenario':<16} {'dry-run':<8} {'playback':<24} {'time':>7}")
     for r in results:

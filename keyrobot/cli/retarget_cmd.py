@@ -34,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     """Load, retarget, save atomically, print the report; errors become exit code 2 (in cli.main)."""
     import json
 
+    from keyrobot.cli.outputs import staged
     from keyrobot.motion import load_motion, save_motion
     from keyrobot.retarget import RetargetOptions, format_report, retarget
     from keyrobot.robot_config import load_robot_config
@@ -42,13 +43,15 @@ def run(args: argparse.Namespace) -> int:
     motion = load_motion(args.motion)
     options = RetargetOptions(joint_margin=args.margin, input_path=args.motion)
     robot_motion, report = retarget(motion, robot, options)
-    if args.plot is not None:
-        from keyrobot.retarget.plot import plot_joints
+    with staged() as outputs:  # every output, or none (the paths were checked before the work)
+        if args.plot is not None:
+            from keyrobot.retarget.plot import plot_joints
 
-        plot_joints(robot_motion, robot, args.plot, margin=report["joint_margin"])
-    save_motion(robot_motion, args.output)
-    if args.json is not None:
-        args.json.write_text(json.dumps(report, indent=2, sort_keys=True))
+            plot_joints(robot_motion, robot, outputs.temporary(args.plot), margin=report["joint_margin"])
+        save_motion(robot_motion, outputs.temporary(args.output))
+        if args.json is not None:
+            outputs.temporary(args.json).write_text(json.dumps(report, indent=2, sort_keys=True))
+        outputs.commit()
     print(format_report(report))
     print(f"wrote {args.output}")
     return 0

@@ -22,6 +22,7 @@ from keyrobot.playback.bus_protocol import ServoBus
 from keyrobot.playback.clock import DEFAULT_SPIN_NS, DeadlineClock
 from keyrobot.playback.exit_codes import ExitCode, StopReason
 from keyrobot.playback.gate import GateDecision, check_gate
+from keyrobot.playback.limits import HOLD_LAST_RANGE_S, RATE_RANGE_HZ
 from keyrobot.playback.monitor import (
     DEFAULT_MAX_COMM_FAILURES,
     DEFAULT_MAX_TEMPERATURE_C,
@@ -112,16 +113,30 @@ def _check_options(options: PlaybackOptions) -> None:
     """Refuse option values outside their ranges (``InputError``, exit 2), naming the option."""
     if options.read_every < 1:
         raise InputError(f"read_every (--read-every) is {options.read_every}, allowed: an integer >= 1")
-    if not options.hold_last_s >= 0:
-        raise InputError(f"hold_last_s (--hold-last) is {options.hold_last_s}, allowed: >= 0 s")
-    if not options.health_every_s > 0:
-        raise InputError(f"health_every_s is {options.health_every_s}, allowed: > 0 s")
-    if options.rate_hz is not None and not (options.rate_hz > 0 and math.isfinite(options.rate_hz)):
-        raise InputError(f"rate_hz (--rate) is {options.rate_hz}, allowed: a finite rate > 0 Hz")
+    low, high = HOLD_LAST_RANGE_S
+    if not low <= options.hold_last_s <= high:
+        raise InputError(f"hold_last_s (--hold-last) is {options.hold_last_s}, allowed: {low:g}..{high:g} s")
+    if not (options.health_every_s > 0 and math.isfinite(options.health_every_s)):
+        raise InputError(f"health_every_s is {options.health_every_s}, allowed: a finite time > 0 s")
+    low, high = RATE_RANGE_HZ
+    if options.rate_hz is not None and not low <= options.rate_hz <= high:
+        raise InputError(f"rate_hz (--rate) is {options.rate_hz}, allowed: {low:g}..{high:g} Hz")
     for name in ("max_comm_failures", "max_tracking_error", "max_temperature_c"):
         value = getattr(options, name)
-        if value is not None and not value > 0:
-            raise InputError(f"{name} is {value}, allowed: > 0")
+        if value is not None and not (value > 0 and math.isfinite(value)):
+            raise InputError(f"{name} is {value}, allowed: a finite value > 0")
+
+
+def _check_rate(rate_hz: float, watchdog_ms: int) -> None:
+    """The rate (also a config's ``[playback] rate_hz``) in range, and fast enough for the watchdog."""
+    low, high = RATE_RANGE_HZ
+    if not low <= rate_hz <= high:
+        raise InputError(f"rate_hz (--rate) is {rate_hz:g}, allowed: {low:g}..{high:g} Hz")
+    if watchdog_ms and 1e3 / rate_hz > watchdog_ms / 2:
+        raise InputError(
+            f"rate_hz (--rate) is {rate_hz:g} Hz: a period longer than half the {watchdog_ms} ms bus "
+            f"watchdog ([bus] watchdog_ms) would trip it; allowed: >= {2e3 / watchdog_ms:g} Hz"
+        )
 
 
 def _resolve(motion: Any, robot_config: Any) -> tuple[Any, Path | None, Any]:
@@ -186,9 +201,10 @@ def play(
         ),
         float(_setting(options.max_temperature_c, section, "max_temperature_c", DEFAULT_MAX_TEMPERATURE_C)),
     )
+    watchdog_ms = int(getattr(robot_config.bus, "watchdog_ms", 0) or 0)
+    _check_rate(rate_hz, watchdog_ms)
     gate = _gate(motion_path, robot_config, options)
     commands = build_command_stream(motion, robot_config, rate_hz)
-    watchdog_ms = int(getattr(robot_config.bus, "watchdog_ms", 0) or 0)
     settings = LoopSettings(
         options.read_every,
         max(1, round(options.health_every_s * rate_hz)),

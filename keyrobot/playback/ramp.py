@@ -59,7 +59,7 @@ def stream_ramp(
     should_stop: Callable[[], bool] | None = None,
     on_error: Callable[[str], None] | None = None,
 ) -> RampOutcome:
-    """Write the ramp's samples at its rate on absolute deadlines (write only, no reads).
+    """Write the ramp's samples at its rate on absolute deadlines (write only, no reads), in order.
 
     Write failures are counted and skipped (a ramp is best effort when the bus is failing), except a
     failed port: nothing more can be sent, so the ramp ends there; ``should_stop`` is polled once per
@@ -72,8 +72,10 @@ def stream_ramp(
     cycles = 0
     last = ramp.samples[0]
     while True:
-        slot = clock.next_slot()
-        index = min(slot.index, n - 1)
+        clock.next_slot()
+        # one sample per cycle written: after an overrun the ramp takes longer, it never jumps ahead
+        # (a skipped sample would be a step faster than the velocity limit)
+        index = min(cycles, n - 1)
         if should_stop is not None and should_stop():
             return RampOutcome(cycles, errors, True, last)
         try:

@@ -128,7 +128,7 @@ def test_bad_margin(character_file: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "o.npz"
     _fails(
         ["retarget", str(character_file), "--margin", "0.9", "-o", str(out)],
-        r"joint margin 0.9 rad is outside",
+        r"--margin 0.9 is outside the allowed range 0..0.5 rad",
         out,
         capsys,
     )

@@ -24,6 +24,7 @@ def test_safe_motion_exits_0_and_writes_the_report_beside_it(saved, capsys, tmp_
 
 def test_unsafe_motion_exits_1_and_still_writes_the_report(saved, capsys, tmp_path):
     report_path = tmp_path / "out" / "r.json"
+    report_path.parent.mkdir()  # an output's folder must exist (checked before the dry-run starts)
     assert main(["simulate", str(saved("beyond_limit", M.beyond_limit)), "--report", str(report_path)]) == 1
     assert "verdict: FAIL (joint_limits)" in capsys.readouterr().out
     assert json.loads(report_path.read_text())["verdict"] == "fail"

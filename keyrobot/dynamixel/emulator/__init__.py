@@ -23,6 +23,7 @@ from typing import Any
 
 from keyrobot.dynamixel.emulator.server import ServoSetup
 from keyrobot.dynamixel.emulator.servo import PhysicsOptions
+from keyrobot.dynamixel.models import model_by_name
 from keyrobot.errors import CommError, InputError
 
 __all__ = ["EmulatedBus", "PhysicsOptions", "ServoSetup", "emulated_bus", "setups_from"]
@@ -63,6 +64,8 @@ class EmulatedBus:
         ids = [s.servo_id for s in setups]
         if len(set(ids)) != len(ids):
             raise InputError(f"emulated servo ids must be unique, got {ids}")
+        for setup in setups:  # refused here, with the model's rates, not as a crash of the process
+            model_by_name(setup.model).baud_value(setup.baud)
         self.setups = list(setups)
         self.wire_timing = wire_timing
         self.physics = physics
