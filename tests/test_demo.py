@@ -44,21 +44,33 @@ def test_demo_report_is_bound_to_the_robot_motion(demo_folder: tuple[Path, int])
     out, _ = demo_folder
     report = json.loads((out / "report.json").read_text())
     assert report["motion"]["sha256"] == sha256_file(out / "robot_motion.npz")
-    assert report["verdict"] in ("pass", "fail")
 
 
-def test_demo_plays_exactly_when_the_dry_run_passed(demo_folder: tuple[Path, int]) -> None:
+def test_the_shipped_demo_passes_its_dry_run_and_plays_to_the_end(demo_folder: tuple[Path, int]) -> None:
     out, code = demo_folder
     report = json.loads((out / "report.json").read_text())
-    log = out / "playlog.npz"
-    if report["verdict"] == "pass":
-        assert code == 0 and log.is_file()
-        robot = load_motion(out / "robot_motion.npz")
-        with np.load(log, allow_pickle=False) as data:
-            assert str(data["stop_reason"]) == "completed"
-            assert tuple(data["joint_names"]) == robot.joint_names
-            # the stream ended on the motion's last frame, and the servos followed it
-            np.testing.assert_allclose(data["commanded"][-1], robot.joint_positions[-1], atol=1e-6)
-            assert np.nanmax(np.abs(data["measured"][-1] - robot.joint_positions[-1])) < 0.01
-    else:
-        assert code == 1 and not log.exists()
+    failed = [check["name"] for check in report["checks"] if not check["passed"]]
+    assert report["verdict"] == "pass", f"the shipped demo (chair_sit) fails its dry-run: {failed}"
+    assert code == 0
+    robot = load_motion(out / "robot_motion.npz")
+    with np.load(out / "playlog.npz", allow_pickle=False) as data:
+        assert str(data["stop_reason"]) == "completed"
+        assert tuple(data["joint_names"]) == robot.joint_names
+        # the stream ended on the motion's last frame, and the servos followed it
+        np.testing.assert_allclose(data["commanded"][-1], robot.joint_positions[-1], atol=1e-6)
+        assert np.nanmax(np.abs(data["measured"][-1] - robot.joint_positions[-1])) < 0.01
+
+
+def test_a_demo_that_fails_half_way_leaves_no_folder(tmp_path: Path, monkeypatch, capsys) -> None:
+    import keyrobot.cli.demo_cmd as demo
+    from keyrobot.errors import RetargetError
+
+    def refuse(*args, **kwargs):
+        raise RetargetError("cannot map this motion (test)")
+
+    monkeypatch.setattr(demo, "_retarget", refuse)  # after synth has written its three files
+    out = tmp_path / "new" / "demo"
+    code = main(["demo", "--scenario", "chair_sit", "--out", str(out), "--no-video", "--no-play"])
+    assert code == 2, capsys.readouterr().err
+    assert "cannot map this motion" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

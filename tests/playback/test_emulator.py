@@ -17,8 +17,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("keyrobot.dynamixel.bus")
-
 from keyrobot.dynamixel.bus import DynamixelBus
 from keyrobot.dynamixel.emulator import emulated_bus
 from keyrobot.dynamixel.joints import resolve_joints

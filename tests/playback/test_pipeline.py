@@ -9,9 +9,6 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("mujoco")
-pytest.importorskip("keyrobot.safety.api")
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "safety"))
 
 from motions import beyond_limit, hold_stand, save  # the safety tests' model-built robot motions

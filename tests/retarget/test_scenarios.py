@@ -11,13 +11,12 @@ import numpy as np
 import pytest
 
 from keyrobot.motion import Motion
+from keyrobot.planning.scenario import load_scenario
+from keyrobot.planning.synthesize import synthesize
 from keyrobot.retarget import retarget
 from keyrobot.robot_config import RobotConfig
 from keyrobot.scene import scene_from_dict
 from tests.retarget.support import com_margins, measure, quasi_static_mask, stance_runs
-
-planning = pytest.importorskip("keyrobot.planning.synthesize", reason="the synth stage is not merged")
-scenario_module = pytest.importorskip("keyrobot.planning.scenario")
 
 SCENARIOS = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
 FEET = {"l_foot": "l_sole", "r_foot": "r_sole"}
@@ -37,7 +36,7 @@ SLIDE_LIMITATIONS = {
 def shipped(op3: RobotConfig) -> dict[str, tuple[Motion, Motion, dict]]:
     out = {}
     for name in SCENARIOS:
-        character = planning.synthesize(scenario_module.load_scenario(name), fps=100.0).motion
+        character = synthesize(load_scenario(name), fps=100.0).motion
         robot_motion, report = retarget(character, op3)
         out[name] = (character, robot_motion, report)
     return out
@@ -66,7 +65,7 @@ def test_no_self_collision(name: str, measured: dict) -> None:
 @pytest.mark.parametrize(
     "name",
     [
-        pytest.param(n, marks=pytest.mark.xfail(reason=SLIDE_LIMITATIONS[n], strict=False))
+        pytest.param(n, marks=pytest.mark.xfail(reason=SLIDE_LIMITATIONS[n], strict=True))
         if n in SLIDE_LIMITATIONS
         else n
         for n in SCENARIOS

@@ -37,8 +37,8 @@ def test_qp_matches_slsqp(seed: int) -> None:
     )  # fmt: skip
     assert result.converged
     assert (A @ result.x - b).max() < 1e-8
-    if reference.success:
-        assert np.abs(result.x - reference.x).max() < 1e-5
+    assert reference.success, reference.message  # a failed reference is a failed comparison, not a skip
+    assert np.abs(result.x - reference.x).max() < 1e-5
 
 
 def test_qp_reports_infeasible_rows_and_soft_qp_relaxes_them() -> None:
@@ -143,8 +143,8 @@ def test_qp_with_equalities_matches_slsqp(seed: int) -> None:
         constraints=[{"type": "eq", "fun": lambda x: A_eq @ x - b_eq}, {"type": "ineq", "fun": lambda x: b - A @ x}],
         options={"ftol": 1e-12, "maxiter": 500},
     )  # fmt: skip
-    if reference.success:
-        assert np.abs(result.x - reference.x).max() < 1e-5
+    assert reference.success, reference.message  # a failed reference is a failed comparison, not a skip
+    assert np.abs(result.x - reference.x).max() < 1e-5
 
 
 def _chair_leg(x: float, y: float) -> dict:

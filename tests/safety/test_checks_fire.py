@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import motions as M  # noqa: N812
 import pytest
 
 from keyrobot.safety import DryRunOptions, dry_run
+from keyrobot.safety.checks import ALL_CHECKS
 from keyrobot.safety.report import failed_checks
 
 
@@ -26,18 +29,42 @@ def test_squat_from_stand_start_passes(saved):
     assert report["settings"]["start"] == "stand"
 
 
-@pytest.mark.parametrize(
-    "name, builder, args, expected, where, only",
-    [
-        ("beyond_limit", M.beyond_limit, (), "joint_limits", "head_pan", True),
-        ("too_fast", M.too_fast, (), "joint_velocity", "head_pan", False),
-        ("self_colliding", M.self_colliding, (), "self_collision", "l_el_link/r_el_link", True),
-        ("arm_into_box", M.arm_into_box, (), "unplanned_contact", "l_el_link/box", True),
-        ("press_bar", M.press_bar, (), "torque_saturation", None, False),
-        ("fall_back", M.ankle_lean, (-0.3,), "fall_tilt", "body_link", False),
-        ("topple", M.topple_forward, (), "ground_contact", "head_tilt_link", False),
-    ],
-)
+def dragged_foot(config, roll: float = 0.3):
+    """Swing the right leg out (hip roll, the ankle keeping the sole flat) while the plan keeps the right foot
+    on the ground and the left sole fixed: the planned right-foot contact is dragged sideways."""
+    _, start, goal = M._posed(config, r_hip_roll=-roll, r_ank_roll=roll)
+    return M.feet_fixed_motion(config, M._blend(start, goal, 1.5, hold=0.5))
+
+
+FIRING = [
+    ("beyond_limit", M.beyond_limit, (), "joint_limits", "head_pan", True),
+    ("too_fast", M.too_fast, (), "joint_velocity", "head_pan", False),
+    ("self_colliding", M.self_colliding, (), "self_collision", "l_el_link/r_el_link", True),
+    ("arm_into_box", M.arm_into_box, (), "unplanned_contact", "l_el_link/box", True),
+    ("press_bar", M.press_bar, (), "torque_saturation", None, False),
+    ("press_bar", M.press_bar, (), "tracking", None, False),  # the stalled shoulders lag their goals
+    ("fall_back", M.ankle_lean, (-0.3,), "fall_tilt", "body_link", False),
+    ("topple", M.topple_forward, (), "ground_contact", "head_tilt_link", False),
+    ("topple", M.topple_forward, (), "impact", "head_tilt_link/floor", False),  # the face hits the floor
+    ("dragged_foot", dragged_foot, (), "slip", "r_foot/ground", True),
+]
+# checks shown firing by the dedicated tests below (a threshold, a first frame, a config of their own)
+ELSEWHERE = {
+    "fall_height": "test_fall_is_named_by_both_fall_checks",
+    "torque_thermal": "test_thermal_proxy_fires_below_the_rms_torque",
+    "balance": "test_balance_margin_near_zero_fails_nominal_lean",
+    "penetration": "test_first_frame_inside_an_object_is_a_penetration",
+    "joint_limits_sim": "test_a_joint_held_at_a_narrowed_limit_sags_beyond_it_in_the_simulation",
+}
+
+
+def test_every_check_of_the_dry_run_is_shown_firing():
+    shown = {case[3] for case in FIRING} | set(ELSEWHERE)
+    assert shown == {check.name for check in ALL_CHECKS}
+    assert all(name in globals() for name in ELSEWHERE.values())
+
+
+@pytest.mark.parametrize("name, builder, args, expected, where, only", FIRING)
 def test_check_fires_on_motion_built_to_break_it(saved, name, builder, args, expected, where, only):
     report = dry_run(saved(name, builder, *args))
     failed = failed_checks(report)
@@ -108,3 +135,28 @@ def test_planned_seat_contact_passes_and_unplanned_one_fails(op3, tmp_path):
     report = dry_run(save_motion(seated, tmp_path / "stool_unplanned.npz"))
     assert "unplanned_contact" in failed_checks(report)
     assert _check(report, "unplanned_contact")["where"] == "body_link/stool"
+
+
+def test_a_joint_held_at_a_narrowed_limit_sags_beyond_it_in_the_simulation(tmp_path):
+    """A robot config may narrow a joint inside the MJCF range; a squat that holds the knees at that limit
+    sags past it under the body weight (servo compliance), which only the simulated-limit check sees."""
+    import re
+
+    from keyrobot.motion import save_motion
+    from keyrobot.resources import robot_config_path
+    from keyrobot.robot_config import load_robot_config
+
+    shipped = Path(robot_config_path("op3"))
+    mjcf = (shipped.parent / "../../sim/robots/op3/op3.xml").resolve()
+    text = shipped.read_text().replace('mjcf = "../../sim/robots/op3/op3.xml"', f'mjcf = "{mjcf}"')
+    knee = 1.8
+    for side in ("l", "r"):
+        text = re.sub(rf"(\[joints\.{side}_knee\][^\[]*?max_position = )[-0-9.]+", rf"\g<1>{knee}", text)
+    (tmp_path / "narrow_knees.toml").write_text(text)
+    config = load_robot_config(tmp_path / "narrow_knees.toml")
+    assert config.joint("l_knee").max_position == knee
+    motion = M.deep_squat_hold(config, knee=knee, hold=1.0)
+    motion.provenance["robot_config"] = str(config.path)
+    report = dry_run(save_motion(motion, tmp_path / "squat_at_limit.npz"), config)
+    assert failed_checks(report) == ["joint_limits_sim"]  # commanded inside the limits: only the simulation
+    assert _check(report, "joint_limits_sim")["where"] in ("l_knee", "r_knee")
