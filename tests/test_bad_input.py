@@ -40,6 +40,9 @@ def folder(tmp_path_factory) -> Path:
         path = root / name
         make(path)
         write_report(path, config_path)  # a passing report bound to it: the file itself must be refused
+    for name, table in (("pb_nan", "max_tracking_error = nan\n"), ("pb_rate", "rate_hz = 1e9\n")):
+        (root / name).mkdir()
+        make_played_files(root / name, duration=1.0, playback=table)  # a bad [playback] table
     (root / "a_file").write_text("not a folder")
     (root / "a_folder").mkdir()
     return root
@@ -76,6 +79,15 @@ CASES = [
         ["method99.npz", "NotImplementedError"],
     ),
     (["play", "garbage.npz", "--robot", "tiny.toml", "--yes", "-q"], ["garbage.npz", "not a readable"]),
+    (
+        ["play", "pb_nan/robot_motion.npz", "--robot", "pb_nan/tiny.toml", "--yes", "-q"],
+        ["playback.max_tracking_error", "nan", "pb_nan/tiny.toml"],
+    ),
+    (
+        ["play", "pb_rate/robot_motion.npz", "--robot", "pb_rate/tiny.toml", "--yes", "-q"],
+        ["playback.rate_hz", "1000000000.0", "20..1000"],
+    ),
+    (["scan", "--ids", "1-1000000000"], ["--ids", "1-1000000000", "0..252"]),
     (["scan", "--latency-ms", "-1"], ["--latency-ms", "-1", "0..255 ms"]),
     (["scan", "--latency-ms", "nan"], ["--latency-ms", "nan", "0..255 ms"]),
     (["scan", "--latency-ms", "inf"], ["--latency-ms", "inf"]),

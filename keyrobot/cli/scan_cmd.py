@@ -35,17 +35,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def parse_ids(spec: str) -> list[int]:
     """'1-3,7' -> [1, 2, 3, 7]; ``InputError`` for anything else or IDs outside 0..252."""
-    ids: list[int] = []
+    spans: list[tuple[int, int]] = []
     try:
         for part in spec.split(","):
             lo, _, hi = part.strip().partition("-")
-            first, last = int(lo), int(hi or lo)
-            ids.extend(range(first, last + 1))
+            spans.append((int(lo), int(hi or lo)))
     except ValueError:
         raise InputError(f"--ids '{spec}': use numbers and ranges like '1-20,25'") from None
-    bad = [i for i in ids if not 0 <= i <= 252]
-    if bad or not ids:
+    if any(not (0 <= first <= 252 and 0 <= last <= 252) for first, last in spans):  # 1-1e9 is never a list
         raise InputError(f"--ids '{spec}': servo IDs must be within 0..252")
+    ids = [i for first, last in spans for i in range(first, last + 1)]
+    if not ids:
+        raise InputError(f"--ids '{spec}': servo IDs must be within 0..252 (the range is empty)")
     return ids
 
 

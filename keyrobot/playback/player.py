@@ -109,6 +109,35 @@ def _setting(explicit: Any, section: dict[str, Any], key: str, default: Any) -> 
     return explicit if explicit is not None else section.get(key, default)
 
 
+# the numbers of a robot config's [playback] table: (low, high, low end excluded, integer)
+_SECTION_RANGES: dict[str, tuple[float, float, bool, bool]] = {
+    "rate_hz": (*RATE_RANGE_HZ, False, False),
+    "max_comm_failures": (1, 1000, False, True),
+    "max_tracking_error": (0.0, math.pi, True, False),
+    "max_temperature_c": (0.0, 100.0, True, False),
+}
+
+
+def _check_section(section: dict[str, Any], source: Any) -> None:
+    """Refuse a ``[playback]`` value of the wrong type or outside its range, naming file, key and range."""
+    for key, (low, high, open_low, integer) in _SECTION_RANGES.items():
+        if key not in section:
+            continue
+        value = section[key]
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        inside = (
+            number and math.isfinite(value) and (value > low if open_low else value >= low) and value <= high
+        )
+        if not inside or (integer and not isinstance(value, int)):
+            allowed = f"{'> ' if open_low else ''}{low:g}..{high:g}" + (" (an integer)" if integer else "")
+            raise InputError(f"robot config {source}: key 'playback.{key}' is {value!r}, allowed: {allowed}")
+    if "on_stop" in section and section["on_stop"] not in POLICIES:
+        raise InputError(
+            f"robot config {source}: key 'playback.on_stop' is {section['on_stop']!r}, allowed: "
+            + ", ".join(POLICIES)
+        )
+
+
 def _check_options(options: PlaybackOptions) -> None:
     """Refuse option values outside their ranges (``InputError``, exit 2), naming the option."""
     if options.read_every < 1:
@@ -190,6 +219,7 @@ def play(
     _check_options(options)
     motion, motion_path, robot_config = _resolve(motion, robot_config)
     section = robot_config.section("playback") if hasattr(robot_config, "section") else {}
+    _check_section(section, getattr(robot_config, "path", "(in memory)"))
     rate_hz = float(_setting(options.rate_hz, section, "rate_hz", DEFAULT_RATE_HZ))
     on_stop = str(_setting(options.on_stop, section, "on_stop", "hold"))
     if on_stop not in POLICIES:

@@ -35,14 +35,16 @@ def kill_far_end(emulator) -> None:
 
 
 class DyingBus(DynamixelBus):
-    """A real bus whose far end is killed just before the goals of streaming cycle ``at`` are sent."""
+    """A real bus whose far end is killed just before the goals of cycle ``at`` of the streaming loop
+    (or of the soft start, with ``in_soft_start``) are sent."""
 
-    def __init__(self, emulator, config, at: int) -> None:
+    def __init__(self, emulator, config, at: int, in_soft_start: bool = False) -> None:
         super().__init__(emulator.port, config)
-        self.emulator, self.at, self.sent = emulator, at, 0
+        self.emulator, self.at, self.in_soft_start, self.sent = emulator, at, in_soft_start, 0
 
     def send_goals(self, goals, read_positions=False):
-        self.sent += bool(read_positions)  # the streaming loop asks for positions; the soft start does not
+        # the streaming loop asks for positions with its goals; the soft start does not
+        self.sent += bool(read_positions) != self.in_soft_start
         if self.sent == self.at:
             kill_far_end(self.emulator)
         return super().send_goals(goals, read_positions)
@@ -118,7 +120,9 @@ def test_sigterm_to_the_process_group_while_streaming_is_exit_4_with_the_log(tmp
     err = "".join(seen) + err
     assert process.returncode == 4, err
     assert "Traceback" not in err and "termios" not in err
-    assert "terminated (SIGTERM); then the port failed, so the relax policy did not reach the servos" in err
+    # whichever the command saw first, the signal or the dead port, the stop names the failed port
+    stopped = next(line for line in err.splitlines() if line.startswith("keyrobot play: stopped:"))
+    assert "port '" in stopped and "failed during" in stopped, stopped
     log = load_playlog(motion_path.with_name("robot_motion.playlog.npz"))
     assert log["stop_reason"] == "comm_loss" and log["meta"]["stop_policy"] == "relax"
     assert "stop: comm_loss" in out
@@ -239,3 +243,18 @@ def test_the_summary_counts_the_packets_lost_under_injected_loss(files):
     assert f"comm errors {s.lost_packets} packets lost or corrupt ({s.bus_retries} retried" in text, text
     assert f"{s.skipped_slots} skipped" in text
     assert load_playlog(result.log_path)["meta"]["summary"]["lost_packets"] == s.lost_packets
+
+
+def test_a_port_that_dies_during_the_soft_start_is_comm_loss_with_the_log(files):
+    motion_path, config = files
+    with emulated_bus(config) as emulator:
+        bus = DyingBus(emulator, config, at=20, in_soft_start=True)
+        result = play(
+            motion_path, config, bus, PlaybackOptions(quiet=True, on_stop="relax", out=lambda m: None)
+        )
+    assert result.stop_reason is StopReason.COMM_LOSS and int(result.exit_code) == 4, result.detail
+    assert result.detail.startswith("soft start: port") and result.stop.port_lost
+    log = load_playlog(result.log_path)
+    # the goal write before torque on was the first send: the ramp died at its 19th cycle, nothing streamed
+    assert log["stop_reason"] == "comm_loss" and log["meta"]["soft_start"]["cycles"] == 19
+    assert log["slot"].size == 0
