@@ -95,6 +95,7 @@ CASES = [
     (["mockbus", "--baud", "12345"], ["--baud", "12345"]),
     ([*SIM, "--timestep", "1"], ["--timestep", "1", "0.0001..0.01 s"]),
     ([*SIM, "--timestep", "0"], ["--timestep", "0"]),
+    ([*SIM, "--timestep", "0.01", "--rate", "500"], ["--timestep", "0.01", "--rate"]),
     ([*SIM, "--timestep", "nan"], ["--timestep", "nan"]),
     ([*SIM, "--rate", "1e9"], ["--rate", "1e9", "Hz"]),
     ([*SIM, "--rate", "0"], ["--rate", "0"]),

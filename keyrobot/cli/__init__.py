@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``keyrobot`` console script; returns the exit code."""
     from keyrobot.cli.outputs import check_outputs
-    from keyrobot.cli.ranges import OptionRangeError
+    from keyrobot.cli.ranges import OptionRangeError, check_together
 
     parser = build_parser()
     try:
@@ -57,6 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"keyrobot {error.command}: error: {error}", file=sys.stderr)
         return 2
     try:
+        check_together(args)
         check_outputs(args)
         return int(args.func(args) or 0)
     except KeyrobotError as error:

@@ -128,3 +128,16 @@ def apply(command: str, parser: argparse.ArgumentParser) -> None:
         if callable(convert) and convert is not str and action.option_strings:  # a Path passes through
             option = max(action.option_strings, key=len)
             action.type = _checked(convert, allowed if isinstance(allowed, Range) else None, command, option)
+
+
+def check_together(args: argparse.Namespace) -> None:
+    """The checks that involve two options (``InputError``), run after parsing."""
+    from keyrobot.errors import InputError
+
+    if getattr(args, "command", "") == "simulate":
+        rate, step = getattr(args, "rate", None), getattr(args, "timestep", None)
+        if rate and step and step > 1.0 / rate + 1e-12:
+            raise InputError(
+                f"--timestep {step:g} s is longer than the command period 1/--rate = {1.0 / rate:g} s: "
+                "the dry-run would skip commands the servos receive; use a shorter --timestep or a lower --rate"
+            )
