@@ -146,8 +146,8 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(argv, named, folder,
     assert code == 2, captured.err
     assert "Traceback" not in captured.err
     assert err and "error:" in err[-1], captured.err
-    # one error line (play and demo may announce what they start on the lines before it)
-    assert sum("error" in line for line in err) == 1, captured.err
+    # one line: bad input is refused before anything is announced
+    assert len(err) == 1, captured.err
     for word in named:
         assert word in err[-1], (word, err[-1])
     assert _files(folder) == before  # nothing written, no temporary file, no folder

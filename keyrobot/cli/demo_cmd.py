@@ -182,6 +182,12 @@ def run(args: argparse.Namespace) -> int:
     names = shipped_scenarios() if args.all else [args.scenario]
     if not names:
         raise InputError("no shipped scenarios found in the installed package")
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.robot_config import load_robot_config
+
+    load_robot_config(args.robot)  # bad input is refused before anything is announced or written
+    for name in names:
+        load_scenario(name)
     results = []
     fresh = created_folders(args.out)  # a demo that fails removes the folders it made
     for name in names:

@@ -180,12 +180,15 @@ def run(args: argparse.Namespace) -> int:
     """Gate, confirm, play, print the summary; returns the exit code."""
     from keyrobot.playback import PlaybackOptions, play
     from keyrobot.playback.gate import check_gate, skipped_gate
+    from keyrobot.playback.player import check_playback_section
 
     if not args.motion.is_file():
         raise InputError(f"motion file {args.motion} does not exist")
     if args.read_every < 1:
         raise InputError(f"--read-every must be >= 1, got {args.read_every}")
+    _refuse_bad_input(args.motion)
     robot_config = robot_config_for(args.motion, args.robot)
+    check_playback_section(robot_config.section("playback"), robot_config.path)
     report = args.report
     if args.skip_gate:
         print(_BANNER, file=sys.stderr)
@@ -229,6 +232,13 @@ def run(args: argparse.Namespace) -> int:
     if not result.completed:
         print(f"keyrobot play: stopped: {result.detail} (exit {int(result.exit_code)})", file=sys.stderr)
     return int(result.exit_code)
+
+
+def _refuse_bad_input(motion_path: Path) -> None:
+    """An unreadable or malformed motion file is bad input (exit 2), refused before the gate and the bus."""
+    from keyrobot.motion import load_motion
+
+    load_motion(motion_path)
 
 
 def _make_bus(port: str, robot_config: Any, baud: int | None) -> Any:

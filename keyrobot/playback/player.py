@@ -118,7 +118,7 @@ _SECTION_RANGES: dict[str, tuple[float, float, bool, bool]] = {
 }
 
 
-def _check_section(section: dict[str, Any], source: Any) -> None:
+def check_playback_section(section: dict[str, Any], source: Any) -> None:
     """Refuse a ``[playback]`` value of the wrong type or outside its range, naming file, key and range."""
     for key, (low, high, open_low, integer) in _SECTION_RANGES.items():
         if key not in section:
@@ -219,7 +219,7 @@ def play(
     _check_options(options)
     motion, motion_path, robot_config = _resolve(motion, robot_config)
     section = robot_config.section("playback") if hasattr(robot_config, "section") else {}
-    _check_section(section, getattr(robot_config, "path", "(in memory)"))
+    check_playback_section(section, getattr(robot_config, "path", "(in memory)"))
     rate_hz = float(_setting(options.rate_hz, section, "rate_hz", DEFAULT_RATE_HZ))
     on_stop = str(_setting(options.on_stop, section, "on_stop", "hold"))
     if on_stop not in POLICIES:
