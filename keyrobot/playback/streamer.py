@@ -133,7 +133,8 @@ class Streamer:
             return Verdict(
                 StopReason.WATCHDOG,
                 f"no goal written for {gap_ns / 1e6:.0f} ms, longer than the {self._watchdog_ns / 1e6:.0f} ms bus "
-                "watchdog: the servos have stopped on their own (host stalled)",
+                "watchdog: the servos have stopped on their own (the host stalled, or retries on a silent bus "
+                "took that long)",
             )
         row = tel.begin_cycle(index, deadline_ns, woke_ns, skipped, late)
         goal_row = min(index, self.commands.n - 1)

@@ -258,3 +258,35 @@ def test_a_port_that_dies_during_the_soft_start_is_comm_loss_with_the_log(files)
     # the goal write before torque on was the first send: the ramp died at its 19th cycle, nothing streamed
     assert log["stop_reason"] == "comm_loss" and log["meta"]["soft_start"]["cycles"] == 19
     assert log["slot"].size == 0
+
+
+class FreezingBus(DynamixelBus):
+    """A real bus whose far end freezes (SIGSTOP: the port stays open, nothing answers) at streaming cycle ``at``."""
+
+    def __init__(self, emulator, config, at: int) -> None:
+        super().__init__(emulator.port, config)
+        self.emulator, self.at, self.sent = emulator, at, 0
+
+    def send_goals(self, goals, read_positions=False):
+        self.sent += bool(read_positions)
+        if self.sent == self.at:
+            os.kill(self.emulator._process.pid, signal.SIGSTOP)
+        return super().send_goals(goals, read_positions)
+
+
+def test_a_bus_that_goes_silent_mid_motion_is_exit_4_with_the_policy_tried_and_the_log(files):
+    motion_path, config = files
+    with emulated_bus(config) as emulator:
+        bus = FreezingBus(emulator, config, at=50)
+        try:
+            result = play(
+                motion_path, config, bus, PlaybackOptions(quiet=True, on_stop="relax", out=lambda m: None)
+            )
+        finally:
+            os.kill(emulator._process.pid, signal.SIGCONT)
+    # the retries of the silent reads outlast the 100 ms bus watchdog, or 5 cycles fail: both are exit 4
+    assert result.stop_reason in (StopReason.WATCHDOG, StopReason.COMM_LOSS), result.detail
+    assert int(result.exit_code) == 4 and not result.stop.ok and not result.stop.port_lost
+    assert "no status packet" in result.stop.detail
+    log = load_playlog(result.log_path)
+    assert log["stop_reason"] == result.stop_reason.value and log["meta"]["stop_policy"] == "relax"
