@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, BinaryIO, Literal
 
 import numpy as np
 
@@ -234,14 +234,17 @@ def save_motion(motion: Motion, path: str | Path) -> Path:
 MAX_ARCHIVE_BYTES = 1 << 30  # uncompressed: an hour of 20 joints at 1 kHz is about 0.6 GB
 
 
-def _read_archive(path: Path, source: str) -> dict[str, np.ndarray]:
+def _read_archive(path: Path | BinaryIO, source: str) -> dict[str, np.ndarray]:
     """Every array of a ``.npz``, or ``MotionFormatError``: whatever a damaged or foreign archive raises
     (``BadZipFile``, ``NotImplementedError`` for an unknown compression, ``zlib.error``, an encrypted
     member's ``RuntimeError``, a truncated array's ``ValueError``) is a file that is not a motion.
-    Sizes are checked before anything is inflated, so a zip bomb is refused, not allocated."""
+    Sizes are checked before anything is inflated, so a zip bomb is refused, not allocated. ``path`` may
+    also be an open binary file (bytes already read, in a ``BytesIO``)."""
     try:
         with zipfile.ZipFile(path) as archive:
             size = sum(member.file_size for member in archive.infolist())
+        if not isinstance(path, Path):
+            path.seek(0)
         if size > MAX_ARCHIVE_BYTES:
             raise MotionFormatError(
                 f"{source}: the archive inflates to {size / 2**20:.0f} MiB, more than the "

@@ -137,3 +137,41 @@ def test_sha256_changes_with_content(tmp_path: Path, make_motion) -> None:
     a = save_motion(make_motion(), tmp_path / "a.npz")
     b = save_motion(make_motion(frames=6), tmp_path / "b.npz")
     assert len(sha256_file(a)) == 64 and sha256_file(a) != sha256_file(b)
+
+
+def _unknown_compression(data: bytes) -> bytes:
+    """The archive with every member claiming compression method 99 (zipfile: NotImplementedError)."""
+    import struct
+
+    out = bytearray(data)
+    for signature, offset in ((b"PK\x03\x04", 8), (b"PK\x01\x02", 10)):
+        at = out.find(signature)
+        while at >= 0:
+            out[at + offset : at + offset + 2] = struct.pack("<H", 99)
+            at = out.find(signature, at + 4)
+    return bytes(out)
+
+
+@pytest.mark.parametrize(
+    ("damage", "reason"),
+    [
+        (_unknown_compression, "NotImplementedError"),
+        (lambda data: data[: len(data) // 2], "BadZipFile"),
+        (lambda data: b"PK\x03\x04" + data[4:100], "BadZipFile"),
+    ],
+    ids=["unknown compression", "truncated", "no directory"],
+)
+def test_a_damaged_archive_is_a_motion_format_error(tmp_path: Path, motion: Motion, damage, reason) -> None:
+    path = save_motion(motion, tmp_path / "m.npz")
+    path.write_bytes(damage(path.read_bytes()))
+    with pytest.raises(MotionFormatError, match=f"not a readable motion .npz file \\({reason}"):
+        load_motion(path)
+
+
+def test_an_archive_that_inflates_too_far_is_refused_before_inflating(tmp_path, motion, monkeypatch) -> None:
+    import keyrobot.motion
+
+    path = save_motion(motion, tmp_path / "m.npz")
+    monkeypatch.setattr(keyrobot.motion, "MAX_ARCHIVE_BYTES", 1000)
+    with pytest.raises(MotionFormatError, match="inflates to .* MiB, more than"):
+        load_motion(path)
