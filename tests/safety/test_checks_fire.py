@@ -48,7 +48,8 @@ FIRING = [
     ("topple", M.topple_forward, (), "impact", "head_tilt_link/floor", False),  # the face hits the floor
     ("dragged_foot", dragged_foot, (), "slip", "r_foot/ground", True),
 ]
-# checks shown firing by the dedicated tests below (a threshold, a first frame, a config of their own)
+# checks shown firing by dedicated tests: below (a threshold, a first frame, a config of their own), or
+# "other_file.py::test_name" in this folder
 ELSEWHERE = {
     "fall_height": "test_fall_is_named_by_both_fall_checks",
     "torque_thermal": "test_thermal_proxy_fires_below_the_rms_torque",
@@ -61,7 +62,10 @@ ELSEWHERE = {
 def test_every_check_of_the_dry_run_is_shown_firing():
     shown = {case[3] for case in FIRING} | set(ELSEWHERE)
     assert shown == {check.name for check in ALL_CHECKS}
-    assert all(name in globals() for name in ELSEWHERE.values())
+    for where in ELSEWHERE.values():
+        file, _, test = where.rpartition("::")
+        source = (Path(__file__).parent / file).read_text() if file else ""
+        assert test in globals() if not file else f"def {test}(" in source, where
 
 
 @pytest.mark.parametrize("name, builder, args, expected, where, only", FIRING)
