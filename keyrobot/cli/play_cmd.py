@@ -207,12 +207,14 @@ def run(args: argparse.Namespace) -> int:
     """Gate, confirm, play, print the summary; returns the exit code."""
     from keyrobot.playback import PlaybackOptions, play
     from keyrobot.playback.gate import check_gate, check_pass_rate_option, skipped_gate
+    from keyrobot.playback.player import check_playback_section
 
     if args.read_every < 1:
         raise InputError(f"--read-every must be >= 1, got {args.read_every}")
     check_pass_rate_option(args.min_robust_pass_rate)
     data, motion = read_motion_once(args.motion)
     robot_config = robot_config_for(motion, args.motion, args.robot)
+    check_playback_section(robot_config.section("playback"), robot_config.path)
     rate = stream_rate(args.rate, robot_config)
     report = args.report
     if args.skip_gate:

@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     import json
     import sys
 
+    from keyrobot.cli.outputs import staged
     from keyrobot.motion import load_motion, save_motion
     from keyrobot.retarget import RetargetOptions, format_report, retarget
     from keyrobot.retarget.misses import MISS_TOLERANCE, contact_misses
@@ -55,7 +56,9 @@ def run(args: argparse.Namespace) -> int:
     report["misses"] = misses
     if misses and not args.allow_misses:
         if args.json is not None:
-            args.json.write_text(json.dumps(report, indent=2, sort_keys=True))
+            with staged() as outputs:  # the report alone: the motion is not written
+                outputs.temporary(args.json).write_text(json.dumps(report, indent=2, sort_keys=True))
+                outputs.commit()
         print(format_report(report))
         for line in misses:
             print(f"keyrobot retarget: {line}", file=sys.stderr)
@@ -65,13 +68,15 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 1
-    if args.plot is not None:
-        from keyrobot.retarget.plot import plot_joints
+    with staged() as outputs:  # every output, or none (the paths were checked before the work)
+        if args.plot is not None:
+            from keyrobot.retarget.plot import plot_joints
 
-        plot_joints(robot_motion, robot, args.plot, margin=report["joint_margin"])
-    save_motion(robot_motion, args.output)
-    if args.json is not None:
-        args.json.write_text(json.dumps(report, indent=2, sort_keys=True))
+            plot_joints(robot_motion, robot, outputs.temporary(args.plot), margin=report["joint_margin"])
+        save_motion(robot_motion, outputs.temporary(args.output))
+        if args.json is not None:
+            outputs.temporary(args.json).write_text(json.dumps(report, indent=2, sort_keys=True))
+        outputs.commit()
     print(format_report(report))
     print(f"wrote {args.output}")
     return 0

@@ -14,9 +14,6 @@ from keyrobot.robot_config import RobotConfig
 from keyrobot.scene import scene_from_dict
 from tests.retarget.support import com_margins, measure, quasi_static_mask, stance_runs
 
-planning = pytest.importorskip("keyrobot.planning.synthesize", reason="the synth stage is not merged")
-scenario_module = pytest.importorskip("keyrobot.planning.scenario")
-
 SCENARIOS = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
 FEET = {"l_foot": "l_sole", "r_foot": "r_sole"}
 SUPPORTS = {
