@@ -102,7 +102,8 @@ class ServoModel:
     ``fast_read_firmware`` is the first firmware version with Fast Sync/Bulk Read (None: never).
     ``hardware_error_bits`` names the Hardware Error Status bits the model latches;
     ``overload_bit`` is the one an overload sets. Position control is selected by writing
-    ``position_mode_value`` into ``position_mode_register``.
+    ``position_mode_value`` into ``position_mode_register``. ``stall_torque`` [N m] and
+    ``stall_current`` [A] at ``nominal_voltage`` give the torque constant (0: not recorded).
     """
 
     name: str
@@ -121,6 +122,8 @@ class ServoModel:
     position_mode_register: str = "operating_mode"
     position_mode_value: int = 3
     overload_bit: int = 5
+    stall_torque: float = 0.0
+    stall_current: float = 0.0
     _by_name: dict[str, Register] = field(init=False, repr=False, compare=False, hash=False)
 
     def __post_init__(self) -> None:
@@ -133,6 +136,13 @@ class ServoModel:
     def ticks_per_radian(self) -> float:
         """Position ticks per radian (4096 / 2π for X-series, 1024 / 300° for XL-320)."""
         return self.position_resolution / self.position_span
+
+    @property
+    def torque_constant(self) -> float | None:
+        """Output torque per motor current [N m/A], stall torque over stall current (None: not recorded)."""
+        if self.stall_torque > 0 and self.stall_current > 0:
+            return self.stall_torque / self.stall_current
+        return None
 
     @property
     def position_range(self) -> tuple[int, int]:

@@ -127,6 +127,7 @@ def _x_model(
     modes: dict[int, str] = MODES_FULL,
     bauds: dict[int, int] = X_BAUDS,
     nominal_voltage: float = 12.0,
+    stall: tuple[float, float] = (0.0, 0.0),
     **table: object,
 ) -> ServoModel:
     return ServoModel(
@@ -139,6 +140,8 @@ def _x_model(
         no_load_speed=no_load_rpm * RPM,
         nominal_voltage=nominal_voltage,
         hardware_error_bits=dict(X_HW_ERRORS),
+        stall_torque=stall[0],
+        stall_current=stall[1],
     )
 
 
@@ -202,7 +205,8 @@ def _xl320() -> ServoModel:
 
 
 MODELS: tuple[ServoModel, ...] = (
-    _x_model("XM430-W350", 1020, no_load_rpm=46, velocity_limit=200, current_limit=1193),
+    # stall 4.1 N m at 2.3 A, 12 V (e-manual): torque constant 1.78 N m/A
+    _x_model("XM430-W350", 1020, no_load_rpm=46, velocity_limit=200, current_limit=1193, stall=(4.1, 2.3)),
     _x_model("XM540-W270", 1120, no_load_rpm=30, velocity_limit=128, current_limit=2047),
     _x_model(
         "XL430-W250",

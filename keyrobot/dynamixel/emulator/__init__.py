@@ -21,11 +21,12 @@ from contextlib import contextmanager
 from multiprocessing.connection import Connection
 from typing import Any
 
+from keyrobot.dynamixel.emulator.plant import PlantSpec
 from keyrobot.dynamixel.emulator.server import ServoSetup
 from keyrobot.dynamixel.emulator.servo import PhysicsOptions
 from keyrobot.errors import CommError, InputError
 
-__all__ = ["EmulatedBus", "PhysicsOptions", "ServoSetup", "emulated_bus", "setups_from"]
+__all__ = ["EmulatedBus", "PhysicsOptions", "PlantSpec", "ServoSetup", "emulated_bus", "setups_from"]
 
 
 def setups_from(source: Any, baud: int | None = None, return_delay_us: int | None = None) -> list[ServoSetup]:
@@ -59,6 +60,8 @@ class EmulatedBus:
         *,
         wire_timing: bool = False,
         physics: PhysicsOptions | None = None,
+        plant: PlantSpec | None = None,
+        start_timeout_s: float = 20.0,
     ) -> None:
         ids = [s.servo_id for s in setups]
         if len(set(ids)) != len(ids):
@@ -66,6 +69,8 @@ class EmulatedBus:
         self.setups = list(setups)
         self.wire_timing = wire_timing
         self.physics = physics
+        self.plant_spec = plant
+        self.start_timeout_s = start_timeout_s
         self.port = ""
         self._process: Any = None
         self._conn: Any = None
@@ -86,23 +91,26 @@ class EmulatedBus:
         )  # fmt: skip
         child_sock.close()
         self._conn = Connection(parent_sock.detach())
-        self._conn.send((self.setups, self.wire_timing, self.physics))
-        if not self._conn.poll(20.0):
+        self._conn.send((self.setups, self.wire_timing, self.physics, self.plant_spec))
+        if not self._conn.poll(self.start_timeout_s):
             self.stop()
-            raise CommError("the servo emulator did not start within 20 s")
+            raise CommError(f"the servo emulator did not start within {self.start_timeout_s:g} s")
         try:
-            _status, path = self._conn.recv()
+            status, path = self._conn.recv()
         except EOFError:
             self.stop()
             raise CommError("the servo emulator exited while starting") from None
+        if status != "ready":
+            self.stop()
+            raise InputError(f"the servo emulator could not start: {path}")
         self.port = path
         return self
 
-    def _call(self, *message: Any) -> Any:
+    def _call(self, *message: Any, timeout_s: float = 10.0) -> Any:
         if self._conn is None:
             raise CommError("the servo emulator is not running")
         self._conn.send(message)
-        if not self._conn.poll(10.0):
+        if not self._conn.poll(timeout_s):
             raise CommError(f"the servo emulator did not answer '{message[0]}'")
         status, result = self._conn.recv()
         if status != "ok":
@@ -199,6 +207,10 @@ class EmulatedBus:
         busy, packets = self._call("busy", reset)
         return float(busy), int(packets)
 
+    def plant(self, command: str, *args: Any, timeout_s: float = 10.0) -> Any:
+        """A control message for the plant behind the servos (what it accepts is the plant's own)."""
+        return self._call("plant", command, *args, timeout_s=timeout_s)
+
     def state(self, servo_id: int) -> dict[str, Any]:
         """Physical state of a servo: position [ticks], velocity [ticks/s], temperature [°C], ..."""
         return self._call("state", servo_id)
@@ -207,10 +219,14 @@ class EmulatedBus:
 @contextmanager
 def emulated_bus(
     servos: Any, *, wire_timing: bool = False, baud: int | None = None, physics: PhysicsOptions | None = None,
-    return_delay_us: int | None = None,
+    return_delay_us: int | None = None, plant: PlantSpec | None = None,
 ) -> Iterator[EmulatedBus]:  # fmt: skip
-    """Run an emulated bus for a robot config, a joint list, or a list of :class:`ServoSetup`."""
-    emu = EmulatedBus(setups_from(servos, baud, return_delay_us), wire_timing=wire_timing, physics=physics)
+    """Run an emulated bus for a robot config, a joint list, or a list of :class:`ServoSetup`;
+    ``plant`` names what drives the servos (default: ideal servos)."""
+    emu = EmulatedBus(
+        setups_from(servos, baud, return_delay_us), wire_timing=wire_timing, physics=physics, plant=plant,
+        start_timeout_s=60.0 if plant is not None else 20.0,
+    )  # fmt: skip
     emu.start()
     try:
         yield emu

@@ -21,6 +21,7 @@ import tty
 from dataclasses import dataclass, field
 from typing import Any
 
+from keyrobot.dynamixel.emulator.plant import IdealPlant, Plant, PlantSpec, load_plant
 from keyrobot.dynamixel.emulator.servo import EmulatedServo, PhysicsOptions
 from keyrobot.dynamixel.models import model_by_name
 from keyrobot.dynamixel.protocol import (
@@ -69,13 +70,16 @@ class BusServer:
     """The servos on one emulated bus and the packet dispatch (usable in-process for unit tests)."""
 
     def __init__(self, setups: list[ServoSetup], *, wire_timing: bool = False,
-                 physics: PhysicsOptions | None = None, now: float | None = None) -> None:  # fmt: skip
+                 physics: PhysicsOptions | None = None, now: float | None = None,
+                 plant: Plant | None = None) -> None:  # fmt: skip
         now = time.monotonic() if now is None else now
+        self.plant: Plant = plant if plant is not None else IdealPlant(physics)
         self.servos: dict[int, EmulatedServo] = {}
         for s in setups:
             model = model_by_name(s.model)
             servo = EmulatedServo(s.servo_id, model, baud_value=model.baud_value(s.baud), firmware=s.firmware,
-                                  physics=physics, position=s.position, now=now)  # fmt: skip
+                                  physics=physics, position=s.position, now=now,
+                                  plant=self.plant.attach(s.servo_id, model, s.position, now))  # fmt: skip
             if s.return_delay_us is not None:
                 servo.set("return_delay_time", s.return_delay_us // 2)
             self.servos[s.servo_id] = servo
@@ -267,20 +271,42 @@ def _sleep_until(t: float) -> None:
             time.sleep(left - _SPIN_S)
 
 
-def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: PhysicsOptions | None) -> None:
+def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: PhysicsOptions | None,
+          plant_spec: PlantSpec | None = None) -> None:  # fmt: skip
     """Process entry point: open a pty, report its path on ``conn``, serve until told to stop.
 
     Ctrl-C in a terminal reaches the whole process group; the parent stops this process, so SIGINT
-    is ignored here.
+    is ignored here. A plant that steps on its own clock (``plant_spec``) is stepped between
+    packets when due; a plant that cannot be built is reported as ``("error", message)``.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        plant = load_plant(plant_spec, physics)
+    except Exception as error:
+        conn.send(("error", f"{type(error).__name__}: {error}"))
+        return
     master, slave = os.openpty()
     tty.setraw(master)
     tty.setraw(slave)
     os.set_blocking(master, False)
-    server = BusServer(setups, wire_timing=wire_timing, physics=physics)
+    try:
+        server = BusServer(setups, wire_timing=wire_timing, physics=physics, plant=plant)
+    except Exception as error:
+        conn.send(("error", f"{type(error).__name__}: {error}"))
+        return
     server.host_baud = None
     conn.send(("ready", os.ttyname(slave)))
+    try:
+        _serve_loop(conn, server, master, slave)
+    finally:
+        plant.close()
+        os.close(master)
+        os.close(slave)
+
+
+def _serve_loop(conn: Any, server: BusServer, master: int, slave: int) -> None:
+    """Answer packets and control messages until told to stop; step a clocked plant when due."""
+    plant = server.plant
     running = True
     poll_until = last_done = 0.0
     while running:
@@ -290,7 +316,8 @@ def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: Physi
         data = _poll(master, poll_until)
         ready: list[Any] = []
         if not data:
-            ready, _, _ = select.select([master, conn], [], [], 0.01)
+            wait = min(0.01, max(0.0, plant.next_due() - time.monotonic()))
+            ready, _, _ = select.select([master, conn], [], [], wait)
             # a control message is answered only after every byte the host wrote before it was handled
             if master in ready or conn in ready:
                 try:
@@ -325,8 +352,9 @@ def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: Physi
         for servo in server.servos.values():
             if servo.present and now - servo.last_update > 0.01 and servo.torque_on:
                 servo.update(now)
-    os.close(master)
-    os.close(slave)
+        now = time.monotonic()
+        if now >= plant.next_due():
+            plant.step_to(now)
 
 
 def _poll(master: int, until: float) -> bytes:
@@ -431,12 +459,16 @@ def _control(server: BusServer, conn: Any, message: tuple) -> bool:
             servo.update(now)
             result = servo.get(args[1])
         elif command == "set_register":
-            server.servos[args[0]].set(args[1], args[2])
+            servo = server.servos[args[0]]
+            servo.set(args[1], args[2])
+            servo.sync_plant()
         elif command == "state":
             s = server.servos[args[0]]
             s.update(now)
             result = {"position": s.position, "velocity": s.velocity, "temperature": s.temperature,
                       "effort": s.effort, "present": s.present, "stalled": s.stalled}  # fmt: skip
+        elif command == "plant":
+            result = server.plant.control(*args)
         elif command == "packets":
             result = server.packets
         elif command == "busy":

@@ -1,7 +1,8 @@
-"""One emulated servo: its control table with access rules, and a simple physical model.
+"""One emulated servo's firmware: its control table with access rules, protections and thermal model.
 
-Pure Python (no numpy) so the emulator process starts fast. Times are seconds on the
-``time.monotonic`` clock, positions are ticks, the motion model runs in ticks and ticks/s.
+What moves behind it is its plant (:mod:`.plant`): the ideal servo by default, another one (the
+MuJoCo twin) when the emulator is given one. Pure Python (no numpy) so the emulator process starts
+fast. Times are seconds on the ``time.monotonic`` clock, positions are ticks, velocities ticks/s.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from keyrobot.dynamixel.control_table import Register, ServoModel
+from keyrobot.dynamixel.emulator.plant import Drive, IdealServo, ServoPlant
 from keyrobot.dynamixel.protocol import ALERT_BIT, ErrorNumber
 
 AMBIENT_C = 25.0
@@ -43,12 +45,15 @@ def _publish_runs(model: ServoModel) -> list[tuple[int, int, Any, tuple[tuple[in
 
 @dataclass
 class PhysicsOptions:
-    """Knobs of the motion/thermal model (seconds, °C)."""
+    """Knobs of the thermal model and the protections (seconds, °C), and of the ideal plant.
 
-    overload_after_s: float = 1.0  # sustained stall at the current limit before the overload trip
-    stall_heating_c_per_s: float = 2.0  # temperature rise per second at stall current
+    "Rated current" is the model's stall current (its maximum output), else its Current Limit.
+    """
+
+    overload_after_s: float = 1.0  # sustained load above 90 % of the rated current before the overload trip
+    stall_heating_c_per_s: float = 2.0  # temperature rise per second at the rated current
     cooling_time_constant_s: float = 300.0
-    free_current_fraction: float = 0.05  # of the current limit when moving freely
+    free_current_fraction: float = 0.05  # ideal plant: of the current limit when moving freely
 
 
 class EmulatedServo:
@@ -57,6 +62,7 @@ class EmulatedServo:
     def __init__(
         self, servo_id: int, model: ServoModel, *, baud_value: int | None = None, firmware: int | None = None,
         physics: PhysicsOptions | None = None, position: int | None = None, now: float = 0.0,
+        plant: ServoPlant | None = None,
     ) -> None:  # fmt: skip
         self.model = model
         self.physics = physics or PhysicsOptions()
@@ -68,12 +74,13 @@ class EmulatedServo:
         self.firmware = model.default_firmware if firmware is None else firmware
         self.sid = servo_id  # mirror of the ID register, kept in step by set()
         self.present = True  # False: removed from the bus, answers nothing
-        self.stalled = False
         self.stall_time = 0.0
         self.temperature = AMBIENT_C + 5.0
-        self.velocity = 0.0  # ticks/s
-        self.effort = 0.0  # fraction of the current limit the motor draws
-        self.position = float(model.position_centre if position is None else position)
+        start = float(model.position_centre if position is None else position)
+        self.plant: ServoPlant = plant if plant is not None else IdealServo(
+            start, now, self.physics.free_current_fraction
+        )
+        self.plant.advance(now)
         self.registered: tuple[int, bytes] | None = None
         self.goal_record: list[tuple[float, int]] = []
         self.last_update = now
@@ -84,6 +91,7 @@ class EmulatedServo:
         self._published = _publish_runs(model)
         self._all_runs = (1 << len(self._published)) - 1
         self._velocity_unit = model.register("present_velocity").scale * model.ticks_per_radian
+        self._current_unit = model.register("present_current").scale if model.has("present_current") else 1.0
         self._voltage_raw = round(model.nominal_voltage / model.register("present_input_voltage").scale)
         self._factory_defaults()
         self.set("id", servo_id)
@@ -91,6 +99,48 @@ class EmulatedServo:
             self.set("baud_rate", baud_value)
         self._reset_ram()
         self._publish(now)
+
+    # -- the plant's state ----------------------------------------------------------------------
+    @property
+    def position(self) -> float:
+        """Present position [ticks] (the plant's)."""
+        return self.plant.position
+
+    @position.setter
+    def position(self, ticks: float) -> None:
+        self.plant.place(ticks)
+
+    @property
+    def velocity(self) -> float:
+        """Present velocity [ticks/s] (the plant's)."""
+        return self.plant.velocity
+
+    @velocity.setter
+    def velocity(self, value: float) -> None:
+        self.plant.velocity = value
+
+    @property
+    def current(self) -> float:
+        """Motor current [A], signed in the servo's direction (the plant's)."""
+        return self.plant.current
+
+    @property
+    def effort(self) -> float:
+        """The load: motor current as a fraction of the rated current (stall current, else Current Limit)."""
+        return abs(self.plant.current) / self._rated_current
+
+    @effort.setter
+    def effort(self, fraction: float) -> None:
+        self.plant.current = fraction * self._rated_current
+
+    @property
+    def stalled(self) -> bool:
+        """Fault injection: the output shaft is blocked."""
+        return self.plant.stalled
+
+    @stalled.setter
+    def stalled(self, on: bool) -> None:
+        self.plant.stalled = bool(on)
 
     # -- memory -------------------------------------------------------------------------------
     def get(self, name: str) -> int:
@@ -238,12 +288,15 @@ class EmulatedServo:
             if r.name == "goal_position":
                 self.goal_record.append((now, value))
                 self._goal = float(value)
+                self.plant.set_goal(self._goal)
             else:
                 self._dirty = True
             if r.name == "bus_watchdog":
                 self.last_instruction = now
             if r.name == "id":
                 self.sid = value
+        if self._dirty:
+            self._refresh()  # the plant may step before this servo is next updated
         return 0
 
     def reg_write(self, address: int, data: bytes, now: float) -> int:
@@ -289,7 +342,7 @@ class EmulatedServo:
         self.update(now)
         if abs(self.velocity) > 1.0:
             return ErrorNumber.RESULT_FAIL
-        self.position = self.position % self.model.position_resolution
+        self.plant.place(self.position % self.model.position_resolution)
         self._publish(now)
         return 0
 
@@ -300,6 +353,11 @@ class EmulatedServo:
         self._latch(bit)
 
     # -- physics ------------------------------------------------------------------------------
+    def sync_plant(self) -> None:
+        """Hand registers set without a write (``set``) to the plant now."""
+        if self._dirty:
+            self._refresh()
+
     def _refresh(self) -> None:
         """Recompute the cached control parameters from the registers (after any write)."""
         m = self.model
@@ -318,7 +376,11 @@ class EmulatedServo:
         self._shutdown = self.get("shutdown")
         self._temperature_limit = self.get("temperature_limit")
         self._watchdog = self.get_or("bus_watchdog", 0)
-        self._current_limit = self.get("current_limit") if m.has("current_limit") else 1000
+        if m.has("current_limit"):
+            self._max_current = self.get("current_limit") * m.register("current_limit").scale
+        else:
+            self._max_current = m.stall_current or 1.0
+        self._rated_current = m.stall_current or self._max_current or 1.0
         self._position_mode = self.get(m.position_mode_register) == m.position_mode_value
         self._min_limit = self.get("min_position_limit")
         self._max_limit = self.get("max_position_limit")
@@ -326,20 +388,31 @@ class EmulatedServo:
         self._baud_value = self.get("baud_rate")
         self._status_level = self.get("status_return_level")
         self._dirty = False
+        p_name = "position_p_gain" if m.has("position_p_gain") else "p_gain"
+        p_default = m.register(p_name).default if m.has(p_name) else 800
+        self.plant.drive(Drive(
+            torque_on=self._torque, goal=self._goal, max_velocity=vmax, max_acceleration=amax,
+            p_gain=self.get_or(p_name, p_default),
+            i_gain=self.get_or("position_i_gain", self.get_or("i_gain", 0)),
+            d_gain=self.get_or("position_d_gain", self.get_or("d_gain", 0)),
+            p_default=p_default, max_current=self._max_current,
+        ))  # fmt: skip
 
     def update(self, now: float) -> None:
-        """Advance the physical model to ``now`` in steps of at most 2 ms (1 ms resolution); the
-        present-value registers follow when the memory is next read."""
+        """Advance the plant to ``now``, then the thermal model and the protections in steps of at
+        most 2 ms (1 ms resolution); the present-value registers follow when the memory is next read."""
         dt_total = now - self.last_update
         if dt_total < 0.001:
             return
         if self._dirty:
             self._refresh()
         self._check_watchdog(now)
+        self.plant.advance(now)
         steps = max(1, min(50, math.ceil(dt_total / 0.002)))
         dt = dt_total / steps
+        load = abs(self.plant.current) / self._rated_current
         for _ in range(steps):
-            self._step(dt)
+            self._step(dt, load)
         self.last_update = now
         self._unpublished = self._all_runs
 
@@ -355,33 +428,12 @@ class EmulatedServo:
         self.set("torque_enable", 0)
         self._refresh()
 
-    def _step(self, dt: float) -> None:
+    def _step(self, dt: float, load: float) -> None:
+        """Heat by the load (fraction of the rated current), cool towards ambient, trip the protections."""
         p = self.physics
-        effort = 0.0  # fraction of the current limit
-        if self._torque:
-            goal = self._goal
-            vmax, amax = self._vmax, self._amax
-            error = goal - self.position
-            if self.stalled:
-                self.velocity = 0.0
-                effort = min(1.0, abs(error) / 20.0)
-            else:
-                brake = math.sqrt(2.0 * amax * abs(error)) if amax != math.inf else math.inf
-                desired = math.copysign(min(vmax, brake, abs(error) / dt), error)
-                dv = desired - self.velocity
-                if amax != math.inf:
-                    dv = max(-amax * dt, min(amax * dt, dv))
-                self.velocity += dv
-                self.position += self.velocity * dt
-                if abs(goal - self.position) < 0.5 and abs(self.velocity) * dt < 0.5:
-                    self.position, self.velocity = goal, 0.0
-                effort = p.free_current_fraction * (1.0 + abs(self.velocity) / max(vmax, 1.0))
-        else:
-            self.velocity = 0.0
-        self.effort = effort
-        heat = p.stall_heating_c_per_s * effort * effort
+        heat = p.stall_heating_c_per_s * load * load
         self.temperature += dt * (heat - (self.temperature - AMBIENT_C) / p.cooling_time_constant_s)
-        if self.stalled and self._torque and effort >= 0.9:
+        if self._torque and load >= 0.9:
             self.stall_time += dt
         else:
             self.stall_time = 0.0
@@ -413,10 +465,10 @@ class EmulatedServo:
 
 
 _VALUES: tuple[Callable[[EmulatedServo, float], int], ...] = (  # (servo, now) -> raw value, as PUBLISHED
-    lambda s, now: round(s.position),
-    lambda s, now: round(s.velocity / s._velocity_unit),
-    lambda s, now: round(math.copysign(s.effort * s._current_limit, s.velocity or 1.0)),
-    lambda s, now: round(s.effort * 1000),
+    lambda s, now: round(s.plant.position),
+    lambda s, now: round(s.plant.velocity / s._velocity_unit),
+    lambda s, now: round(s.plant.current / s._current_unit),
+    lambda s, now: max(-1000, min(1000, round(1000 * s.plant.current / s._rated_current))),
     lambda s, now: round(s._goal),
     lambda s, now: s._voltage_raw,
     lambda s, now: max(0, min(255, round(s.temperature))),
