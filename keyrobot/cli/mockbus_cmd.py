@@ -1,4 +1,7 @@
-"""`keyrobot mockbus`: run an emulated servo bus for a robot and print its pseudo-terminal path."""
+"""`keyrobot mockbus`: run an emulated servo bus for a robot and print its pseudo-terminal path.
+
+With ``--physics`` the servos are the joints of the MuJoCo twin (``keyrobot.twin``, imported only then).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +9,9 @@ import argparse
 import signal
 import sys
 import threading
+from contextlib import AbstractContextManager
+from pathlib import Path
+from typing import Any
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -21,6 +27,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--wire-timing", action="store_true", help="pace replies at the wire time of the baud"
     )
     parser.add_argument("--baud", type=int, help="servo baud rate [bit/s] (default: the config's [bus] baud)")
+    twin = parser.add_argument_group("digital twin (docs/twin.md)")
+    twin.add_argument(
+        "--physics", action="store_true", help="drive the servos by MuJoCo physics (the twin) instead of ideal servos"
+    )
+    twin.add_argument("--scene", type=Path, metavar="MOTION", help="robot motion whose scene objects the twin gets")
+    twin.add_argument(
+        "--start", choices=("stand", "first_frame", "seated"),
+        help="where the twin's robot starts (default stand; first_frame and seated need --scene)",
+    )  # fmt: skip
+    twin.add_argument(
+        "--no-harness", dest="harness", action="store_false",
+        help="do not hold the base until every servo has torque on (a limp robot then falls at once)",
+    )  # fmt: skip
+    twin.add_argument("--view", action="store_true", help="open the MuJoCo viewer on the twin (needs a display)")
     parser.set_defaults(func=run)
 
 
@@ -36,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
             f"--baud {args.baud} is not a standard Dynamixel rate; use one of {list(STANDARD_BAUDS)}"
         )
     robot = load_robot(args.robot)
+    bus = _bus(args, robot, emulated_bus)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: object) -> None:
@@ -43,12 +64,13 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        with emulated_bus(robot, wire_timing=args.wire_timing, baud=args.baud) as emu:
+        with bus as emu:
             baud = args.baud or int(robot.bus.baud)
             print(emu.port, flush=True)
             ids = ", ".join(str(i) for i in sorted(j.servo_id for j in robot.joints))
+            kind = "simulated (MuJoCo twin, 2 ms physics)" if args.physics else "ideal"
             print(
-                f"keyrobot mockbus: {len(robot.joints)} servos (ids {ids}) at {baud} bit/s on {emu.port}; "
+                f"keyrobot mockbus: {len(robot.joints)} {kind} servos (ids {ids}) at {baud} bit/s on {emu.port}; "
                 "Ctrl-C to stop",
                 file=sys.stderr,
                 flush=True,
@@ -60,3 +82,26 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(s, handler)
     print("keyrobot mockbus: stopped", file=sys.stderr)
     return 0
+
+
+def _bus(args: argparse.Namespace, robot: Any, emulated_bus: Any) -> AbstractContextManager:
+    """The ideal emulated bus, or with ``--physics`` the twin's; twin options without it are refused."""
+    from keyrobot.errors import InputError
+
+    if not args.physics:
+        for flag, value in (("--scene", args.scene), ("--start", args.start), ("--view", args.view),
+                            ("--no-harness", not args.harness)):  # fmt: skip
+            if value:
+                raise InputError(f"mockbus {flag} belongs to the twin: add --physics")
+        return emulated_bus(robot, wire_timing=args.wire_timing, baud=args.baud)
+    if args.scene is not None and not args.scene.is_file():
+        raise InputError(f"--scene {args.scene}: no such motion file")
+    if args.view:
+        from keyrobot.twin.video import display_missing
+
+        if missing := display_missing():
+            raise InputError(missing)
+    from keyrobot.twin import twin_bus
+
+    return twin_bus(robot, args.scene, args.start or "stand", view=args.view, harness=args.harness,
+                    baud=args.baud, wire_timing=args.wire_timing)  # fmt: skip

@@ -85,6 +85,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--hold-last", type=float, default=0.25, metavar="S", help="hold the last frame S s")
     parser.add_argument("--log", type=Path, help="telemetry log (default <motion stem>.playlog.npz)")
     parser.add_argument("--quiet", "-q", action="store_true", help="no live progress line")
+    twin = parser.add_argument_group("digital twin (docs/twin.md)")
+    twin.add_argument(
+        "--twin", action="store_true",
+        help="play on the MuJoCo twin: the emulated bus with simulated physics behind its servos; prints the "
+        "sim-to-sim gap against the dry-run and writes it into the playlog",
+    )  # fmt: skip
+    twin.add_argument(
+        "--twin-start", choices=("stand", "first_frame", "seated"),
+        help="where the twin's robot starts (default first_frame, as the dry-run)",
+    )  # fmt: skip
+    twin.add_argument("--view", action="store_true", help="open the MuJoCo viewer on the twin (needs a display)")
+    twin.add_argument("--video", type=Path, metavar="MP4", help="record the twin off-screen to this MP4")
     parser.set_defaults(func=run)
 
 
@@ -185,6 +197,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"motion file {args.motion} does not exist")
     if args.read_every < 1:
         raise InputError(f"--read-every must be >= 1, got {args.read_every}")
+    from keyrobot.cli.twin_run import check_twin_options
+
+    check_twin_options(args)
     robot_config = robot_config_for(args.motion, args.robot)
     report = args.report
     if args.skip_gate:
@@ -219,10 +234,21 @@ def run(args: argparse.Namespace) -> int:
         gate=gate,
         quiet=args.quiet,
     )
-    with open_port(args.port, robot_config, args.baud) as port:
-        bus = _make_bus(port, robot_config, args.baud)
-        result = play(args.motion, robot_config, bus, options)
+    twin_lines: list[str] = []
+    if args.twin:
+        from keyrobot.cli.twin_run import twin_session
+
+        with twin_session(robot_config, args.motion, args.twin_start, args.view, args.baud) as twin:
+            bus = _make_bus(twin.port, robot_config, args.baud)
+            result = play(args.motion, robot_config, bus, options)
+            twin_lines = twin.finish(result.log_path, args.video, result.summary.target_rate_hz)
+    else:
+        with open_port(args.port, robot_config, args.baud) as port:
+            bus = _make_bus(port, robot_config, args.baud)
+            result = play(args.motion, robot_config, bus, options)
     print(result.summary.format())
+    for line in twin_lines:
+        print(line)
     print(f"stop policy {result.stop.policy}: {result.stop.detail}")
     if result.log_path is not None:
         print(f"telemetry log: {result.log_path}")
