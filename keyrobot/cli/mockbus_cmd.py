@@ -29,9 +29,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--baud", type=int, help="servo baud rate [bit/s] (default: the config's [bus] baud)")
     twin = parser.add_argument_group("digital twin (docs/twin.md)")
     twin.add_argument(
-        "--physics", action="store_true", help="drive the servos by MuJoCo physics (the twin) instead of ideal servos"
+        "--physics",
+        action="store_true",
+        help="drive the servos by MuJoCo physics (the twin) instead of ideal servos",
     )
-    twin.add_argument("--scene", type=Path, metavar="MOTION", help="robot motion whose scene objects the twin gets")
+    twin.add_argument(
+        "--scene", type=Path, metavar="MOTION", help="robot motion whose scene objects the twin gets"
+    )
     twin.add_argument(
         "--start", choices=("stand", "first_frame", "seated"),
         help="where the twin's robot starts (default stand; first_frame and seated need --scene)",
@@ -40,7 +44,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--no-harness", dest="harness", action="store_false",
         help="do not hold the base until every servo has torque on (a limp robot then falls at once)",
     )  # fmt: skip
-    twin.add_argument("--view", action="store_true", help="open the MuJoCo viewer on the twin (needs a display)")
+    twin.add_argument(
+        "--view", action="store_true", help="open the MuJoCo viewer on the twin (needs a display)"
+    )
     parser.set_defaults(func=run)
 
 

@@ -95,7 +95,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--twin-start", choices=("stand", "first_frame", "seated"),
         help="where the twin's robot starts (default first_frame, as the dry-run)",
     )  # fmt: skip
-    twin.add_argument("--view", action="store_true", help="open the MuJoCo viewer on the twin (needs a display)")
+    twin.add_argument(
+        "--view", action="store_true", help="open the MuJoCo viewer on the twin (needs a display)"
+    )
     twin.add_argument("--video", type=Path, metavar="MP4", help="record the twin off-screen to this MP4")
     parser.set_defaults(func=run)
 

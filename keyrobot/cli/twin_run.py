@@ -21,7 +21,11 @@ TILT_FALLEN_RAD = 0.8  # torso this far from upright at the end: the twin's robo
 def check_twin_options(args: Any) -> None:
     """Refuse option mixes the twin cannot honour (exit 2), before anything moves or is written."""
     if not args.twin:
-        for flag, value in (("--view", args.view), ("--video", args.video), ("--twin-start", args.twin_start)):
+        for flag, value in (
+            ("--view", args.view),
+            ("--video", args.video),
+            ("--twin-start", args.twin_start),
+        ):
             if value:
                 raise InputError(f"{flag} shows the twin: add --twin")
         return
@@ -75,7 +79,9 @@ class TwinSession:
             run = run_once(self.motion_path, self.robot_config, DryRunOptions(rate_hz=rate_hz))
             positions = run.trace.qpos[:, run.scene.qpos_adr]
             gap = sim_gap(load_playlog(log_path), run.trace.t, positions)
-            add_to_playlog(log_path, "twin", {"start": self.start, "pose": pose, "realtime": stats, "fell": fallen})
+            add_to_playlog(
+                log_path, "twin", {"start": self.start, "pose": pose, "realtime": stats, "fell": fallen}
+            )
             add_to_playlog(log_path, "sim_gap", gap)
             lines.append(format_gap(gap))
         if video is not None:

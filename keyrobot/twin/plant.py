@@ -96,7 +96,9 @@ class TwinPlant:
     def attach(self, servo_id: int, model: ServoModel, position: float | None, now: float) -> JointChannel:
         """The channel of the joint whose servo has ``servo_id`` (its model must be the config's)."""
         if servo_id not in self._by_id:
-            raise InputError(f"servo id {servo_id} is no joint of the twin's robot; its ids: {sorted(self._by_id)}")
+            raise InputError(
+                f"servo id {servo_id} is no joint of the twin's robot; its ids: {sorted(self._by_id)}"
+            )
         j = self._by_id[servo_id]
         if self.world.joints[j].model.name != model.name:
             raise InputError(f"servo id {servo_id}: the bus emulates a {model.name}, the robot config a "
@@ -132,7 +134,9 @@ class TwinPlant:
         if command == "release":
             w.held = False
             return None
-        raise ValueError(f"the twin has no command '{command}'; it has: pose, stats, reset_stats, recording, joints, release")
+        raise ValueError(
+            f"the twin has no command '{command}'; it has: pose, stats, reset_stats, recording, joints, release"
+        )
 
     def close(self) -> None:
         """Close the viewer."""

@@ -40,7 +40,9 @@ def write_twin_video(
     try:
         renderer = mujoco.Renderer(model, HEIGHT, WIDTH)
     except (mujoco.FatalError, RuntimeError) as error:
-        raise InputError(f"off-screen rendering failed ({error}); on a headless machine set MUJOCO_GL=egl") from None
+        raise InputError(
+            f"off-screen rendering failed ({error}); on a headless machine set MUJOCO_GL=egl"
+        ) from None
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
     camera = mujoco.MjvCamera()

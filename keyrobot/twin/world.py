@@ -45,7 +45,9 @@ class TwinWorld:
     ) -> None:  # fmt: skip
         m = self.model = scene.model
         m.opt.timestep = timestep
-        m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)  # the dry-run's sensors: not needed here
+        m.opt.disableflags |= int(
+            mujoco.mjtDisableBit.mjDSBL_SENSOR
+        )  # the dry-run's sensors: not needed here
         self.scene = scene
         self.data = mujoco.MjData(m)
         self.data.qpos[:] = qpos0

@@ -41,7 +41,9 @@ class Client:
         raise AssertionError(f"{call.__name__}{args}: {self.packets.getTxRxResult(result)}")
 
     def read(self, sid: int, address: int, size: int) -> int:
-        call = {1: self.packets.read1ByteTxRx, 2: self.packets.read2ByteTxRx, 4: self.packets.read4ByteTxRx}[size]
+        call = {1: self.packets.read1ByteTxRx, 2: self.packets.read2ByteTxRx, 4: self.packets.read4ByteTxRx}[
+            size
+        ]
         raw = self._retry(call, sid, address)
         return raw - (1 << (8 * size)) if raw >= 1 << (8 * size - 1) else raw  # signed registers
 

@@ -77,8 +77,8 @@ class EmulatedServo:
         self.stall_time = 0.0
         self.temperature = AMBIENT_C + 5.0
         start = float(model.position_centre if position is None else position)
-        self.plant: ServoPlant = plant if plant is not None else IdealServo(
-            start, now, self.physics.free_current_fraction
+        self.plant: ServoPlant = (
+            plant if plant is not None else IdealServo(start, now, self.physics.free_current_fraction)
         )
         self.plant.advance(now)
         self.registered: tuple[int, bytes] | None = None
