@@ -1,0 +1,94 @@
+"""Acceptance: `keyrobot play --twin` runs the real driver stack against the simulated robot.
+
+A standing motion and a falling one are built from the model (tests/safety/motions.py); chair_sit, the
+shortest passing shipped scenario, goes through synth, retarget and the dry-run first.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from motions import ankle_lean, hold_stand, save  # the safety tests' model-built robot motions
+
+from keyrobot.cli import main
+from keyrobot.dynamixel.bus import DynamixelBus
+from keyrobot.playback import PlaybackOptions, play
+from keyrobot.playback.telemetry import load_playlog
+from keyrobot.safety import dry_run
+from keyrobot.twin import twin_bus
+
+
+def test_a_motion_that_falls_in_the_dry_run_falls_on_the_twin_and_play_stops(op3_no_watchdog, tmp_path, capsys):
+    path = save(ankle_lean(op3_no_watchdog, -0.8, seconds=1.0, hold=1.5), tmp_path, "fall")
+    report = dry_run(path, op3_no_watchdog)
+    assert report["verdict"] == "fail" and "fall_tilt" in [c["name"] for c in report["checks"] if not c["passed"]]
+    # standing, the twin tracks within 0.05 rad (lag and sag); tipping over pulls the ankles off their goals
+    code = main(["play", str(path), "--robot", str(op3_no_watchdog.path), "--twin", "--on-stop", "relax",
+                 "--max-tracking-error", "0.1", "--skip-safety-check-i-accept-the-risk", "--yes", "--quiet"])  # fmt: skip
+    out = capsys.readouterr().out
+    log = load_playlog(tmp_path / "fall.playlog.npz")
+    assert code in (5, 6), out  # hardware error or tracking error
+    assert log["stop_reason"] in ("hardware_error", "tracking_error") and log["meta"]["stop_policy"] == "relax"
+    assert log["meta"]["twin"]["fell"] and "twin: FELL" in out
+    assert "sim-to-sim gap" in out and log["meta"]["sim_gap"]["compared_cycles"] > 0
+
+
+def test_torque_off_in_a_relax_stop_lets_the_robot_settle_under_gravity(op3_no_watchdog, tmp_path):
+    path = save(hold_stand(op3_no_watchdog, seconds=0.5), tmp_path, "stand")
+    options = PlaybackOptions(skip_safety_check_i_accept_the_risk=True, quiet=True, on_stop="relax",
+                              install_signal_handlers=False, out=lambda message: None)  # fmt: skip
+    with twin_bus(op3_no_watchdog, path, "first_frame") as emu:
+        result = play(path, op3_no_watchdog, DynamixelBus(emu.port, op3_no_watchdog), options)
+        standing = emu.plant("pose")
+        time.sleep(1.0)
+        settled = emu.plant("pose")
+        torque = [emu.register(j.servo_id, "torque_enable") for j in op3_no_watchdog.joints]
+    assert result.completed and result.stop.policy == "relax" and not any(torque)
+    # the relax ramp ends in the safe pose; limp, the robot sinks and tips from there (the gears' damping slows it)
+    assert settled["drop_m"] > standing["drop_m"] + 0.01 and settled["tilt_rad"] > standing["tilt_rad"] + 0.1, (
+        standing, settled)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def chair_sit(tmp_path_factory, op3_no_watchdog) -> Path:
+    """chair_sit synthesised, retargeted and dry-run (report for the watchdog-free config)."""
+    from keyrobot.motion import load_motion, save_motion
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.planning.synthesize import synthesize
+    from keyrobot.retarget import RetargetOptions, retarget
+    from keyrobot.safety import write_report
+
+    folder = tmp_path_factory.mktemp("chair_sit")
+    character = save_motion(synthesize(load_scenario("chair_sit")).motion, folder / "motion.npz")
+    robot_motion, _ = retarget(load_motion(character), op3_no_watchdog, RetargetOptions(input_path=character))
+    path = save_motion(robot_motion, folder / "robot_motion.npz")
+    report = dry_run(path, op3_no_watchdog)
+    assert report["verdict"] == "pass"
+    write_report(report, folder / "robot_motion.report.json")
+    return path
+
+
+def test_chair_sit_on_the_twin_completes_upright_in_its_final_pose_with_the_gap_printed(chair_sit, op3_no_watchdog,
+                                                                                         capsys):  # fmt: skip
+    video = chair_sit.with_name("twin.mp4")
+    code = main(["play", str(chair_sit), "--robot", str(op3_no_watchdog.path), "--twin", "--yes", "--quiet",
+                 "--video", str(video)])  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0, out
+    log = load_playlog(chair_sit.with_name("robot_motion.playlog.npz"))
+    gap, twin = log["meta"]["sim_gap"], log["meta"]["twin"]
+    assert "twin: upright" in out and not twin["fell"] and twin["pose"]["tilt_rad"] < 0.3
+    assert "sim-to-sim gap" in out and f"RMS {gap['rms_rad']:.4f} rad" in out
+    assert gap["rms_rad"] < 0.05 and gap["worst_error_rad"] < 0.2  # the bound of docs/twin.md
+    final = load_playlog  # noqa: F841 (the motion's last frame, below)
+    from keyrobot.motion import load_motion
+
+    last = load_motion(chair_sit).joint_positions[-1]
+    order = [load_motion(chair_sit).joint_names.index(n) for n in log["joint_names"]]
+    np.testing.assert_allclose(log["measured"][-1], last[order], atol=0.06)  # within the servos' sag
+    assert video.stat().st_size > 10_000
+    assert json.loads(json.dumps(gap))["worst_joint"] in log["joint_names"]
