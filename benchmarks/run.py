@@ -19,7 +19,7 @@ from types import ModuleType
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-SUITES = ("synth", "retarget", "simulate", "dynamixel", "playback")
+SUITES = ("synth", "retarget", "simulate", "dynamixel", "playback", "twin")
 
 
 def machine() -> dict[str, Any]:

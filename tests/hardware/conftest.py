@@ -23,7 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "dynamixel"))
 
 PORT = os.environ.get("KEYROBOT_PORT")
 if not PORT:
-    os.environ.setdefault("KEYROBOT_HW_MOVE", "1")  # on the twin the motion check runs too: nothing can be hurt
+    os.environ.setdefault(
+        "KEYROBOT_HW_MOVE", "1"
+    )  # on the twin the motion check runs too: nothing can be hurt
 
 
 def pytest_collection_modifyitems(config, items):
@@ -32,7 +34,9 @@ def pytest_collection_modifyitems(config, items):
     try:
         import mujoco  # noqa: F401
     except ImportError:
-        skip = pytest.mark.skip(reason="set KEYROBOT_PORT to a serial device (or install MuJoCo for the twin)")
+        skip = pytest.mark.skip(
+            reason="set KEYROBOT_PORT to a serial device (or install MuJoCo for the twin)"
+        )
         for item in items:
             if "tests/hardware" in str(item.fspath).replace(os.sep, "/"):
                 item.add_marker(skip)

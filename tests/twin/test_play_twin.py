@@ -22,17 +22,23 @@ from keyrobot.safety import dry_run
 from keyrobot.twin import twin_bus
 
 
-def test_a_motion_that_falls_in_the_dry_run_falls_on_the_twin_and_play_stops(op3_no_watchdog, tmp_path, capsys):
+def test_a_motion_that_falls_in_the_dry_run_falls_on_the_twin_and_play_stops(
+    op3_no_watchdog, tmp_path, capsys
+):
     path = save(ankle_lean(op3_no_watchdog, -0.8, seconds=1.0, hold=1.5), tmp_path, "fall")
     report = dry_run(path, op3_no_watchdog)
-    assert report["verdict"] == "fail" and "fall_tilt" in [c["name"] for c in report["checks"] if not c["passed"]]
+    assert report["verdict"] == "fail" and "fall_tilt" in [
+        c["name"] for c in report["checks"] if not c["passed"]
+    ]
     # standing, the twin tracks within 0.05 rad (lag and sag); tipping over pulls the ankles off their goals
     code = main(["play", str(path), "--robot", str(op3_no_watchdog.path), "--twin", "--on-stop", "relax",
                  "--max-tracking-error", "0.1", "--skip-safety-check-i-accept-the-risk", "--yes", "--quiet"])  # fmt: skip
     out = capsys.readouterr().out
     log = load_playlog(tmp_path / "fall.playlog.npz")
     assert code in (5, 6), out  # hardware error or tracking error
-    assert log["stop_reason"] in ("hardware_error", "tracking_error") and log["meta"]["stop_policy"] == "relax"
+    assert (
+        log["stop_reason"] in ("hardware_error", "tracking_error") and log["meta"]["stop_policy"] == "relax"
+    )
     assert log["meta"]["twin"]["fell"] and "twin: FELL" in out
     assert "sim-to-sim gap" in out and log["meta"]["sim_gap"]["compared_cycles"] > 0
 
