@@ -36,7 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "demo",
         help="run synth, retarget, simulate and play on a shipped scenario (emulated bus)",
         description="Synthesise a shipped scenario, retarget it onto the default robot (OP3-class), dry-run it "
-        "in MuJoCo and play it on a fresh emulated servo bus. Every file lands in --out.",
+        "in MuJoCo and play it on a fresh emulated servo bus, then once more on the MuJoCo twin (twin.mp4 beside "
+        "dry_run.mp4, the sim-to-sim gap printed). Every file lands in --out.",
     )
     parser.add_argument(
         "--scenario", default="chair_sit", help="shipped scenario name or path (default chair_sit)"
@@ -50,6 +51,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--robot", default="op3", help="robot config path or shipped name (default op3)")
     parser.add_argument("--no-video", action="store_true", help="skip the off-screen MP4 of the dry-run")
     parser.add_argument("--no-play", action="store_true", help="stop after the dry-run")
+    parser.add_argument(
+        "--no-twin", action="store_true",
+        help="skip playing the motion again on the MuJoCo twin (its video twin.mp4 and the sim-to-sim gap)",
+    )  # fmt: skip
     parser.set_defaults(func=run)
 
 
@@ -59,7 +64,7 @@ def _stage(index: int, name: str, message: str) -> float:
 
 
 def run_scenario(
-    scenario_spec: str, robot_spec: str, out: Path, video: bool = True, play: bool = True
+    scenario_spec: str, robot_spec: str, out: Path, video: bool = True, play: bool = True, twin: bool = True
 ) -> DemoResult:
     """Run the four stages on one scenario, writing into ``out``; returns what happened."""
     from keyrobot.character.bvh import write_bvh
@@ -120,6 +125,8 @@ def run_scenario(
 
     if play:
         result.played = _play(robot_path, report_path, robot, out / "playlog.npz", result)
+        if twin and result.verdict == "pass":
+            _play_twin(robot_path, report_path, robot, out, video, result)
     result.seconds = time.perf_counter() - started
     return result
 
@@ -173,6 +180,39 @@ def _play(robot_path: Path, report_path: Path, robot: Any, log_path: Path, resul
     return "completed" if outcome.completed else f"stopped: {outcome.detail}"
 
 
+def _play_twin(
+    robot_path: Path, report_path: Path, robot: Any, out: Path, video: bool, result: DemoResult
+) -> None:
+    """Play the motion again on the MuJoCo twin: its video beside the dry-run's, the sim-to-sim gap printed."""
+    from keyrobot.cli.twin_run import twin_session
+    from keyrobot.dynamixel.bus import DynamixelBus
+    from keyrobot.playback import PlaybackOptions, play
+    from keyrobot.playback.gate import check_gate
+    from keyrobot.safety.video import video_available
+
+    t0 = time.perf_counter()
+    print(
+        "      and on the digital twin (the same bus, MuJoCo physics behind the servos)",
+        file=sys.stderr,
+        flush=True,
+    )
+    gate = check_gate(robot_path, robot.path, report_path, None)
+    log_path = out / "twin_playlog.npz"
+    mp4 = out / "twin.mp4" if video and not video_available() else None
+    with twin_session(robot, robot_path, None) as session:
+        bus = DynamixelBus(session.port, robot)
+        outcome = play(robot_path, robot, bus, PlaybackOptions(gate=gate, log_path=log_path, quiet=True))
+        lines = session.finish(outcome.log_path, mp4, outcome.summary.target_rate_hz)
+    if outcome.log_path is not None:
+        result.files.append(outcome.log_path)
+    if mp4 is not None:
+        result.files.append(mp4)
+    state = "completed" if outcome.completed else f"stopped: {outcome.detail}"
+    for line in [f"twin playback {state}", *lines]:
+        print(f"      {line}")
+    print(f"      ({time.perf_counter() - t0:.1f} s)")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the demo on one scenario (or all with --all); exit 0 only when every motion passed and played."""
     from keyrobot.resources import shipped_scenarios
@@ -184,7 +224,16 @@ def run(args: argparse.Namespace) -> int:
     for name in names:
         folder = args.out / Path(name).stem if args.all else args.out
         print(f"== keyrobot demo: {Path(name).stem} -> {folder}/", file=sys.stderr)
-        results.append(run_scenario(name, args.robot, folder, video=not args.no_video, play=not args.no_play))
+        results.append(
+            run_scenario(
+                name,
+                args.robot,
+                folder,
+                video=not args.no_video,
+                play=not args.no_play,
+                twin=not args.no_twin,
+            )
+        )
     print()
     print(f"{'scenario':<16} {'dry-run':<8} {'playback':<24} {'time':>7}")
     for r in results:

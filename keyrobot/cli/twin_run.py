@@ -104,6 +104,6 @@ def twin_session(
     from keyrobot.twin import twin_bus
 
     start = start or "first_frame"
-    print(f"keyrobot play: --twin: playing on the MuJoCo twin (start: {start})", file=sys.stderr)
+    print(f"keyrobot: playing on the MuJoCo twin (start: {start})", file=sys.stderr)
     with twin_bus(robot_config, motion_path, start, view=view, baud=baud) as emu:
         yield TwinSession(emu, robot_config, motion_path, start)
