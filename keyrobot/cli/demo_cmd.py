@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from keyrobot.errors import InputError
+from keyrobot.errors import InputError, KeyrobotError
 
 DEFAULT_OUT = Path("keyrobot-demo")
 
@@ -199,10 +199,14 @@ def _play_twin(
     gate = check_gate(robot_path, robot.path, report_path, None)
     log_path = out / "twin_playlog.npz"
     mp4 = out / "twin.mp4" if video and not video_available() else None
-    with twin_session(robot, robot_path, None) as session:
-        bus = DynamixelBus(session.port, robot)
-        outcome = play(robot_path, robot, bus, PlaybackOptions(gate=gate, log_path=log_path, quiet=True))
-        lines = session.finish(outcome.log_path, mp4, outcome.summary.target_rate_hz)
+    try:
+        with twin_session(robot, robot_path, None) as session:
+            bus = DynamixelBus(session.port, robot)
+            outcome = play(robot_path, robot, bus, PlaybackOptions(gate=gate, log_path=log_path, quiet=True))
+            lines = session.finish(outcome.log_path, mp4, outcome.summary.target_rate_hz)
+    except KeyrobotError as error:  # the twin is an extra: its failure does not undo the demo's verdict
+        print(f"      twin playback failed: {error}")
+        return
     if outcome.log_path is not None:
         result.files.append(outcome.log_path)
     if mp4 is not None:
