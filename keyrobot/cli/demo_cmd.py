@@ -126,7 +126,7 @@ def run_scenario(
     if play:
         result.played = _play(robot_path, report_path, robot, out / "playlog.npz", result)
         if twin and result.verdict == "pass":
-            _play_twin(robot_path, report_path, robot, out, video, result)
+            _play_twin(robot_path, report_path, robot, out, video, result, dry)
     result.seconds = time.perf_counter() - started
     return result
 
@@ -181,7 +181,7 @@ def _play(robot_path: Path, report_path: Path, robot: Any, log_path: Path, resul
 
 
 def _play_twin(
-    robot_path: Path, report_path: Path, robot: Any, out: Path, video: bool, result: DemoResult
+    robot_path: Path, report_path: Path, robot: Any, out: Path, video: bool, result: DemoResult, dry: Any
 ) -> None:
     """Play the motion again on the MuJoCo twin: its video beside the dry-run's, the sim-to-sim gap printed."""
     from keyrobot.cli.twin_run import twin_session
@@ -203,7 +203,7 @@ def _play_twin(
         with twin_session(robot, robot_path, None) as session:
             bus = DynamixelBus(session.port, robot)
             outcome = play(robot_path, robot, bus, PlaybackOptions(gate=gate, log_path=log_path, quiet=True))
-            lines = session.finish(outcome.log_path, mp4, outcome.summary.target_rate_hz)
+            lines = session.finish(outcome.log_path, mp4, outcome.summary.target_rate_hz, dry)
     except KeyrobotError as error:  # the twin is an extra: its failure does not undo the demo's verdict
         print(f"      twin playback failed: {error}")
         return

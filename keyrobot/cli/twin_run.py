@@ -57,8 +57,13 @@ class TwinSession:
         self.emu, self.robot_config, self.motion_path, self.start = emu, robot_config, motion_path, start
         self.port = emu.port
 
-    def finish(self, log_path: Path | None, video: Path | None, rate_hz: float) -> list[str]:
-        """The twin's figures, the sim-to-sim gap (also written into the playlog) and the video; the lines to print."""
+    def finish(
+        self, log_path: Path | None, video: Path | None, rate_hz: float, dry_run: Any = None
+    ) -> list[str]:
+        """The twin's figures, the sim-to-sim gap (also written into the playlog) and the video; the lines to print.
+
+        ``dry_run``: the dry-run of the same motion at ``rate_hz`` (a ``DryRun``), when the caller has one already.
+        """
         from keyrobot.playback.telemetry import load_playlog
         from keyrobot.safety.api import run_once
         from keyrobot.safety.options import DryRunOptions
@@ -76,7 +81,7 @@ class TwinSession:
         ]
         gap: dict[str, Any] = {}
         if log_path is not None and Path(log_path).is_file():
-            run = run_once(self.motion_path, self.robot_config, DryRunOptions(rate_hz=rate_hz))
+            run = dry_run or run_once(self.motion_path, self.robot_config, DryRunOptions(rate_hz=rate_hz))
             positions = run.trace.qpos[:, run.scene.qpos_adr]
             gap = sim_gap(load_playlog(log_path), run.trace.t, positions)
             add_to_playlog(

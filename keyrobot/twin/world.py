@@ -218,11 +218,11 @@ class TwinWorld:
             d.qpos[self.qadr[self.locked]] = self.lock_q[self.locked]
             d.qvel[self.dadr[self.locked]] = 0.0
         self.steps += 1
-        if self.record and self.steps * dt >= self._next_frame:
-            self._record()
+        if self.record and not self.held and self.steps * dt >= self._next_frame:
+            self._record()  # from the moment the servos have the robot (the harness scene before is still)
 
     def _record(self) -> None:
-        self._next_frame += 1.0 / RECORD_FPS
+        self._next_frame = max(self._next_frame, self.steps * self.dt) + 1.0 / RECORD_FPS
         self.rec_t.append(self.steps * self.dt)
         self.rec_q.append(self.data.qpos.copy())
 

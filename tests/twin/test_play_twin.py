@@ -6,7 +6,6 @@ shortest passing shipped scenario, goes through synth, retarget and the dry-run 
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -16,6 +15,7 @@ from motions import ankle_lean, hold_stand, save  # the safety tests' model-buil
 
 from keyrobot.cli import main
 from keyrobot.dynamixel.bus import DynamixelBus
+from keyrobot.motion import load_motion
 from keyrobot.playback import PlaybackOptions, play
 from keyrobot.playback.telemetry import load_playlog
 from keyrobot.safety import dry_run
@@ -31,8 +31,10 @@ def test_a_motion_that_falls_in_the_dry_run_falls_on_the_twin_and_play_stops(
         c["name"] for c in report["checks"] if not c["passed"]
     ]
     # standing, the twin tracks within 0.05 rad (lag and sag); tipping over pulls the ankles off their goals
+    video = tmp_path / "fall.mp4"
     code = main(["play", str(path), "--robot", str(op3_no_watchdog.path), "--twin", "--on-stop", "relax",
-                 "--max-tracking-error", "0.1", "--skip-safety-check-i-accept-the-risk", "--yes", "--quiet"])  # fmt: skip
+                 "--max-tracking-error", "0.1", "--skip-safety-check-i-accept-the-risk", "--yes", "--quiet",
+                 "--video", str(video)])  # fmt: skip
     out = capsys.readouterr().out
     log = load_playlog(tmp_path / "fall.playlog.npz")
     assert code in (5, 6), out  # hardware error or tracking error
@@ -41,6 +43,9 @@ def test_a_motion_that_falls_in_the_dry_run_falls_on_the_twin_and_play_stops(
     )
     assert log["meta"]["twin"]["fell"] and "twin: FELL" in out
     assert "sim-to-sim gap" in out and log["meta"]["sim_gap"]["compared_cycles"] > 0
+    assert (
+        f"twin video: {video}" in out and video.stat().st_size > 10_000
+    )  # rendered off-screen after the run
 
 
 def test_torque_off_in_a_relax_stop_lets_the_robot_settle_under_gravity(op3_no_watchdog, tmp_path):
@@ -62,7 +67,7 @@ def test_torque_off_in_a_relax_stop_lets_the_robot_settle_under_gravity(op3_no_w
 @pytest.fixture(scope="module")
 def chair_sit(tmp_path_factory, op3_no_watchdog) -> Path:
     """chair_sit synthesised, retargeted and dry-run (report for the watchdog-free config)."""
-    from keyrobot.motion import load_motion, save_motion
+    from keyrobot.motion import save_motion
     from keyrobot.planning.scenario import load_scenario
     from keyrobot.planning.synthesize import synthesize
     from keyrobot.retarget import RetargetOptions, retarget
@@ -80,9 +85,7 @@ def chair_sit(tmp_path_factory, op3_no_watchdog) -> Path:
 
 def test_chair_sit_on_the_twin_completes_upright_in_its_final_pose_with_the_gap_printed(chair_sit, op3_no_watchdog,
                                                                                          capsys):  # fmt: skip
-    video = chair_sit.with_name("twin.mp4")
-    code = main(["play", str(chair_sit), "--robot", str(op3_no_watchdog.path), "--twin", "--yes", "--quiet",
-                 "--video", str(video)])  # fmt: skip
+    code = main(["play", str(chair_sit), "--robot", str(op3_no_watchdog.path), "--twin", "--yes", "--quiet"])
     out = capsys.readouterr().out
     assert code == 0, out
     log = load_playlog(chair_sit.with_name("robot_motion.playlog.npz"))
@@ -90,11 +93,8 @@ def test_chair_sit_on_the_twin_completes_upright_in_its_final_pose_with_the_gap_
     assert "twin: upright" in out and not twin["fell"] and twin["pose"]["tilt_rad"] < 0.3
     assert "sim-to-sim gap" in out and f"RMS {gap['rms_rad']:.4f} rad" in out
     assert gap["rms_rad"] < 0.05 and gap["worst_error_rad"] < 0.2  # the bound of docs/twin.md
-    final = load_playlog  # noqa: F841 (the motion's last frame, below)
-    from keyrobot.motion import load_motion
-
-    last = load_motion(chair_sit).joint_positions[-1]
-    order = [load_motion(chair_sit).joint_names.index(n) for n in log["joint_names"]]
-    np.testing.assert_allclose(log["measured"][-1], last[order], atol=0.06)  # within the servos' sag
-    assert video.stat().st_size > 10_000
-    assert json.loads(json.dumps(gap))["worst_joint"] in log["joint_names"]
+    motion = load_motion(chair_sit)
+    order = [motion.joint_names.index(n) for n in log["joint_names"]]
+    # the last frame commands the planned pose plus the sag compensation tau/kp: the servos sag back towards the plan
+    np.testing.assert_allclose(log["measured"][-1], motion.joint_positions[-1, order], atol=0.06)
+    assert gap["worst_joint"] in log["joint_names"]
