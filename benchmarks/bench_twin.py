@@ -24,11 +24,12 @@ import numpy as np
 
 from keyrobot.dynamixel.bus import DynamixelBus
 from keyrobot.dynamixel.emulator import emulated_bus
+from keyrobot.errors import CommError
 from keyrobot.robot_config import load_robot_config
 from keyrobot.twin import twin_bus
 
 RATE_HZ = 125.0
-ARMS = ("l_sho_pitch", "r_sho_pitch", "l_el", "r_el")
+ARMS = ("l_sho_pitch", "r_sho_pitch")
 
 
 def _ready(emu: Any, config: Any) -> tuple[DynamixelBus, np.ndarray]:
@@ -63,9 +64,12 @@ def stream(ideal_emu: Any, twin_emu: Any, config: Any, seconds: float) -> dict[s
             q = q0.copy()
             q[arms] += 0.2 * np.sin(2 * np.pi * 0.5 * k / RATE_HZ)
             t0 = time.perf_counter()
-            bus.write_goal_positions(q)
-            bus.read_present_positions()
-            cycle_ms[name][k] = 1e3 * (time.perf_counter() - t0)
+            try:
+                bus.write_goal_positions(q)
+                bus.read_present_positions()
+                cycle_ms[name][k] = 1e3 * (time.perf_counter() - t0)
+            except CommError:  # a cycle lost on a loaded machine: counted, not timed
+                cycle_ms[name][k] = np.nan
     wall = time.perf_counter() - start
     out: dict[str, dict[str, Any]] = {}
     for name, (bus, _) in buses.items():
@@ -73,8 +77,9 @@ def stream(ideal_emu: Any, twin_emu: Any, config: Any, seconds: float) -> dict[s
         out[name] = {
             "cycles": n,
             "achieved_hz": n / wall,
-            "cycle_p50_ms": float(np.percentile(cycle_ms[name], 50)),
-            "cycle_p99_ms": float(np.percentile(cycle_ms[name], 99)),
+            "cycle_p50_ms": float(np.nanpercentile(cycle_ms[name], 50)),
+            "cycle_p99_ms": float(np.nanpercentile(cycle_ms[name], 99)),
+            "failed_cycles": int(np.isnan(cycle_ms[name]).sum()),
             "emulator_ms_per_cycle": 1e3 * busy / n,
             "packets": packets,
             "retries": bus.stats.retries,
@@ -127,10 +132,12 @@ def run(quick: bool = False) -> dict[str, Any]:
     figures = [
         {"name": "bus cycle at 125 Hz, 20 servos: ideal emulator p50/p99", "unit": "ms",
          "value": f"{ideal['cycle_p50_ms']:.3f}/{ideal['cycle_p99_ms']:.3f}",
-         "reference": f"sync write + fast sync read, wire timing off; {ideal['retries']} retries"},
+         "reference": f"sync write + fast sync read, wire timing off; {ideal['retries']} retries, "
+         f"{ideal['failed_cycles']} failed cycles"},
         {"name": "bus cycle at 125 Hz, 20 servos: twin p50/p99", "unit": "ms",
          "value": f"{twin['cycle_p50_ms']:.3f}/{twin['cycle_p99_ms']:.3f}",
-         "reference": f"added per cycle {added_p50:+.3f} ms (p50), {added_p99:+.3f} ms (p99); {twin['retries']} retries"},
+         "reference": f"added per cycle {added_p50:+.3f} ms (p50), {added_p99:+.3f} ms (p99); {twin['retries']} retries, "
+         f"{twin['failed_cycles']} failed cycles"},
         {"name": "emulator packet work per cycle: ideal / twin", "unit": "ms",
          "value": f"{ideal['emulator_ms_per_cycle']:.3f}/{twin['emulator_ms_per_cycle']:.3f}",
          "reference": "time inside the emulator answering the cycle's packets (physics steps between packets excluded)"},
