@@ -75,7 +75,7 @@ class JointChannel:
         """A new Goal Position [ticks]."""
         self.world.goal[self.j] = self._radians(goal)
 
-    def advance(self, now: float) -> None:
+    def advance(self, now: float, span: float) -> None:
         """Catch the shared world up when it is ``IN_PACKET_LAG_STEPS`` steps behind ``now``; otherwise the
         emulator's loop steps it between packets, which keeps the packet path short."""
         world = self.world

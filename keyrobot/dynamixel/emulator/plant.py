@@ -61,8 +61,9 @@ class ServoPlant(Protocol):
     def set_goal(self, goal: float) -> None:
         """Take a new Goal Position [ticks] (the streaming path: nothing else changed)."""
 
-    def advance(self, now: float) -> None:
-        """Bring the state up to monotonic time ``now`` [s]."""
+    def advance(self, now: float, span: float) -> None:
+        """Bring the state up to monotonic time ``now`` [s]; ``span`` [s] is the time since the servo's
+        previous update as its firmware counts it (a lazy plant moves by that much)."""
 
     def place(self, position: float) -> None:
         """Put the output at ``position`` [ticks], at rest (Clear Multi-Turn); a plant may ignore it."""
@@ -122,7 +123,6 @@ class IdealServo:
         self.stalled = False
         self.free_current_fraction = free_current_fraction
         self._drive = Drive(goal=self.position)
-        self._last = now
 
     def drive(self, drive: Drive) -> None:
         """Take new commands."""
@@ -136,12 +136,10 @@ class IdealServo:
         """Put the output at ``position`` [ticks], at rest."""
         self.position, self.velocity = float(position), 0.0
 
-    def advance(self, now: float) -> None:
-        """Move towards the goal in steps of at most 2 ms (up to 50 steps)."""
-        span = now - self._last
+    def advance(self, now: float, span: float) -> None:
+        """Move towards the goal over ``span`` [s] in steps of at most 2 ms (up to 50 steps)."""
         if span <= 0.0:
             return
-        self._last = now
         d = self._drive
         if not d.torque_on:
             self.velocity = self.current = 0.0

@@ -11,6 +11,7 @@ moment the request was seen (the pty's own delivery time, ~30 us each way, comes
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import random
 import select
@@ -305,8 +306,14 @@ def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: Physi
 
 
 def _serve_loop(conn: Any, server: BusServer, master: int, slave: int) -> None:
-    """Answer packets and control messages until told to stop; step a clocked plant when due."""
+    """Answer packets and control messages until told to stop; step a clocked plant when due.
+
+    A clocked plant gets the registers a packet changed right after the replies are out (the
+    firmware's cached control parameters are otherwise refreshed lazily, at the servo's next update),
+    so it never steps on stale commands and the replies do not wait for it.
+    """
     plant = server.plant
+    clocked = plant.next_due() != math.inf
     running = True
     poll_until = last_done = 0.0
     while running:
@@ -330,6 +337,9 @@ def _serve_loop(conn: Any, server: BusServer, master: int, slave: int) -> None:
             _process(server, master, slave, data, now)
             last_done = time.monotonic()
             server.busy_s += last_done - now
+            if clocked:
+                for servo in server.servos.values():
+                    servo.sync_plant()
             poll_until = last_done + _POLL_AFTER_S if server.wire_timing and fast else 0.0
         if conn in ready:
             # the host's last bytes may still be on their way through the pty (the kernel moves
@@ -342,6 +352,9 @@ def _serve_loop(conn: Any, server: BusServer, master: int, slave: int) -> None:
                 now = time.monotonic()
                 _process(server, master, slave, data, now)
                 last_done = time.monotonic()
+                if clocked:
+                    for servo in server.servos.values():
+                        servo.sync_plant()
             try:
                 message = conn.recv()
             except EOFError:

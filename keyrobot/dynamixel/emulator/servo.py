@@ -80,7 +80,7 @@ class EmulatedServo:
         self.plant: ServoPlant = (
             plant if plant is not None else IdealServo(start, now, self.physics.free_current_fraction)
         )
-        self.plant.advance(now)
+        self.plant.advance(now, 0.0)
         self.registered: tuple[int, bytes] | None = None
         self.goal_record: list[tuple[float, int]] = []
         self.last_update = now
@@ -295,8 +295,6 @@ class EmulatedServo:
                 self.last_instruction = now
             if r.name == "id":
                 self.sid = value
-        if self._dirty:
-            self._refresh()  # the plant may step before this servo is next updated
         return 0
 
     def reg_write(self, address: int, data: bytes, now: float) -> int:
@@ -407,7 +405,7 @@ class EmulatedServo:
         if self._dirty:
             self._refresh()
         self._check_watchdog(now)
-        self.plant.advance(now)
+        self.plant.advance(now, dt_total)
         steps = max(1, min(50, math.ceil(dt_total / 0.002)))
         dt = dt_total / steps
         load = abs(self.plant.current) / self._rated_current
