@@ -21,7 +21,7 @@ from keyrobot.robot_config import load_robot_config
 from keyrobot.twin.start import load_scene_motion, start_qpos, twin_scene
 from keyrobot.twin.world import TwinWorld
 
-IN_PACKET_LAG_STEPS = 4  # a packet finding the world further behind (8 ms) steps it first
+IN_PACKET_LAG_STEPS = 25  # a packet finding the world further behind (50 ms: a starved loop) steps it first
 
 
 class JointChannel:
