@@ -68,7 +68,8 @@ class JointChannel:
             force = min(force, drive.max_current * self._kt)
         self.world.set_drive(
             self.j, drive.torque_on, self._radians(drive.goal), drive.max_velocity / self._tpr,
-            drive.max_acceleration / self._tpr, (drive.p_gain, drive.i_gain, drive.d_gain, drive.p_default, force),
+            drive.max_acceleration / self._tpr, p_gain=drive.p_gain, i_gain=drive.i_gain, d_gain=drive.d_gain,
+            p_default=drive.p_default, force_limit=force,
         )  # fmt: skip
 
     def set_goal(self, goal: float) -> None:

@@ -109,9 +109,13 @@ class TwinWorld:
         self._record()
 
     # -- commands from the servos -----------------------------------------------------------------
-    def set_drive(self, j: int, torque_on: bool, goal: float, vmax: float, amax: float, gains: tuple) -> None:
-        """Torque, goal [rad], profile limits [rad/s, rad/s^2] and raw (P, I, D, P default) of joint ``j``."""
-        p, i, d, p_default, force = gains
+    def set_drive(
+        self, j: int, torque_on: bool, goal: float, vmax: float, amax: float, *, p_gain: int, i_gain: int,
+        d_gain: int, p_default: int, force_limit: float,
+    ) -> None:  # fmt: skip
+        """Joint ``j``: torque, goal [rad], profile limits [rad/s, rad/s^2], the raw P/I/D Gain registers (and
+        the stock P gain the MJCF's kp stands for), the actuator's force limit [N m]."""
+        p, i, d, force = p_gain, i_gain, d_gain, force_limit
         if torque_on and not self.torque[j]:
             self.prof_q[j] = self.data.qpos[self.qadr[j]]
             self.prof_v[j] = 0.0
