@@ -15,7 +15,7 @@ from typing import Any
 
 from keyrobot.errors import InputError
 
-TILT_FALLEN_RAD = 0.8  # torso this far from upright at the end: the twin's robot lies on the floor
+TILT_FALLEN_RAD = 0.8  # torso this far from upright at any time: the twin's robot fell
 
 
 def check_twin_options(args: Any) -> None:
@@ -72,9 +72,10 @@ class TwinSession:
         pose = self.emu.plant("pose")
         stats = self.emu.plant("stats")
         times, qpos = self.emu.plant("recording", timeout_s=30.0)
-        fallen = pose["tilt_rad"] > TILT_FALLEN_RAD
+        fallen = pose["max_tilt_rad"] > TILT_FALLEN_RAD
         lines = [
-            f"twin: {'FELL' if fallen else 'upright'} at the end (torso tilt {pose['tilt_rad']:.2f} rad, base "
+            f"twin: {'FELL' if fallen else 'upright'} (torso tilt at worst {pose['max_tilt_rad']:.2f} rad, at the end "
+            f"{pose['tilt_rad']:.2f} rad, base "
             f"{pose['drop_m'] * 1e3:+.0f} mm below its start); physics {stats['steps']} steps of "
             f"{stats['timestep_s'] * 1e3:g} ms, {stats['late_steps']} late, worst {stats['max_behind_s'] * 1e3:.0f} ms "
             f"behind the wall clock, {stats['physics_cpu_s'] / max(stats['wall_time_s'], 1e-9) * 100:.0f} % of a core"

@@ -85,6 +85,7 @@ class TwinWorld:
         self.held = True
         self.held_qpos = self.data.qpos[self.base_q : self.base_q + 7].copy()
         self.start_height = float(self.held_qpos[2])
+        self.max_tilt = 0.0  # largest torso tilt from upright since the start [rad]
         for j in range(n):  # torque off: no actuator force
             self._apply_gains(j, 0.0, 0.0)
         mujoco.mj_forward(m, self.data)
@@ -180,6 +181,7 @@ class TwinWorld:
         self.calls_stepping += 1
         self.max_call_steps = max(self.max_call_steps, min(due, MAX_CATCH_UP))
         self._publish()
+        self.max_tilt = max(self.max_tilt, self._tilt())
         if self.viewer is not None and now - self._viewer_synced > 1.0 / 60.0:
             self._viewer_synced = now
             self._sync_viewer()
@@ -241,15 +243,21 @@ class TwinWorld:
         self.current = (self.sign * tau / kt).tolist()
 
     # -- observation -----------------------------------------------------------------------------
+    def _tilt(self) -> float:
+        """Torso tilt from upright [rad]: the angle between the base's z axis and the world's."""
+        w, x, y, z = self.data.qpos[self.base_q + 3 : self.base_q + 7]
+        z_axis_z = (w * w - x * x - y * y + z * z) / (w * w + x * x + y * y + z * z)
+        return float(np.arccos(min(1.0, max(-1.0, z_axis_z))))
+
     def pose(self) -> dict[str, float | bool]:
-        """Base height [m], its drop from the start [m], torso tilt from upright [rad], harness on."""
-        quat = self.data.qpos[self.base_q + 3 : self.base_q + 7]
-        z_axis_z = 1.0 - 2.0 * (quat[1] ** 2 + quat[2] ** 2)
+        """Base height [m], its drop from the start [m], torso tilt from upright now and at worst so far [rad],
+        harness on."""
         return {
             "time_s": self.steps * self.dt,
             "height_m": float(self.data.qpos[self.base_q + 2]),
             "drop_m": float(self.start_height - self.data.qpos[self.base_q + 2]),
-            "tilt_rad": float(np.arccos(np.clip(z_axis_z, -1.0, 1.0))),
+            "tilt_rad": self._tilt(),
+            "max_tilt_rad": self.max_tilt,
             "held": self.held,
         }
 
