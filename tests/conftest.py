@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -38,3 +40,69 @@ def motion() -> Motion:
 def make_motion_fixture():
     """The ``make_motion`` factory, for tests that need motions of other shapes."""
     return make_motion
+
+
+@pytest.fixture(scope="session")
+def shipped_pipeline(tmp_path_factory: pytest.TempPathFactory):
+    """``get(name)`` -> (character path, robot motion path, retarget report) of a shipped scenario.
+
+    Synthesised, saved, loaded and retargeted onto the OP3 the way the CLI does it, once per test
+    process (each pytest-xdist worker has its own folder and cache); the tests that use it share an
+    ``xdist_group`` so one worker computes each scenario once.
+    """
+    from keyrobot.motion import load_motion, save_motion
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.planning.synthesize import synthesize
+    from keyrobot.retarget import RetargetOptions, retarget
+    from keyrobot.robot_config import load_robot_config
+
+    folder = tmp_path_factory.mktemp("shipped")
+    robot = load_robot_config("op3")
+    cache: dict[str, tuple[Path, Path, dict]] = {}
+
+    def get(name: str) -> tuple[Path, Path, dict]:
+        if name not in cache:
+            character = save_motion(synthesize(load_scenario(name)).motion, folder / f"{name}.npz")
+            robot_motion, report = retarget(
+                load_motion(character), robot, RetargetOptions(input_path=character)
+            )
+            cache[name] = (
+                Path(character),
+                Path(save_motion(robot_motion, folder / f"{name}.robot.npz")),
+                report,
+            )
+        return cache[name]
+
+    return get
+
+
+def _uses_module_fixture(item: pytest.Item) -> bool:
+    info = getattr(item, "_fixtureinfo", None)
+    defs = getattr(info, "name2fixturedefs", {}) if info is not None else {}
+    return any(chain and chain[-1].scope == "module" for chain in defs.values())
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Scheduling for pytest-xdist (``--dist loadgroup``, pyproject.toml), the same in a serial run.
+
+    - A module with a module-scoped fixture is one ``xdist_group`` (unless it names its own), so the
+      fixture is built once and its tests see the state they would in a serial run.
+    - Units (a group, else a test) holding a test marked ``slow`` run first, the longest first
+      (``slow(seconds=N)``: about N s on a quiet machine), so they start at once instead of
+      ending the run on one worker.
+    """
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None and _uses_module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+
+    def unit(item: pytest.Item) -> str:  # what loadgroup hands a worker at once: a group, else one test
+        group = item.get_closest_marker("xdist_group")
+        if group is None:
+            return item.nodeid
+        return str(group.args[0] if group.args else group.kwargs.get("name", "default"))
+
+    weight: dict[str, float] = {}
+    for item in items:
+        for mark in item.iter_markers("slow"):
+            weight[unit(item)] = max(weight.get(unit(item), 0.0), float(mark.kwargs.get("seconds", 1.0)))
+    items.sort(key=lambda item: -weight.get(unit(item), 0.0))

@@ -11,12 +11,38 @@ import pytest
 from keyrobot.cli import main
 from keyrobot.motion import load_motion, sha256_file
 
+pytestmark = pytest.mark.slow(seconds=20)
+
+VIDEOS: list[tuple[object, Path]] = []
+
+
+def record_video(run: object, path: str | Path) -> Path:
+    """Stands in for ``write_video``: records the call and writes an empty file. Rendering costs more
+    than the rest of the demo; it is tested in tests/safety/test_cli.py and by the README's commands."""
+    VIDEOS.append((run, Path(path)))
+    Path(path).write_bytes(b"")
+    return Path(path)
+
 
 @pytest.fixture(scope="module")
 def demo_folder(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
     out = tmp_path_factory.mktemp("demo")
-    code = main(["demo", "--scenario", "chair_sit", "--out", str(out)])
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr("keyrobot.safety.video.write_video", record_video)
+        code = main(["demo", "--scenario", "chair_sit", "--out", str(out)])
     return out, code
+
+
+def test_demo_renders_the_dry_run_it_judged(demo_folder: tuple[Path, int]) -> None:
+    from keyrobot.safety.video import video_available
+
+    out, _ = demo_folder
+    if video_available():  # the reason video is impossible here (no imageio-ffmpeg), or None
+        assert VIDEOS == []
+        return
+    assert [path for _, path in VIDEOS] == [out / "dry_run.mp4"]
+    run = VIDEOS[0][0]
+    assert Path(run.motion_path) == out / "robot_motion.npz" and len(run.trace.t) > 0
 
 
 def test_demo_writes_every_stage_file(demo_folder: tuple[Path, int]) -> None:

@@ -31,6 +31,7 @@ def test_readme_lists_the_pipeline() -> None:
     assert names == ["synth", "retarget", "simulate", "play"]
 
 
+@pytest.mark.slow(seconds=25)
 @pytest.mark.skipif(not README.is_file(), reason="README not beside the tests (installed-only run)")
 def test_readme_examples_run(tmp_path: Path) -> None:
     for command in readme_commands():

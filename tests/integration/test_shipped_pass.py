@@ -1,22 +1,16 @@
 """Acceptance: the shipped ground scenarios, synthesised, retargeted onto the OP3 and dry-run in
 MuJoCo with every check at the op3.toml thresholds, get the verdict "pass".
 
-Each test runs the whole pipeline from the scenario file (nothing cached between runs): synth ->
-retarget -> simulate, through the library calls the CLI uses. A failing check is named in the
-assertion with its worst value and threshold.
+Each test runs the whole pipeline from the scenario file: synth -> retarget -> simulate, through the
+library calls the CLI uses (synth and retarget by the session fixture ``shipped_pipeline`` of
+tests/conftest.py, which tests/retarget/test_scenarios.py shares; the dry-run here). A failing
+check is named in the assertion with its worst value and threshold.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
-from keyrobot.motion import load_motion, save_motion
-from keyrobot.planning.scenario import load_scenario
-from keyrobot.planning.synthesize import synthesize
-from keyrobot.retarget import RetargetOptions, retarget
-from keyrobot.robot_config import load_robot_config
 from keyrobot.safety import dry_run
 
 # scenarios that do not pass yet, with the measured reason (strict: a pass fails the xfail)
@@ -30,15 +24,12 @@ def _params(names: list[str]) -> list:
     ]
 
 
+pytestmark = [pytest.mark.slow(seconds=6), pytest.mark.xdist_group("shipped")]
+
+
 @pytest.mark.parametrize("name", _params(["chair_sit", "chair_stand", "box_step_up"]))
-def test_shipped_scenario_passes_the_dry_run(name: str, tmp_path: Path) -> None:
-    character = tmp_path / "motion.npz"
-    save_motion(synthesize(load_scenario(name)).motion, character)
-    robot_motion, _ = retarget(
-        load_motion(character), load_robot_config("op3"), RetargetOptions(input_path=character)
-    )
-    robot_path = tmp_path / "robot_motion.npz"
-    save_motion(robot_motion, robot_path)
+def test_shipped_scenario_passes_the_dry_run(name: str, shipped_pipeline) -> None:
+    _, robot_path, _ = shipped_pipeline(name)
     report = dry_run(robot_path)
     failed = [
         f"{c['name']}: worst {c['worst']:.4g} {c['unit']} (threshold {c['threshold']:.4g}) at "

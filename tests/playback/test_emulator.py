@@ -95,6 +95,7 @@ def test_full_play_reaches_every_frame_inside_the_limits(files):
     assert torque == [1] * len(torque)  # hold: torque stays on
 
 
+@pytest.mark.slow(seconds=11)
 def test_timing_over_10_s_at_125_hz(tmp_path):
     motion_path, config_path = make_played_files(tmp_path, duration=10.0)
     config = load_robot_config(config_path)

@@ -20,6 +20,7 @@ def character_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return save_motion(march_motion(), tmp_path_factory.mktemp("cli") / "march.npz")
 
 
+@pytest.mark.slow(seconds=3)
 def test_writes_robot_motion_report_and_plot(character_file: Path, tmp_path: Path, capsys) -> None:
     out, png = tmp_path / "robot.npz", tmp_path / "joints.png"
     assert (

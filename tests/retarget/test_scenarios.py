@@ -10,14 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from keyrobot.motion import Motion
-from keyrobot.retarget import retarget
+from keyrobot.motion import Motion, load_motion
 from keyrobot.robot_config import RobotConfig
 from keyrobot.scene import scene_from_dict
 from tests.retarget.support import com_margins, measure, quasi_static_mask, stance_runs
-
-planning = pytest.importorskip("keyrobot.planning.synthesize", reason="the synth stage is not merged")
-scenario_module = pytest.importorskip("keyrobot.planning.scenario")
 
 SCENARIOS = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
 FEET = {"l_foot": "l_sole", "r_foot": "r_sole"}
@@ -33,13 +29,16 @@ SLIDE_LIMITATIONS = {
 }
 
 
+# the shipped scenarios are retargeted once per worker (tests/conftest.py), shared with tests/integration
+pytestmark = [pytest.mark.slow(seconds=12), pytest.mark.xdist_group("shipped")]
+
+
 @pytest.fixture(scope="module")
-def shipped(op3: RobotConfig) -> dict[str, tuple[Motion, Motion, dict]]:
+def shipped(shipped_pipeline) -> dict[str, tuple[Motion, Motion, dict]]:
     out = {}
     for name in SCENARIOS:
-        character = planning.synthesize(scenario_module.load_scenario(name), fps=100.0).motion
-        robot_motion, report = retarget(character, op3)
-        out[name] = (character, robot_motion, report)
+        character, robot_motion, report = shipped_pipeline(name)
+        out[name] = (load_motion(character), load_motion(robot_motion), report)
     return out
 
 

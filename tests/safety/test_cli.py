@@ -60,6 +60,7 @@ def test_batch_runs_in_parallel_with_one_report_each(saved, capsys, tmp_path):
     assert json.loads((tmp_path / "beyond_limit.report.json").read_text())["verdict"] == "fail"
 
 
+@pytest.mark.slow(seconds=4)
 def test_plots_are_written(saved, tmp_path):
     out = tmp_path / "plots"
     assert (
@@ -80,6 +81,7 @@ def test_plots_are_written(saved, tmp_path):
     assert all(p.stat().st_size > 10_000 for p in out.iterdir())
 
 
+@pytest.mark.slow(seconds=3)
 def test_video_is_written_off_screen(saved, tmp_path):
     pytest.importorskip("imageio_ffmpeg")
     video = tmp_path / "stand.mp4"
