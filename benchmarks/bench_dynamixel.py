@@ -6,7 +6,8 @@ Through the real SDK, pyserial, a pseudo-terminal and the emulator process:
 - wire timing on at 1 and 4 Mbps with return delay 0: the achieved cycle against the wire-time
   limit of the facts sheet (bytes x 10 / baud);
 - each with the plain calls (write, then read) and, for fast reads, the playback loop's split
-  cycle (goals and read request in one write, the next goals prepared while the bus works).
+  cycle (goals and read request in one write, the next goals prepared while the bus works);
+  beside them, at 1 and 4 Mbps, the same cycle written with the plain dynamixel-sdk by hand.
 
 On a shared 2-core machine the pty figures move with the load (each side needs a core to wake on
 time, and the kernel's pty worker a third moment); the loopback figure does not depend on scheduling.
@@ -78,6 +79,46 @@ def measure(port: str, baud: int, *, fast: bool, cycles: int, split: bool = Fals
         "median_ms": statistics.median(times),
         "p99_ms": times[int(0.99 * (len(times) - 1))],
         "retries": float(retries),
+    }
+
+
+def measure_sdk(port_name: str, baud: int, *, fast: bool, cycles: int) -> dict[str, float]:
+    """The same cycle written with the plain dynamixel-sdk (GroupSyncWrite, then GroupSyncRead's
+    ``txRxPacket`` or ``fastSyncRead``) as a user would by hand; per-cycle wall times [ms]."""
+    import dynamixel_sdk as sdk
+
+    port, packets = sdk.PortHandler(port_name), sdk.PacketHandler(2.0)
+    if not port.openPort() or not port.setBaudRate(baud):
+        raise RuntimeError(f"dynamixel-sdk could not open {port_name} at {baud} bps")
+    ids = list(range(1, SERVOS + 1))
+    writer = sdk.GroupSyncWrite(port, packets, 116, 4)  # Goal Position
+    reader = sdk.GroupSyncRead(port, packets, 132, 4)  # Present Position
+    for servo in ids:
+        reader.addParam(servo)
+    read = reader.fastSyncRead if fast else reader.txRxPacket
+    times, errors = [], 0
+    try:
+        for k in range(cycles + 20):
+            goal = 2048 + int(130 * np.sin(0.01 * k))
+            t0 = time.perf_counter()
+            writer.clearParam()
+            for servo in ids:
+                writer.addParam(servo, [sdk.DXL_LOBYTE(sdk.DXL_LOWORD(goal)), sdk.DXL_HIBYTE(sdk.DXL_LOWORD(goal)),
+                                        sdk.DXL_LOBYTE(sdk.DXL_HIWORD(goal)), sdk.DXL_HIBYTE(sdk.DXL_HIWORD(goal))])  # fmt: skip
+            writer.txPacket()
+            if read() == sdk.COMM_SUCCESS:
+                [reader.getData(servo, 132, 4) for servo in ids]
+            else:
+                errors += 1
+            if k >= 20:  # warm-up cycles are not timed
+                times.append((time.perf_counter() - t0) * 1e3)
+    finally:
+        port.closePort()
+    times.sort()
+    return {
+        "mean_ms": statistics.fmean(times),
+        "median_ms": statistics.median(times),
+        "errors": float(errors),
     }
 
 
@@ -224,6 +265,15 @@ def run(quick: bool = False) -> dict[str, Any]:
                 figures.append({"name": f"cycle at {baud / 1e6:g} Mbps, {label} (median)", "value": m["median_ms"],
                                 "unit": "ms", "reference": f"wire limit {limit:.2f} ms ({1e3 / limit:.0f} Hz); "
                                 f"achieved {1e3 / m['median_ms']:.0f} Hz; mean {m['mean_ms']:.2f} ms"})  # fmt: skip
+            for fast in (False, True):
+                m = measure_sdk(emu.port, baud, fast=fast, cycles=max(100, cycles // 5))
+                limit = wire_limit_ms(baud, fast)
+                label = "GroupSyncRead.fastSyncRead" if fast else "GroupSyncRead.txRxPacket"
+                details[f"wire_{baud}_sdk_{'fast' if fast else 'sync'}"] = {**m, "wire_limit_ms": limit}
+                figures.append({"name": f"cycle at {baud / 1e6:g} Mbps, plain SDK: GroupSyncWrite + {label} (median)",
+                                "value": m["median_ms"], "unit": "ms",
+                                "reference": f"wire limit {limit:.2f} ms; achieved {1e3 / m['median_ms']:.0f} Hz; "
+                                f"mean {m['mean_ms']:.2f} ms; {m['errors']:.0f} failed reads"})  # fmt: skip
     rtt = pty_round_trip_us(200 if quick else 1000)
     details["pty_round_trip"] = rtt
     figures.append({"name": "pseudo-terminal round trip, 1 byte, both ends polling (median)",

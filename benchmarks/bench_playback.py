@@ -1,21 +1,31 @@
 """Playback timing on the emulated bus with wire timing on: rate, period jitter, CPU per cycle.
 
 20 servos, goal positions sync-written and present positions read every cycle (health once a
-second in place of one position read, as in playback), at 125 Hz and at
-the highest rate the wire allows at 1 Mbps and 4 Mbps (return delay 0). The wire-time limit is
-computed from the packet sizes in ``shared/facts/dynamixel.md``; the highest sustained rate is
-searched downwards from it. CPU is ``time.process_time`` of this process (the emulator runs in
+second in place of one position read, as in playback), at 125 Hz, and the highest rate that is
+*sustained* at 1 Mbps and 4 Mbps (return delay 0): at most 1 % of cycles finish after their
+deadline (the next slot's start) and at most 0.1 % of slots are skipped, with no comm error.
+
+Beside it, in the same run and against the same emulated bus: the back-to-back rate (no
+deadlines) of playback's split cycle, and a plain dynamixel-sdk loop as a user would write it by
+hand (GroupSyncWrite + GroupSyncRead, and GroupSyncWrite + fastSyncRead, paced with
+``time.sleep`` to absolute deadlines), with its own back-to-back and sustained rates under the same
+rule. The wire-time limit is computed from the packet sizes in ``shared/facts/dynamixel.md``.
+
+With ``KEYROBOT_PORT`` set (a real bus; ``KEYROBOT_ROBOT``, default op3; ``KEYROBOT_BAUD``, default
+the config's) the same rates are measured on it as well, torque off, the goals being the pose the
+servos hold (docs/hardware.md). CPU is ``time.process_time`` of this process (the emulator runs in
 its own) per cycle. Run: ``python benchmarks/bench_playback.py [--quick]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -24,6 +34,13 @@ import numpy as np
 
 SERVOS = 20
 TARGET_HZ = 125.0
+MAX_LATE_FRACTION = 0.01  # of cycles finishing after their deadline
+MAX_SKIPPED_FRACTION = 0.001  # of slots
+# the search for the highest sustained rate, as fractions of the back-to-back rate (descending)
+SEARCH_FRACTIONS = (1.0, 0.98, 0.95, 0.90, 0.85, 0.80, 0.70, 0.60, 0.50, 0.35, 0.20)
+REFINE_STEPS = 3
+# X-series control table (e-Manual), as a hand-written loop names them
+ADDR_TORQUE_ENABLE, ADDR_GOAL_POSITION, ADDR_PRESENT_POSITION = 64, 116, 132
 
 
 def write_config(folder: Path, servos: int, baud: int) -> Path:
@@ -52,52 +69,93 @@ def write_config(folder: Path, servos: int, baud: int) -> Path:
     return path
 
 
-def wire_limit_hz(servos: int, baud: int, fast_read: bool = True) -> float:
-    """Cycles per second the wire allows for one sync write + one position read (10 bits/byte)."""
+def wire_limit_hz(servos: int, baud: int, fast_read: bool = True, return_delay_us: float = 0.0) -> float:
+    """Cycles per second the wire allows for one sync write + one position read (10 bits/byte),
+    each servo's return delay added to the read."""
     write = 14 + servos * 5
     replies = 8 + servos * 8 if fast_read else servos * 15
     read = 14 + servos + replies
-    return baud / (10.0 * (write + read))
+    return 1.0 / (10.0 * (write + read) / baud + servos * return_delay_us * 1e-6)
+
+
+def sustained(result: dict[str, Any]) -> bool:
+    """The strict rule: achieved within 1 % of target, at most 1 % of cycles late (finished after
+    their deadline), at most 0.1 % of slots skipped, no comm error."""
+    slots = result["cycles"] + result["skipped_slots"]
+    return (
+        result["cycles"] > 0
+        and abs(result["achieved_hz"] / result["rate_hz"] - 1.0) < 0.01
+        and result["overruns"] <= MAX_LATE_FRACTION * result["cycles"]
+        and result["skipped_slots"] <= MAX_SKIPPED_FRACTION * slots
+        and result["comm_errors"] == 0
+    )
+
+
+def highest_sustained(measure_at: Callable[[float], dict[str, Any]], ceiling_hz: float) -> dict[str, Any]:
+    """The highest rate :func:`sustained` holds: down from ``ceiling_hz`` in the steps of
+    :data:`SEARCH_FRACTIONS` to the first that holds, then bisected up towards the step above."""
+    tried: list[dict[str, Any]] = []
+    good: dict[str, Any] | None = None
+    above: float | None = None
+    for fraction in SEARCH_FRACTIONS:
+        result = measure_at(float(math.floor(ceiling_hz * fraction)))
+        tried.append(result)
+        if sustained(result):
+            good = result
+            break
+        above = result["rate_hz"]
+    if good is not None and above is not None:
+        low, high = good["rate_hz"], above
+        for _ in range(REFINE_STEPS):
+            middle = float(math.floor((low + high) / 2))
+            if middle <= low:
+                break
+            result = measure_at(middle)
+            tried.append(result)
+            if sustained(result):
+                low, good = middle, result
+            else:
+                high = middle
+    best = good if good is not None else {**max(tried, key=lambda r: r["achieved_hz"]), "rate_hz": 0.0}
+    return {**best, "sustained": good is not None, "tried": tried}
 
 
 @contextmanager
-def open_bench_bus(baud: int, servos: int = SERVOS, wire_timing: bool = True) -> Iterator[tuple[Any, Any]]:
-    """An emulated bus of ``servos`` servos (wire timing on by default), an open, torqued DynamixelBus on it."""
-    from keyrobot.dynamixel.bus import DynamixelBus
+def bench_emulator(baud: int, servos: int = SERVOS, wire_timing: bool = True) -> Iterator[tuple[str, Any]]:
+    """An emulated bus of ``servos`` XM430-W350 (wire timing on by default): its port and the config."""
     from keyrobot.dynamixel.emulator import emulated_bus
     from keyrobot.robot_config import load_robot_config
 
     with tempfile.TemporaryDirectory() as folder:
         config = load_robot_config(write_config(Path(folder), servos, baud))
         with emulated_bus(config, wire_timing=wire_timing) as emulator:
-            bus = DynamixelBus(emulator.port, config)
-            bus.open()
-            try:
-                bus.verify()
-                bus.configure()
-                bus.write_goal_positions(np.zeros(servos))
-                bus.set_torque(True)
-                yield bus, config
-            finally:
-                bus.close(torque_off=True)
+            yield emulator.port, config
 
 
-def unpaced_rate(baud: int, cycles: int) -> float:
-    """Cycles per second of back-to-back goals + position read, no deadlines, the way the playback
-    loop talks to the bus (prepared goals sent with the read request): what the emulated bus allows."""
-    with open_bench_bus(baud) as (bus, _config):
-        q = np.zeros(SERVOS)
+@contextmanager
+def open_stream_bus(port: str, config: Any, baud: int | None = None, hardware: bool = False) -> Iterator[Any]:
+    """An open DynamixelBus on ``port``. On the emulator: configured, goals at zero, torque on. On a
+    real bus (``hardware``): verified only, torque left off (no EEPROM write, nothing moves)."""
+    from keyrobot.dynamixel.bus import DynamixelBus
 
-        def cycle() -> None:
-            bus.send_goals(bus.prepare_goals(q), read_positions=True)
-            bus.collect_positions()
+    bus = DynamixelBus(port, config, baud=baud)
+    bus.open()
+    try:
+        bus.verify()
+        if not hardware:
+            bus.configure()
+            bus.write_goal_positions(np.zeros(len(config.joint_names)))
+            bus.set_torque(True)
+        yield bus
+    finally:
+        bus.close(torque_off=not hardware)
 
-        for _ in range(20):
-            cycle()
-        start = time.perf_counter()
-        for _ in range(cycles):
-            cycle()
-        return cycles / (time.perf_counter() - start)
+
+@contextmanager
+def open_bench_bus(baud: int, servos: int = SERVOS, wire_timing: bool = True) -> Iterator[tuple[Any, Any]]:
+    """An emulated bus of ``servos`` servos (wire timing on by default), an open, torqued DynamixelBus on it."""
+    with bench_emulator(baud, servos, wire_timing) as (port, config), open_stream_bus(port, config) as bus:
+        yield bus, config
 
 
 class NullBus:
@@ -127,13 +185,16 @@ def open_null_bus(baud: int, servos: int = SERVOS) -> Iterator[tuple[Any, Any]]:
         yield NullBus(servos), load_robot_config(write_config(Path(folder), servos, baud))
 
 
-def measure(
-    rate_hz: float, baud: int, seconds: float, null_bus: bool = False, wire_timing: bool = True
+def stream(
+    bus: Any,
+    config: Any,
+    rate_hz: float,
+    seconds: float,
+    centre: np.ndarray | None = None,
+    amplitude: float = 0.3,
 ) -> dict[str, Any]:
-    """Stream a sine for ``seconds`` at ``rate_hz`` through DynamixelBus to the emulator; the figures.
-
-    ``null_bus`` replaces bus and emulator by :class:`NullBus` (the loop's own cost only).
-    """
+    """Stream a sine (``amplitude`` rad around ``centre``) for ``seconds`` at ``rate_hz`` through the
+    playback loop on an open ``bus``; the timing figures of the run."""
     from keyrobot.playback.clock import DeadlineClock
     from keyrobot.playback.monitor import Monitor, MonitorLimits
     from keyrobot.playback.signals import StopFlag
@@ -141,26 +202,25 @@ def measure(
     from keyrobot.playback.telemetry import Telemetry
     from keyrobot.playback.trajectory import CommandStream
 
-    opened = open_null_bus(baud) if null_bus else open_bench_bus(baud, wire_timing=wire_timing)
-    with opened as (bus, config):
-        n = int(seconds * rate_hz) + 1
-        t = np.arange(n) / rate_hz
-        q = 0.3 * np.sin(2 * np.pi * 0.5 * t[:, None] + np.arange(SERVOS)[None, :])
-        commands = CommandStream(rate_hz, t, q, config.joint_names)
-        telemetry = Telemetry(config.joint_names, n + 1, rate_hz)
-        limits = MonitorLimits(max_comm_failures=10**6, max_tracking_error=10.0)
-        clock = DeadlineClock(rate_hz)
-        streamer = Streamer(
-            bus, commands, clock, Monitor(limits, config.joint_names), telemetry,
-            LoopSettings(read_every=1, health_every=round(rate_hz), hold_last_s=0.0), StopFlag(),
-        )  # fmt: skip
-        cpu0, wall0 = time.process_time(), time.perf_counter()
-        streamer.run()
-        cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+    joints = len(config.joint_names)
+    n = int(seconds * rate_hz) + 1
+    t = np.arange(n) / rate_hz
+    middle = np.zeros(joints) if centre is None else centre
+    q = middle + amplitude * np.sin(2 * np.pi * 0.5 * t[:, None] + np.arange(joints)[None, :])
+    commands = CommandStream(rate_hz, t, q, config.joint_names)
+    telemetry = Telemetry(config.joint_names, n + 1, rate_hz)
+    limits = MonitorLimits(max_comm_failures=10**6, max_tracking_error=10.0)
+    clock = DeadlineClock(rate_hz)
+    streamer = Streamer(
+        bus, commands, clock, Monitor(limits, config.joint_names), telemetry,
+        LoopSettings(read_every=1, health_every=round(rate_hz), hold_last_s=0.0), StopFlag(),
+    )  # fmt: skip
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    streamer.run()
+    cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     s = telemetry.summary()
     return {
         "rate_hz": rate_hz,
-        "baud": baud,
         "achieved_hz": s.achieved_rate_hz,
         "jitter_p50_ms": s.jitter_p50_ms,
         "jitter_p99_ms": s.jitter_p99_ms,
@@ -175,31 +235,180 @@ def measure(
     }
 
 
-def sustained(result: dict[str, Any]) -> bool:
-    """A rate is sustained when achieved within 1 % of target, < 1 % slots skipped, no comm errors."""
-    return (
-        abs(result["achieved_hz"] / result["rate_hz"] - 1.0) < 0.01
-        and result["skipped_slots"] <= 0.01 * result["cycles"]
-        and result["comm_errors"] == 0
-    )
+def measure(
+    rate_hz: float, baud: int, seconds: float, null_bus: bool = False, wire_timing: bool = True
+) -> dict[str, Any]:
+    """:func:`stream` on a fresh emulated bus (or, with ``null_bus``, on :class:`NullBus`: the loop's
+    own cost only)."""
+    opened = open_null_bus(baud) if null_bus else open_bench_bus(baud, wire_timing=wire_timing)
+    with opened as (bus, config):
+        return {**stream(bus, config, rate_hz, seconds), "baud": baud}
 
 
-def highest_rate(baud: int, seconds: float, steps: int) -> dict[str, Any]:
-    """Search down in 2 % steps of the wire limit, from the first step at or below the unpaced rate."""
-    limit = wire_limit_hz(SERVOS, baud)
-    unpaced = unpaced_rate(baud, 400 if seconds < 2 else 1500)
-    first = int(np.ceil(max(0.0, 1.0 - unpaced / limit) / 0.02))
-    tried = []
-    for k in range(first, first + steps):
-        rate = float(np.floor(limit * (1.0 - 0.02 * k)))
-        result = measure(rate, baud, seconds)
-        tried.append(result)
-        if sustained(result):
-            break
-    good = [r for r in tried if sustained(r)]
-    best = good[0] if good else {**max(tried, key=lambda r: r["achieved_hz"]), "rate_hz": 0.0}
-    return {**best, "sustained": bool(good), "wire_limit_hz": limit, "unpaced_hz": unpaced, "fraction_of_limit": best["rate_hz"] / limit,
-            "fraction_of_unpaced": best["rate_hz"] / unpaced, "tried": tried}  # fmt: skip
+def back_to_back_rate(bus: Any, seconds: float) -> float:
+    """Cycles per second of goals + position read with no deadlines, the way the playback loop talks
+    to the bus (prepared goals sent with the read request): what the bus allows this host."""
+    q = np.zeros(len(bus.joints))
+
+    def cycle() -> None:
+        bus.send_goals(bus.prepare_goals(q), read_positions=True)
+        bus.collect_positions()
+
+    for _ in range(20):
+        cycle()
+    cycles, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds or cycles < 100:
+        cycle()
+        cycles += 1
+    return cycles / elapsed
+
+
+def sdk_loop(
+    port_name: str, baud: int, ids: list[int], *, fast: bool, rate_hz: float | None, seconds: float,
+    hardware: bool = False,
+) -> dict[str, Any]:  # fmt: skip
+    """A plain dynamixel-sdk loop as a user writes it by hand: GroupSyncWrite of the goals, then
+    GroupSyncRead (``txRxPacket``) or ``fastSyncRead`` of the present positions, paced by
+    ``time.sleep`` to absolute deadlines (``rate_hz``; None: back to back). Torque is switched on for
+    the run on the emulator; on a real bus (``hardware``) it stays off and the goals are the pose read
+    at the start, so nothing moves."""
+    import dynamixel_sdk as sdk
+
+    port, packets = sdk.PortHandler(port_name), sdk.PacketHandler(2.0)
+    if not port.openPort() or not port.setBaudRate(baud):
+        raise RuntimeError(f"dynamixel-sdk could not open {port_name} at {baud} bps")
+    writer = sdk.GroupSyncWrite(port, packets, ADDR_GOAL_POSITION, 4)
+    reader = sdk.GroupSyncRead(port, packets, ADDR_PRESENT_POSITION, 4)
+    for servo in ids:
+        reader.addParam(servo)
+    read = reader.fastSyncRead if fast else reader.txRxPacket
+    try:
+        for _ in range(5):  # a reply still in flight from the last user of the port is dropped
+            port.clearPort()
+            if reader.txRxPacket() == sdk.COMM_SUCCESS:
+                break
+        else:
+            raise RuntimeError(f"dynamixel-sdk: no sync read reply from {ids} on {port_name}")
+        centre = np.array([reader.getData(servo, ADDR_PRESENT_POSITION, 4) for servo in ids])
+        if not hardware:
+            centre[:] = 2048
+            for servo in ids:
+                packets.write1ByteTxRx(port, servo, ADDR_TORQUE_ENABLE, 1)
+        amplitude = 0.0 if hardware else 0.3 * 4096 / (2 * np.pi)
+        period = 1.0 / rate_hz if rate_hz else 0.0
+        count = int(seconds * rate_hz) if rate_hz else 10**9
+        cycles = late = errors = 0
+        start = time.perf_counter()
+        deadline = start + period
+        while cycles < count:
+            goals = centre + amplitude * np.sin(2 * np.pi * 0.5 * cycles * period + np.arange(len(ids)))
+            writer.clearParam()
+            for servo, goal in zip(ids, goals.astype(int).tolist(), strict=True):
+                writer.addParam(servo, [sdk.DXL_LOBYTE(sdk.DXL_LOWORD(goal)), sdk.DXL_HIBYTE(sdk.DXL_LOWORD(goal)),
+                                        sdk.DXL_LOBYTE(sdk.DXL_HIWORD(goal)), sdk.DXL_HIBYTE(sdk.DXL_HIWORD(goal))])  # fmt: skip
+            writer.txPacket()
+            if read() != sdk.COMM_SUCCESS:
+                errors += 1
+            else:
+                present = [reader.getData(servo, ADDR_PRESENT_POSITION, 4) for servo in ids]
+                assert len(present) == len(ids)
+            cycles += 1
+            now = time.perf_counter()
+            if not rate_hz:
+                if now - start >= seconds and cycles >= 100:
+                    break
+                continue
+            if now > deadline:
+                late += 1
+            else:
+                time.sleep(deadline - now)
+            deadline += period
+        elapsed = time.perf_counter() - start
+    finally:
+        if not hardware:
+            for servo in ids:
+                packets.write1ByteTxRx(port, servo, ADDR_TORQUE_ENABLE, 0)
+        port.closePort()
+    return {
+        "rate_hz": rate_hz or 0.0,
+        "achieved_hz": cycles / elapsed,
+        "cycles": cycles,
+        "overruns": late,
+        "skipped_slots": 0,  # a hand-written loop skips nothing: it runs late and catches up
+        "comm_errors": errors,
+    }
+
+
+def rates_on_bus(port: str, config: Any, baud: int, seconds: float, hardware: bool = False) -> dict[str, Any]:
+    """Back-to-back and strictly sustained rates on one bus: the playback loop (split cycle, fast
+    sync read where the firmware has it) and the plain SDK loops, all at ``baud``."""
+    from keyrobot.dynamixel.joints import resolve_joints
+
+    servos = len(config.joint_names)
+    delay = 0.0 if not hardware else float(config.bus.return_delay_us)
+    ids = [joint.servo_id for joint in resolve_joints(config)]
+    with open_stream_bus(port, config, baud, hardware) as bus:
+        centre = bus.read_present_positions() if hardware else None
+        amplitude = 0.0 if hardware else 0.3
+        ours_b2b = back_to_back_rate(bus, seconds / 2)
+        ours = highest_sustained(lambda rate: stream(bus, config, rate, seconds, centre, amplitude), ours_b2b)
+        fast = bool(bus.fast_read)
+    out: dict[str, Any] = {
+        "baud": baud, "servos": servos, "return_delay_us": delay,
+        "wire_limit_hz": wire_limit_hz(servos, baud, fast, delay),
+        "back_to_back_hz": ours_b2b, "highest": ours,
+    }  # fmt: skip
+    for name, fast_read in (("sdk_sync_read", False), ("sdk_fast_sync_read", True)):
+        b2b = sdk_loop(port, baud, ids, fast=fast_read, rate_hz=None, seconds=seconds / 2, hardware=hardware)
+        top = highest_sustained(
+            lambda rate, f=fast_read: sdk_loop(
+                port, baud, ids, fast=f, rate_hz=rate, seconds=seconds, hardware=hardware
+            ),
+            b2b["achieved_hz"],
+        )
+        out[name] = {
+            "back_to_back_hz": b2b["achieved_hz"], "highest": top,
+            "wire_limit_hz": wire_limit_hz(servos, baud, fast_read, delay),
+        }  # fmt: skip
+    return out
+
+
+def rate_figures(label: str, r: dict[str, Any]) -> list[dict[str, Any]]:
+    """Table rows for one :func:`rates_on_bus` result (``label`` names the bus and baud)."""
+    ours, limit, b2b = r["highest"], r["wire_limit_hz"], r["back_to_back_hz"]
+    rows = [
+        {"name": f"{label}: back-to-back rate, playback's split cycle", "value": b2b, "unit": "Hz",
+         "reference": f"{100 * b2b / limit:.0f} % of the {limit:.0f} Hz wire limit"},
+        {"name": f"{label}: highest sustained rate, playback loop", "value": float(ours["rate_hz"]), "unit": "Hz",
+         "reference": f"{100 * ours['rate_hz'] / b2b:.0f} % of back-to-back (goal >= 95 %), "
+         f"{100 * ours['rate_hz'] / limit:.0f} % of the wire limit; {ours['overruns']} of {ours['cycles']} cycles "
+         f"late, {ours['skipped_slots']} slots skipped, jitter p99 {ours.get('jitter_p99_ms', float('nan')):.3f} ms"
+         + ("" if ours["sustained"] else "; NO rate tried was sustained")},
+    ]  # fmt: skip
+    for key, what in (("sdk_sync_read", "GroupSyncRead"), ("sdk_fast_sync_read", "fastSyncRead")):
+        sdk = r[key]
+        top, sdk_b2b, sdk_limit = sdk["highest"], sdk["back_to_back_hz"], sdk["wire_limit_hz"]
+        rows.append(
+            {"name": f"{label}: plain SDK loop, GroupSyncWrite + {what}: back-to-back / highest sustained",
+             "value": f"{sdk_b2b:,.0f} / {top['rate_hz']:,.0f}", "unit": "Hz",
+             "reference": f"sustained {100 * top['rate_hz'] / sdk_b2b:.0f} % of its back-to-back, "
+             f"{100 * top['rate_hz'] / sdk_limit:.0f} % of its {sdk_limit:.0f} Hz wire limit; playback loop / "
+             f"this = {ours['rate_hz'] / top['rate_hz'] if top['rate_hz'] else float('inf'):.2f}x"
+             + ("" if top["sustained"] else "; NO rate tried was sustained")}
+        )  # fmt: skip
+    return rows
+
+
+def hardware_rates(seconds: float) -> dict[str, Any] | None:
+    """:func:`rates_on_bus` on the real bus named by ``KEYROBOT_PORT``, or None when it is not set."""
+    port = os.environ.get("KEYROBOT_PORT")
+    if not port:
+        return None
+    from keyrobot.robot_config import load_robot_config
+
+    config = load_robot_config(os.environ.get("KEYROBOT_ROBOT", "op3"))
+    baud = int(os.environ.get("KEYROBOT_BAUD", config.bus.baud))
+    return {"port": port, **rates_on_bus(port, config, baud, seconds, hardware=True)}
 
 
 def median_trial(rate_hz: float, baud: int, seconds: float, trials: int) -> dict[str, Any]:
@@ -213,11 +422,14 @@ def run(quick: bool = False) -> dict[str, Any]:
     """Every playback figure; ``quick`` shortens the runs (a smoke test)."""
     load_before = os.getloadavg()[0]
     seconds = 2.0 if quick else 10.0
-    max_seconds = 1.0 if quick else 3.0
-    steps = 3 if quick else 8
+    point_seconds = 1.0 if quick else 3.0
     trials = 1 if quick else 3
     at_125 = {baud: median_trial(TARGET_HZ, baud, seconds, trials) for baud in (1_000_000, 4_000_000)}
-    top = {baud: highest_rate(baud, max_seconds, steps) for baud in (1_000_000, 4_000_000)}
+    rates = {}
+    for baud in (1_000_000, 4_000_000):
+        with bench_emulator(baud) as (port, config):
+            rates[baud] = rates_on_bus(port, config, baud, point_seconds)
+    hardware = hardware_rates(point_seconds)
     loop_only = measure(TARGET_HZ, 1_000_000, seconds, null_bus=True)
     no_wire = measure(TARGET_HZ, 1_000_000, seconds, wire_timing=False)
     figures = []
@@ -225,7 +437,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         mbps = baud // 1_000_000
         figures += [
             {"name": f"125 Hz @ {mbps} Mbps: achieved rate", "value": r["achieved_hz"], "unit": "Hz",
-             "reference": f"125 Hz within 1 % ({r['overruns']} overruns, {r['skipped_slots']} of "
+             "reference": f"125 Hz within 1 % ({r['overruns']} late cycles, {r['skipped_slots']} of "
              f"{r['cycles'] + r['skipped_slots']} slots skipped)"},
             {"name": f"125 Hz @ {mbps} Mbps: period jitter p50/p99/max",
              "value": f"{r['jitter_p50_ms']:.3f}/{r['jitter_p99_ms']:.3f}/{r['jitter_max_ms']:.3f}",
@@ -233,17 +445,10 @@ def run(quick: bool = False) -> dict[str, Any]:
             {"name": f"125 Hz @ {mbps} Mbps: CPU per cycle", "value": r["cpu_ms_per_cycle"], "unit": "ms",
              "reference": f"{100 * r['cpu_fraction']:.1f} % of a core (goal < 25 %)"},
         ]  # fmt: skip
-    for baud, r in top.items():
-        mbps = baud // 1_000_000
-        figures += [
-            {"name": f"highest sustained rate @ {mbps} Mbps", "value": float(r["rate_hz"]), "unit": "Hz",
-             "reference": f"{100 * r['fraction_of_limit']:.0f} % of the {r['wire_limit_hz']:.0f} Hz wire limit "
-             f"(goal >= 90 %); {100 * r['fraction_of_unpaced']:.0f} % of the {r['unpaced_hz']:.0f} Hz the "
-             "emulated bus + SDK reach back-to-back"},
-            {"name": f"max rate @ {mbps} Mbps: period jitter p50/p99/max",
-             "value": f"{r['jitter_p50_ms']:.3f}/{r['jitter_p99_ms']:.3f}/{r['jitter_max_ms']:.3f}",
-             "unit": "ms", "reference": f"achieved {r['achieved_hz']:.1f} Hz, CPU {100 * r['cpu_fraction']:.0f} %"},
-        ]  # fmt: skip
+    for baud, r in rates.items():
+        figures += rate_figures(f"{baud // 1_000_000} Mbps, emulated bus", r)
+    if hardware is not None:
+        figures += rate_figures(f"{hardware['baud'] / 1e6:g} Mbps, real bus {hardware['port']}", hardware)
     figures.append(
         {"name": "125 Hz, no bus: loop CPU per cycle", "value": loop_only["cpu_ms_per_cycle"], "unit": "ms",
          "reference": f"{100 * loop_only['cpu_fraction']:.1f} % of a core, mostly the spin before each deadline "
@@ -253,15 +458,16 @@ def run(quick: bool = False) -> dict[str, Any]:
     figures.append(
         {"name": "125 Hz, emulator without wire timing: jitter p50/p99/max",
          "value": f"{no_wire['jitter_p50_ms']:.3f}/{no_wire['jitter_p99_ms']:.3f}/{no_wire['jitter_max_ms']:.3f}",
-         "unit": "ms", "reference": f"achieved {no_wire['achieved_hz']:.2f} Hz, {no_wire['overruns']} overruns, "
+         "unit": "ms", "reference": f"achieved {no_wire['achieved_hz']:.2f} Hz, {no_wire['overruns']} late cycles, "
          f"CPU {100 * no_wire['cpu_fraction']:.0f} %"}
     )  # fmt: skip
     load = f"{load_before:.2f} -> {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
     figures.append({"name": "machine load (1-min average) during the run", "value": load, "unit": "",
                     "reference": "the figures above assume an otherwise idle machine"})  # fmt: skip
     return {
-        "load": load,
-        "figures": figures, "at_125_hz": at_125, "highest": top, "loop_only": loop_only, "no_wire_timing": no_wire,
+        "load": load, "rule": {"max_late_fraction": MAX_LATE_FRACTION, "max_skipped_fraction": MAX_SKIPPED_FRACTION},
+        "figures": figures, "at_125_hz": at_125, "rates": rates, "hardware": hardware, "loop_only": loop_only,
+        "no_wire_timing": no_wire,
     }  # fmt: skip
 
 

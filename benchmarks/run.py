@@ -106,7 +106,11 @@ def format_table(results: dict[str, Any]) -> str:
             continue
         for figure in result.get("figures", []):
             value = figure["value"]
-            shown = f"{value:,.3g}" if isinstance(value, float) else str(value)
+            shown = (
+                (f"{value:,.0f}" if abs(value) >= 100 else f"{value:.3g}")
+                if isinstance(value, float)
+                else str(value)
+            )
             lines.append(
                 f"| {suite} | {figure['name']} | {shown} {figure.get('unit', '')} | {figure.get('reference', '')} |"
             )
