@@ -37,7 +37,7 @@ TARGET_HZ = 125.0
 MAX_LATE_FRACTION = 0.01  # of cycles finishing after their deadline
 MAX_SKIPPED_FRACTION = 0.001  # of slots
 # the search for the highest sustained rate, as fractions of the back-to-back rate (descending)
-SEARCH_FRACTIONS = (1.0, 0.98, 0.95, 0.90, 0.85, 0.80, 0.70, 0.60, 0.50, 0.35, 0.20)
+SEARCH_FRACTIONS = (1.0, 0.97, 0.93, 0.88, 0.80, 0.70, 0.55, 0.40)
 REFINE_STEPS = 3
 # X-series control table (e-Manual), as a hand-written loop names them
 ADDR_TORQUE_ENABLE, ADDR_GOAL_POSITION, ADDR_PRESENT_POSITION = 64, 116, 132
@@ -116,7 +116,7 @@ def highest_sustained(measure_at: Callable[[float], dict[str, Any]], ceiling_hz:
                 low, good = middle, result
             else:
                 high = middle
-    best = good if good is not None else {**max(tried, key=lambda r: r["achieved_hz"]), "rate_hz": 0.0}
+    best = good if good is not None else max(tried, key=lambda r: r["achieved_hz"])  # "sustained" says which
     return {**best, "sustained": good is not None, "tried": tried}
 
 
@@ -373,28 +373,37 @@ def rates_on_bus(port: str, config: Any, baud: int, seconds: float, hardware: bo
     return out
 
 
+def _sustained_text(top: dict[str, Any]) -> str:
+    """What a search found: the rate, or 'none' with the lowest rate it tried."""
+    if top["sustained"]:
+        return f"{top['rate_hz']:,.0f}"
+    return f"none down to {min(r['rate_hz'] for r in top['tried']):,.0f}"
+
+
 def rate_figures(label: str, r: dict[str, Any]) -> list[dict[str, Any]]:
     """Table rows for one :func:`rates_on_bus` result (``label`` names the bus and baud)."""
     ours, limit, b2b = r["highest"], r["wire_limit_hz"], r["back_to_back_hz"]
+    rate = ours["rate_hz"] if ours["sustained"] else 0.0
+    shown = f"{100 * rate / b2b:.0f} % of back-to-back (goal >= 95 %), {100 * rate / limit:.0f} % of the wire limit"
     rows = [
         {"name": f"{label}: back-to-back rate, playback's split cycle", "value": b2b, "unit": "Hz",
-         "reference": f"{100 * b2b / limit:.0f} % of the {limit:.0f} Hz wire limit"},
-        {"name": f"{label}: highest sustained rate, playback loop", "value": float(ours["rate_hz"]), "unit": "Hz",
-         "reference": f"{100 * ours['rate_hz'] / b2b:.0f} % of back-to-back (goal >= 95 %), "
-         f"{100 * ours['rate_hz'] / limit:.0f} % of the wire limit; {ours['overruns']} of {ours['cycles']} cycles "
-         f"late, {ours['skipped_slots']} slots skipped, jitter p99 {ours.get('jitter_p99_ms', float('nan')):.3f} ms"
-         + ("" if ours["sustained"] else "; NO rate tried was sustained")},
+         "reference": f"{100 * b2b / limit:.0f} % of the {limit:,.0f} Hz wire limit"},
+        {"name": f"{label}: highest sustained rate, playback loop", "value": _sustained_text(ours), "unit": "Hz",
+         "reference": (shown if ours["sustained"] else "no rate tried was sustained")
+         + f"; at {ours['rate_hz']:,.0f} Hz {ours['overruns']} of {ours['cycles']} cycles late, "
+         f"{ours['skipped_slots']} slots skipped, jitter p99 {ours.get('jitter_p99_ms', float('nan')):.3f} ms"},
     ]  # fmt: skip
     for key, what in (("sdk_sync_read", "GroupSyncRead"), ("sdk_fast_sync_read", "fastSyncRead")):
         sdk = r[key]
         top, sdk_b2b, sdk_limit = sdk["highest"], sdk["back_to_back_hz"], sdk["wire_limit_hz"]
+        sdk_rate = top["rate_hz"] if top["sustained"] else 0.0
+        ratio = f"{rate / sdk_rate:.2f}x" if rate and sdk_rate else "n/a"
         rows.append(
             {"name": f"{label}: plain SDK loop, GroupSyncWrite + {what}: back-to-back / highest sustained",
-             "value": f"{sdk_b2b:,.0f} / {top['rate_hz']:,.0f}", "unit": "Hz",
-             "reference": f"sustained {100 * top['rate_hz'] / sdk_b2b:.0f} % of its back-to-back, "
-             f"{100 * top['rate_hz'] / sdk_limit:.0f} % of its {sdk_limit:.0f} Hz wire limit; playback loop / "
-             f"this = {ours['rate_hz'] / top['rate_hz'] if top['rate_hz'] else float('inf'):.2f}x"
-             + ("" if top["sustained"] else "; NO rate tried was sustained")}
+             "value": f"{sdk_b2b:,.0f} / {_sustained_text(top)}", "unit": "Hz",
+             "reference": f"sustained {100 * sdk_rate / sdk_b2b:.0f} % of its back-to-back, "
+             f"{100 * sdk_rate / sdk_limit:.0f} % of its {sdk_limit:,.0f} Hz wire limit; "
+             f"playback loop's sustained rate / this: {ratio}"}
         )  # fmt: skip
     return rows
 
