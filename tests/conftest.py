@@ -47,8 +47,8 @@ def shipped_pipeline(tmp_path_factory: pytest.TempPathFactory):
     """``get(name)`` -> (character path, robot motion path, retarget report) of a shipped scenario.
 
     Synthesised, saved, loaded and retargeted onto the OP3 the way the CLI does it, once per test
-    process (each pytest-xdist worker has its own folder and cache); the tests that use it share an
-    ``xdist_group`` so one worker computes each scenario once.
+    process (each pytest-xdist worker has its own folder and cache); the modules that use it share
+    the ``xdist_group`` "shipped" (below) so one worker computes each scenario once.
     """
     from keyrobot.motion import load_motion, save_motion
     from keyrobot.planning.scenario import load_scenario
@@ -85,15 +85,28 @@ def _uses_module_fixture(item: pytest.Item) -> bool:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Scheduling for pytest-xdist (``--dist loadgroup``, pyproject.toml), the same in a serial run.
 
+    - Every module with a test that needs ``shipped_pipeline`` (directly or through another fixture)
+      joins the group ``shipped``, so each shipped scenario is retargeted once.
     - A module with a module-scoped fixture is one ``xdist_group`` (unless it names its own), so the
       fixture is built once and its tests see the state they would in a serial run.
     - Units (a group, else a test) holding a test marked ``slow`` run first, the longest first
       (``slow(seconds=N)``: about N s on a quiet machine), so they start at once instead of
       ending the run on one worker.
     """
+
+    def module(item: pytest.Item) -> str:
+        return item.nodeid.split("::")[0]
+
+    shipped_modules = {
+        module(item) for item in items if "shipped_pipeline" in getattr(item, "fixturenames", ())
+    }
     for item in items:
-        if item.get_closest_marker("xdist_group") is None and _uses_module_fixture(item):
-            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+        if item.get_closest_marker("xdist_group") is not None:
+            continue
+        if module(item) in shipped_modules:
+            item.add_marker(pytest.mark.xdist_group("shipped"))
+        elif _uses_module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(module(item)))
 
     def unit(item: pytest.Item) -> str:  # what loadgroup hands a worker at once: a group, else one test
         group = item.get_closest_marker("xdist_group")

@@ -15,8 +15,8 @@ from keyrobot.character.ik import leg_ik_pose
 from keyrobot.character.rotations import rot_y, rot_z
 from keyrobot.character.skeleton import Skeleton
 from keyrobot.errors import PlanningError
-from keyrobot.planning.balance import balance_target, convex_hull, margin
-from keyrobot.planning.contacts import Contact, support_points
+from keyrobot.planning.balance import balance_target, margin
+from keyrobot.planning.contacts import Contact
 from keyrobot.planning.posture import (
     ArmGoal,
     LegGoal,
@@ -28,14 +28,21 @@ from keyrobot.planning.posture import (
 )
 from keyrobot.planning.rules import ankle_from_ball, max_pelvis_height, pelvis_height
 from keyrobot.planning.scenario import PlannerSettings
+from keyrobot.planning.support import support_polygon
 
 MAX_LEAN = 1.6
 """Largest trunk lean [rad] the planner uses (pelvis tilt + spine + chest)."""
 
 TILT_SHARE = 0.4
-"""Share of the trunk lean taken by the pelvis's forward tilt (the rest by spine and chest)."""
+"""Share of the trunk lean taken by the pelvis's forward tilt (the rest by spine and chest); a body
+without a spine (a robot's rigid torso) takes all of it in the pelvis (:func:`tilt_share`)."""
 
 REACH_TOL = 1e-4
+LIMIT_TOL = 0.02
+"""[rad] a robot body's joint may pass its range (already the config's limit minus its margin) by this
+much in a key-pose: the retargeting IK holds the exact range."""
+LIMITED_DOFS = ("hip_flex", "hip_abd", "hip_rot", "knee", "ank_inv", "elbow")
+"""Joints whose ranges a robot body's key-poses keep (the ankle's flexion has its own heel-lift rule)."""
 BALL_PITCH_MAX = 1.2
 """[rad] the largest heel lift of a foot standing on its ball (pedal, rung)."""
 ANKLE_SLACK = 0.05
@@ -101,6 +108,21 @@ class Evaluation:
     limb_excess: dict[str, np.ndarray]
     lifts: dict[str, np.ndarray]
     arm_strain: dict[str, np.ndarray]
+    limit_excess: np.ndarray | None = None
+    """(N,) [rad] the largest excursion of a bound joint past its range (0: inside), for a robot's body;
+    None for a human, whose ranges the planner does not enforce."""
+
+    def within_limits(self, tolerance: float = 0.0) -> np.ndarray:
+        """(N,) True where every bound joint is inside its range plus LIMIT_TOL (all True for a human)."""
+        if self.limit_excess is None:
+            return np.ones(len(self.margin), bool)
+        return self.limit_excess <= LIMIT_TOL + tolerance
+
+
+def tilt_share(skeleton: Skeleton) -> float:
+    """Share of the trunk lean the pelvis tilt takes: TILT_SHARE, or 1 when spine and chest are fixed."""
+    rigid = skeleton.fixed[skeleton.joint_index("spine_flex")] and skeleton.fixed[skeleton.joint_index("chest_flex")]
+    return 1.0 if rigid else TILT_SHARE
 
 
 class PoseBuilder:
@@ -109,10 +131,17 @@ class PoseBuilder:
     def __init__(self, skeleton: Skeleton, settings: PlannerSettings) -> None:
         self.sk = skeleton
         self.s = settings
+        self.tilt_share = tilt_share(skeleton)
         d = skeleton.dims
-        self.reach = settings.leg_reach * d.leg
+        body_reach = skeleton.body.leg_reach if skeleton.body is not None else None
+        self.reach = min(settings.leg_reach, body_reach or settings.leg_reach) * d.leg
         self._lift_grid = np.linspace(0.0, settings.tiptoe_max, 25)
         self._seat_local = skeleton.effector_point("pelvis")[1]
+        bound = skeleton.body is not None and skeleton.body.robot is not None
+        self._limited = np.array(
+            [i for i, n in enumerate(skeleton.joint_names)
+             if bound and n.split("_", 1)[-1] in LIMITED_DOFS and not skeleton.fixed[i]], dtype=int,
+        )  # fmt: skip
         self._hulls: dict = {}
         self._ankles: dict = {}
 
@@ -125,7 +154,7 @@ class PoseBuilder:
 
     def seat_root(self, c: Contact, lean: np.ndarray | float = 0.0) -> np.ndarray:
         """Pelvis root (..., 3) that puts the buttock seat point on the seat contact for a trunk lean."""
-        R = rot_z(c.yaw) @ rot_y(TILT_SHARE * np.asarray(lean, float))
+        R = rot_z(c.yaw) @ rot_y(self.tilt_share * np.asarray(lean, float))
         return c.point - R @ self._seat_local
 
     def foot_limit(self, c: Contact, root_xy: np.ndarray, yaw: float, mode: str) -> np.ndarray:
@@ -151,8 +180,7 @@ class PoseBuilder:
         used = [e for e in support if e in contacts]
         key = tuple((e, id(contacts[e]), lifts.get(e, 0.0) < 1e-3) for e in used)
         if key not in self._hulls:
-            pts = [support_points(contacts[e], self.sk, lifts.get(e, 0.0)) for e in used]
-            hull = convex_hull(np.concatenate(pts)) if pts else np.zeros((0, 2))
+            hull = support_polygon([contacts[e] for e in used], self.sk, lifts)
             self._hulls[key] = (hull, [contacts[e] for e in used])  # the contacts keep their ids alive
         return self._hulls[key][0]
 
@@ -175,10 +203,10 @@ class PoseBuilder:
         yaws = np.full(N, yaw)
         if "pelvis" in contacts:  # seated: the pelvis rolls about the seat point
             roots = self.seat_root(contacts["pelvis"], leans)
-        tilt = TILT_SHARE * leans
+        tilt = self.tilt_share * leans
         R_root = root_rotation(yaws, tilt)
         offs = hip_offsets(sk, R_root)
-        goal = PostureGoal(roots, yaws, tilt, (1 - TILT_SHARE) * leans)
+        goal = PostureGoal(roots, yaws, tilt, (1 - self.tilt_share) * leans)
         lifts: dict[str, np.ndarray] = {}
         for side in "lr":
             eff = f"{side}_foot"
@@ -196,6 +224,8 @@ class PoseBuilder:
                 d0, d1 = dist[np.arange(N), prev], dist[np.arange(N), first]
                 frac = np.minimum(np.maximum((d0 - self.reach) / np.maximum(d0 - d1, 1e-12), 0.0), 1.0)
                 lift = np.where(first > 0, self._lift_grid[prev] + frac * (lift - self._lift_grid[prev]), 0.0)
+                if c.flat:
+                    lift = np.zeros(N)
                 lifts[eff] = lift
                 R_foot = rot_z(np.full(N, c.yaw)) @ rot_y(lift)
                 goal.legs[side] = LegGoal(self.ankle(c, lift), R_foot, -lift, np.zeros(N, bool))
@@ -218,7 +248,7 @@ class PoseBuilder:
         for side in "lr":
             eff = f"{side}_foot"
             free_heel = eff not in support or "pelvis" in support
-            if eff in lifts and (free_heel or contacts[eff].ref.endswith("_toe")):
+            if eff in lifts and (free_heel or contacts[eff].ref.endswith("_toe")) and not contacts[eff].flat:
                 lg = goal.legs[side]
                 sol = leg_ik_pose(
                     R_root, roots + offs[side], lg.ankle, lg.R_foot, sk.dims.thigh, sk.dims.shank
@@ -244,8 +274,14 @@ class PoseBuilder:
         lift_now = {e: float(v[0]) for e, v in lifts.items()}
         hull = self.hull(contacts, support, lift_now)
         m = margin(hull, com[:, :2]) if len(hull) else np.full(N, -np.inf)
+        limit_excess = None
+        if len(self._limited):
+            q = res.q[:, self._limited]
+            over = np.maximum(sk.lower[self._limited] - q, q - sk.upper[self._limited])
+            limit_excess = np.maximum(over.max(axis=1), 0.0)
         return Evaluation(
-            roots, leans, res.q, res.R_root, com, m, res.excess, res.limb_excess, lifts, res.arm_strain
+            roots, leans, res.q, res.R_root, com, m, res.excess, res.limb_excess, lifts, res.arm_strain,
+            limit_excess,
         )
 
     def keypose(self, ev: Evaluation, i: int, name: str, transition: int, effector: str | None,
@@ -262,7 +298,8 @@ class PoseBuilder:
 
     # -------------------------------------------------------------- searches
     def check_reach(self, ev: Evaluation, i: int, contacts: dict[str, Contact], what: str) -> None:
-        """PlanningError naming the contact whose limb cannot reach its target in candidate ``i``."""
+        """PlanningError naming the contact whose limb cannot reach its target in candidate ``i`` (for a
+        robot's body also: whose joint would leave its range), with the shortfall."""
         for limb, exc in ev.limb_excess.items():
             if exc[i] > 1e-3:
                 side, part = limb.split("_")
@@ -271,9 +308,42 @@ class PoseBuilder:
                 where = f"{c.where}.target " if c else ""
                 tname = f"'{c.target}'" if c else "its target"
                 raise PlanningError(
-                    f"{where}{tname} is out of reach of {eff} at the {what} key-pose "
-                    f"(short by {exc[i]:.2f} m); move the target or the other contacts closer"
+                    f"{eff}: {c.target if c else 'its target'} {1e3 * exc[i]:.0f} mm beyond reach at the {what} "
+                    f"key-pose ({where}{tname} is out of reach of {eff}); move the target or the other contacts closer"
                 )
+        if ev.limit_excess is not None and not ev.within_limits()[i]:
+            message = self._hinge_shortfall(ev.q[i], contacts, what)
+            if message is not None:
+                raise PlanningError(message)
+
+    def _hinge_shortfall(self, q: np.ndarray, contacts: dict[str, Contact], what: str) -> str | None:
+        """For a robot's body: one line naming the contact whose limb's hinge (elbow, knee) would leave its
+        range to reach it (the target is too close or too far for the limb), with the shortfall; None when
+        no contact limb's hinge is past its range (other joints are the retargeting's to keep)."""
+        sk, d = self.sk, self.sk.dims
+        hinges = {"elbow": ("hand", d.upper_arm, d.forearm + d.palm), "knee": ("foot", d.thigh, d.shank)}
+        worst: tuple[float, str] | None = None
+        for j in self._limited:
+            name = sk.joint_names[j]
+            kind = hinges.get(name[2:])
+            if kind is None or f"{name[0]}_{kind[0]}" not in contacts:
+                continue
+            bound = sk.lower[j] if q[j] < sk.lower[j] else sk.upper[j]
+            if abs(q[j] - bound) <= LIMIT_TOL or sk.lower[j] <= q[j] <= sk.upper[j]:
+                continue
+            _, a, b = kind
+
+            def span(angle: float, a: float = a, b: float = b) -> float:
+                return float(np.sqrt(a * a + b * b + 2 * a * b * np.cos(angle)))
+
+            gap = span(abs(q[j])) - span(abs(bound))
+            eff = f"{name[0]}_{kind[0]}"
+            line = (f"{eff}: {contacts[eff].target} {1e3 * abs(gap):.0f} mm {'too close' if gap < 0 else 'beyond reach'} "
+                    f"at the {what} key-pose ({name} would pass its range [{sk.lower[j]:.2f}, {sk.upper[j]:.2f}] rad "
+                    f"by {abs(q[j] - bound):.2f} rad); move the target or the other contacts")  # fmt: skip
+            if worst is None or abs(gap) > worst[0]:
+                worst = (abs(gap), line)
+        return None if worst is None else worst[1]
 
     def fit_lean(self, root: np.ndarray, yaw: float, lean0: float, contacts, support, need_balance: bool,
                  swing=None, hand_air=None) -> tuple[Evaluation, int]:  # fmt: skip
@@ -285,7 +355,7 @@ class PoseBuilder:
             else np.array([lean0])
         )
         ev = self.evaluate(np.tile(root, (len(leans), 1)), yaw, leans, contacts, support, swing, hand_air)
-        arms_ok = np.ones(len(leans), bool)
+        arms_ok = ev.within_limits()
         for strain in ev.arm_strain.values():
             arms_ok &= strain <= REACH_TOL
         ok = arms_ok & (ev.margin >= self.s.balance_margin if need_balance else True)
@@ -323,7 +393,7 @@ class PoseBuilder:
         finite = np.isfinite(z)
         ev = self.evaluate(np.column_stack([xy, np.where(finite, z, 0.0)]), yaw, np.full(len(ts), lean), contacts,
                            support, swing, hand_air)  # fmt: skip
-        ok = finite & (ev.margin >= self.s.balance_margin) & (ev.excess <= 1e-3)
+        ok = finite & (ev.margin >= self.s.balance_margin) & (ev.excess <= 1e-3) & ev.within_limits()
         relaxed = ok.copy()
         for strain in ev.arm_strain.values():
             ok &= strain <= REACH_TOL

@@ -3,7 +3,7 @@ MuJoCo with every check at the op3.toml thresholds, get the verdict "pass".
 
 Each test runs the whole pipeline from the scenario file: synth -> retarget -> simulate, through the
 library calls the CLI uses (synth and retarget by the session fixture ``shipped_pipeline`` of
-tests/conftest.py, which tests/retarget/test_scenarios.py shares; the dry-run here). A failing
+tests/conftest.py, which the retarget tests share; the dry-run here). A failing
 check is named in the assertion with its worst value and threshold.
 """
 
@@ -24,7 +24,7 @@ def _params(names: list[str]) -> list:
     ]
 
 
-pytestmark = [pytest.mark.slow(seconds=6), pytest.mark.xdist_group("shipped")]
+pytestmark = pytest.mark.slow(seconds=6)
 
 
 @pytest.mark.parametrize("name", _params(["chair_sit", "chair_stand", "box_step_up"]))

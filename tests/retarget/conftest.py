@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from keyrobot.motion import load_motion
 from keyrobot.retarget import retarget
 from keyrobot.robot_config import RobotConfig, load_robot_config
 from tests.retarget.support import march_motion, squat_motion, with_hand_on_ground
@@ -25,4 +26,18 @@ def retargeted(op3: RobotConfig) -> dict:
     ):
         robot_motion, report = retarget(motion, op3)
         out[name] = (motion, robot_motion, report)
+    return out
+
+
+SHIPPED = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
+
+
+@pytest.fixture(scope="session")
+def shipped(shipped_pipeline) -> dict:
+    """name -> (character motion, robot motion, report) for the shipped scenarios (synth, then retarget),
+    from the session's ``shipped_pipeline`` (tests/conftest.py), which tests/integration shares."""
+    out = {}
+    for name in SHIPPED:
+        character, robot_motion, report = shipped_pipeline(name)
+        out[name] = (load_motion(character), load_motion(robot_motion), report)
     return out

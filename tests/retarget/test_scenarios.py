@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from keyrobot.motion import Motion, load_motion
 from keyrobot.robot_config import RobotConfig
 from keyrobot.scene import scene_from_dict
 from tests.retarget.support import com_margins, measure, quasi_static_mask, stance_runs
@@ -26,20 +25,14 @@ MARGIN = 0.05
 SLIDE_LIMITATIONS = {
     "bicycle_mount": "the OP3 cannot mount the scaled bicycle: the handlebars are ~0.3 m out of reach and the "
     "saddle 5 cm off; the stance rows become infeasible and the feet are dragged",
+    "ladder_climb": "with balance on every frame (hands push, no grasp exemption) the human-scale ladder is beyond the "
+    "OP3: at the left foot's lift-off (13.4 s) the hands are 116-157 mm off their rungs, the balance rows conflict "
+    "with the stances and the foot slides 5.7 mm in the fallback; op3/ladder_climb replaces it",
 }
 
 
-# the shipped scenarios are retargeted once per worker (tests/conftest.py), shared with tests/integration
-pytestmark = [pytest.mark.slow(seconds=12), pytest.mark.xdist_group("shipped")]
-
-
-@pytest.fixture(scope="module")
-def shipped(shipped_pipeline) -> dict[str, tuple[Motion, Motion, dict]]:
-    out = {}
-    for name in SCENARIOS:
-        character, robot_motion, report = shipped_pipeline(name)
-        out[name] = (load_motion(character), load_motion(robot_motion), report)
-    return out
+# ``shipped`` (tests/retarget/conftest.py) is built once per worker; its users share one (tests/conftest.py)
+pytestmark = pytest.mark.slow(seconds=12)
 
 
 @pytest.fixture(scope="module")
