@@ -37,7 +37,7 @@ def test_demo_renders_the_dry_run_it_judged(demo_folder: tuple[Path, int]) -> No
     from keyrobot.safety.video import video_available
 
     out, _ = demo_folder
-    if video_available():  # the reason video is impossible here (no imageio-ffmpeg), or None
+    if video_available():  # why MP4 output is impossible here (no imageio-ffmpeg); empty when it works
         assert VIDEOS == []
         return
     assert [path for _, path in VIDEOS] == [out / "dry_run.mp4"]
