@@ -2,22 +2,16 @@
 MuJoCo with every check at the op3.toml thresholds and the default robust sweep (6 variants, 5 must pass), get
 the verdict "pass".
 
-Each test runs the whole pipeline from the scenario file (nothing cached between runs): synth ->
-retarget -> simulate, through the library calls the CLI uses. A failing check is named in the
-assertion with its worst value and threshold.
+Each test runs the whole pipeline from the scenario file: synth -> retarget -> simulate, through the
+library calls the CLI uses (synth and retarget by the session fixture ``shipped_pipeline`` of
+tests/conftest.py, which the retarget tests share; the dry-run here). A failing
+check is named in the assertion with its worst value and threshold.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
-from keyrobot.motion import load_motion, save_motion
-from keyrobot.planning.scenario import load_scenario
-from keyrobot.planning.synthesize import synthesize
-from keyrobot.retarget import RetargetOptions, retarget
-from keyrobot.robot_config import load_robot_config
 from keyrobot.safety import dry_run
 
 # scenarios that do not pass yet, with the measured reason (strict: a pass fails the xfail)
@@ -37,15 +31,12 @@ def _params(names: list[str]) -> list:
     ]
 
 
+pytestmark = pytest.mark.slow(seconds=6)
+
+
 @pytest.mark.parametrize("name", _params(["chair_sit", "chair_stand", "box_step_up"]))
-def test_shipped_scenario_passes_the_dry_run(name: str, tmp_path: Path) -> None:
-    character = tmp_path / "motion.npz"
-    save_motion(synthesize(load_scenario(name)).motion, character)
-    robot_motion, _ = retarget(
-        load_motion(character), load_robot_config("op3"), RetargetOptions(input_path=character)
-    )
-    robot_path = tmp_path / "robot_motion.npz"
-    save_motion(robot_motion, robot_path)
+def test_shipped_scenario_passes_the_dry_run(name: str, shipped_pipeline) -> None:
+    _, robot_path, _ = shipped_pipeline(name)
     report = dry_run(robot_path)
     failed = [
         f"{c['name']}: worst {c['worst']:.4g} {c['unit']} (threshold {c['threshold']:.4g}) at "

@@ -31,6 +31,10 @@ SLIDE_LIMITATIONS = {
 }
 
 
+# ``shipped`` (tests/retarget/conftest.py) is built once per worker; its users share one (tests/conftest.py)
+pytestmark = pytest.mark.slow(seconds=12)
+
+
 @pytest.fixture(scope="module")
 def measured(shipped: dict, op3: RobotConfig) -> dict:
     return {name: measure(robot_motion, op3) for name, (_, robot_motion, _) in shipped.items()}
