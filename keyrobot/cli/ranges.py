@@ -73,8 +73,8 @@ RANGES: dict[tuple[str, str], Range | str] = {
     ("synth", "height"): Range(1.0, 2.5, "m"),
     ("retarget", "margin"): Range(0.0, 0.5, "rad"),
     ("simulate", "rate"): Range(*RATE_HZ, "Hz"),
-    ("simulate", "timestep"): Range(0.0001, 0.01, "s"),
-    ("simulate", "robust"): Range(0, 1000),
+    ("simulate", "timestep"): Range(0.0005, 0.005, "s"),  # keyrobot.safety.options.TIMESTEP_RANGE
+    ("simulate", "robust"): Range(0, 100),
     ("simulate", "seed"): Range(0, 2**32 - 1),
     ("simulate", "jobs"): Range(1, 256),
     ("play", "baud"): BAUD,

@@ -290,7 +290,7 @@ MAX_LEVEL_RAD = 0.1  # never rotate a start pose by more: a plan further off its
 
 
 def _grounded_feet(scene: Scene, motion: Motion) -> list[str]:
-    """Foot effectors (with a sole box) planned on the ground at the first frame."""
+    """Foot effectors (with a sole polygon) planned on the ground at the first frame."""
     if "ground" not in motion.target_names:
         return []
     ground = motion.target_names.index("ground")
@@ -298,7 +298,7 @@ def _grounded_feet(scene: Scene, motion: Motion) -> list[str]:
     return [
         effector
         for c, effector in enumerate(motion.contact_names)
-        if first[c] == ground and effector in scene.foot_boxes
+        if first[c] == ground and effector in scene.foot_polygons
     ]
 
 

@@ -88,7 +88,7 @@ def test_pass_rate_option_out_of_range_exit_2(files, capsys, value):
     code, err = run(capsys, motion, "--robot", config, "--yes", "--min-robust-pass-rate", value)
     assert code == 2
     (line,) = _error_lines(err)
-    assert "--min-robust-pass-rate is" in line and "allowed range [0, 1]" in line
+    assert f"--min-robust-pass-rate {value}" in line and "outside the allowed range 0..1" in line
 
 
 def _fake_bus(monkeypatch, config_path, start=None):

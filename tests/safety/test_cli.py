@@ -27,9 +27,9 @@ def test_safe_motion_exits_0_and_writes_the_report_beside_it(saved, capsys, tmp_
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--robust", "-1"], "--robust is -1, allowed [0, 100]"),
-        (["--timestep", "1"], "timestep (--timestep) is 1.0, allowed range [0.0005, 0.005] s"),
-        (["--rate", "nan"], "rate_hz (--rate) is nan, allowed range [10, 1000] Hz"),
+        (["--robust", "-1"], "--robust -1 is outside the allowed range 0..100"),
+        (["--timestep", "1"], "--timestep 1 is outside the allowed range 0.0005..0.005 s"),
+        (["--rate", "nan"], "--rate nan is outside the allowed range 20..1000 Hz"),
     ],
 )
 def test_options_are_range_checked(saved, capsys, tmp_path, argv, message):

@@ -226,7 +226,7 @@ class Slip(Check):
                     run = rows[a:b]
                     if len(run) < 2:
                         continue
-                    if effector in ctx.scene.foot_boxes:
+                    if effector in ctx.scene.foot_polygons:
                         drift = _material_drift(ctx, effector, bodies, k, run, load[a:b] > min_load)
                     else:
                         drift = np.linalg.norm(site[run] - site[run[0]], axis=1)
