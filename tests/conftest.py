@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import fcntl
+import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -46,9 +49,9 @@ def make_motion_fixture():
 def shipped_pipeline(tmp_path_factory: pytest.TempPathFactory):
     """``get(name)`` -> (character path, robot motion path, retarget report) of a shipped scenario.
 
-    Synthesised, saved, loaded and retargeted onto the OP3 the way the CLI does it, once per test
-    process (each pytest-xdist worker has its own folder and cache); the modules that use it share
-    the ``xdist_group`` "shipped" (below) so one worker computes each scenario once.
+    Synthesised, saved, loaded and retargeted onto the OP3 the way the CLI does it, once per test run:
+    the first pytest-xdist worker to ask computes it under a file lock in a folder every worker of
+    the run shares (the parent of the workers' own temporary folders), the others load its files.
     """
     from keyrobot.motion import load_motion, save_motion
     from keyrobot.planning.scenario import load_scenario
@@ -56,21 +59,27 @@ def shipped_pipeline(tmp_path_factory: pytest.TempPathFactory):
     from keyrobot.retarget import RetargetOptions, retarget
     from keyrobot.robot_config import load_robot_config
 
-    folder = tmp_path_factory.mktemp("shipped")
-    robot = load_robot_config("op3")
+    root = tmp_path_factory.getbasetemp()
+    folder = (root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root) / "shipped"
+    folder.mkdir(exist_ok=True)
     cache: dict[str, tuple[Path, Path, dict]] = {}
 
     def get(name: str) -> tuple[Path, Path, dict]:
         if name not in cache:
-            character = save_motion(synthesize(load_scenario(name)).motion, folder / f"{name}.npz")
-            robot_motion, report = retarget(
-                load_motion(character), robot, RetargetOptions(input_path=character)
-            )
-            cache[name] = (
-                Path(character),
-                Path(save_motion(robot_motion, folder / f"{name}.robot.npz")),
-                report,
-            )
+            character, robot_path = folder / f"{name}.npz", folder / f"{name}.robot.npz"
+            report_path = folder / f"{name}.report.json"  # written last: its presence means complete
+            with (folder / f"{name}.lock").open("w") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)
+                if not report_path.is_file():
+                    save_motion(synthesize(load_scenario(name)).motion, character)
+                    robot_motion, report = retarget(
+                        load_motion(character),
+                        load_robot_config("op3"),
+                        RetargetOptions(input_path=character),
+                    )
+                    save_motion(robot_motion, robot_path)
+                    report_path.write_text(json.dumps(report))
+            cache[name] = (character, robot_path, json.loads(report_path.read_text()))
         return cache[name]
 
     return get
@@ -85,8 +94,6 @@ def _uses_module_fixture(item: pytest.Item) -> bool:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Scheduling for pytest-xdist (``--dist loadgroup``, pyproject.toml), the same in a serial run.
 
-    - Every module with a test that needs ``shipped_pipeline`` (directly or through another fixture)
-      joins the group ``shipped``, so each shipped scenario is retargeted once.
     - A module with a module-scoped fixture is one ``xdist_group`` (unless it names its own), so the
       fixture is built once and its tests see the state they would in a serial run.
     - Units (a group, else a test) holding a test marked ``slow`` run first, the longest first
@@ -94,19 +101,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
       ending the run on one worker.
     """
 
-    def module(item: pytest.Item) -> str:
-        return item.nodeid.split("::")[0]
-
-    shipped_modules = {
-        module(item) for item in items if "shipped_pipeline" in getattr(item, "fixturenames", ())
-    }
     for item in items:
-        if item.get_closest_marker("xdist_group") is not None:
-            continue
-        if module(item) in shipped_modules:
-            item.add_marker(pytest.mark.xdist_group("shipped"))
-        elif _uses_module_fixture(item):
-            item.add_marker(pytest.mark.xdist_group(module(item)))
+        if item.get_closest_marker("xdist_group") is None and _uses_module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
 
     def unit(item: pytest.Item) -> str:  # what loadgroup hands a worker at once: a group, else one test
         group = item.get_closest_marker("xdist_group")

@@ -35,7 +35,7 @@ SHIPPED = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_c
 @pytest.fixture(scope="session")
 def shipped(shipped_pipeline) -> dict:
     """name -> (character motion, robot motion, report) for the shipped scenarios (synth, then retarget),
-    from the session's ``shipped_pipeline`` (tests/conftest.py), which tests/integration shares."""
+    from ``shipped_pipeline`` (tests/conftest.py: once per run, shared by the workers and tests/integration)."""
     out = {}
     for name in SHIPPED:
         character, robot_motion, report = shipped_pipeline(name)

@@ -31,7 +31,7 @@ SLIDE_LIMITATIONS = {
 }
 
 
-# ``shipped`` (tests/retarget/conftest.py) is built once per worker; its users share one (tests/conftest.py)
+# ``shipped`` (tests/retarget/conftest.py) is synthesised and retargeted once per run (tests/conftest.py)
 pytestmark = pytest.mark.slow(seconds=12)
 
 
