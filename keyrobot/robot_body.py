@@ -789,12 +789,23 @@ def _retarget_value(config: RobotConfig, key: str, default: object) -> object:
     return config.section("retarget").get(key, default)
 
 
+_CACHE: dict[tuple[str, str, str, int], RobotBody] = {}
+
+
 def robot_body(config: RobotConfig) -> RobotBody:
     """Measure the robot of ``config`` on its compiled MJCF (see the module docstring for the rules).
 
+    Measured once per config and MJCF file state (cached; treat the arrays as read-only).
     Raises ``ConfigError`` naming the MJCF and what it lacks when a leg, an arm, a foot's collision
     geoms or a hand point cannot be found.
     """
+    key = (str(config.path), config.sha256, str(config.mjcf_path), config.mjcf_path.stat().st_mtime_ns)
+    if key not in _CACHE:
+        _CACHE[key] = _measure_body(config)
+    return _CACHE[key]
+
+
+def _measure_body(config: RobotConfig) -> RobotBody:
     measurer = _Measurer(config)
     m, d = measurer.model, measurer.data
     limbs = [_Limb(measurer, bodies) for bodies in measurer.limbs()]

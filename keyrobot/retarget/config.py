@@ -384,12 +384,13 @@ def parse_retarget_section(
     for name, entry in _check_keys(effector_tables, "effectors.", set(effector_tables), source).items():
         key = f"effectors.{name}."
         _check_keys(entry, key, _EFFECTOR_KEYS, source)
-        if "site" not in entry and (body is None or name not in EFFECTOR_SITES):
+        if "site" not in entry and name not in EFFECTOR_SITES:
             derivable = ", ".join(EFFECTOR_SITES)
             raise _fail(
                 source, f"{key}site", f"is required but missing (derived from the MJCF only for {derivable})"
             )
-        item: dict[str, Any] = {"effector": name}
+        # without the body, a standard effector gets its conventional site name (the body may rename it)
+        item: dict[str, Any] = {"effector": name, "site": EFFECTOR_SITES.get(name, "")}
         if "site" in entry:
             item["site"] = _string(entry, key, "site", source)
         for flag in ("orientation", "match_width", "match_forward"):
