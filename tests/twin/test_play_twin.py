@@ -6,12 +6,13 @@ shortest passing shipped scenario, goes through synth, retarget and the dry-run 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from motions import ankle_lean, hold_stand, save  # the safety tests' model-built robot motions
+from motions import FPS, ankle_lean, hold_stand, save  # the safety tests' model-built robot motions
 
 from keyrobot.cli import main
 from keyrobot.dynamixel.bus import DynamixelBus
@@ -22,10 +23,20 @@ from keyrobot.safety import dry_run
 from keyrobot.twin import twin_bus
 
 
+def leaning_back(config):
+    """A motion that starts leaning 0.35 rad back about the ankles (past recovery) and leans on to 0.8 rad."""
+    full = ankle_lean(config, -0.8, seconds=1.0, hold=1.5)
+    k = int(0.45 * FPS)  # the min-jerk lean passes 0.35 rad at 45 % of its second
+    sliced = {name: getattr(full, name)[k:] for name in ("joint_positions", "root_position", "root_orientation",
+                                                          "contact_targets")}  # fmt: skip
+    return dataclasses.replace(full, times=full.times[k:] - full.times[k], **sliced)
+
+
 def test_a_motion_that_falls_in_the_dry_run_falls_on_the_twin_and_play_stops(
     op3_no_watchdog, tmp_path, capsys
 ):
-    path = save(ankle_lean(op3_no_watchdog, -0.8, seconds=1.0, hold=1.5), tmp_path, "fall")
+    # it falls from its first frame on, so it falls on the twin whenever the monitor stops the stream
+    path = save(leaning_back(op3_no_watchdog), tmp_path, "fall")
     report = dry_run(path, op3_no_watchdog)
     assert report["verdict"] == "fail" and "fall_tilt" in [
         c["name"] for c in report["checks"] if not c["passed"]
@@ -41,7 +52,7 @@ def test_a_motion_that_falls_in_the_dry_run_falls_on_the_twin_and_play_stops(
     assert (
         log["stop_reason"] in ("hardware_error", "tracking_error") and log["meta"]["stop_policy"] == "relax"
     )
-    assert log["meta"]["twin"]["fell"] and "twin: FELL" in out
+    assert log["meta"]["twin"]["fell"] and "twin: FELL" in out, (log["meta"]["twin"], log["stop_reason"], out)
     assert "sim-to-sim gap" in out and log["meta"]["sim_gap"]["compared_cycles"] > 0
     assert (
         f"twin video: {video}" in out and video.stat().st_size > 10_000
