@@ -9,9 +9,13 @@
    and its heel lift follows a PCHIP of the key lifts (6-DOF leg IK); a palm is held (arm
    IK, same elbow pole rule as the key-poses); a seated pelvis rolls about its seat point.
    A swinging foot or hand follows its Appendix B Bezier (ankle or palm) with the curve
-   parameter a PCHIP through (prep 0, transit s_ext, touchdown 1); the foot keeps the
-   rotation of the joint interpolation. At key-poses every correction reproduces the key
-   pose exactly, so the result stays continuous.
+   parameter a monotone cubic Hermite through (prep 0, transit s_ext, touchdown 1); the
+   swinging foot's rotation slerps prep -> transit -> touchdown (the key-poses' own foot
+   rotations), starting after 15 % of the first half and complete 30 % before touchdown, so
+   the foot lifts off and lands level; in the air its ankle angles stay within their ranges.
+   A swinging palm beyond a comfortable reach is pulled in smoothly. Free arms keep the
+   joint interpolation. A DOF the body lacks (a robot's toes) stays at zero. At key-poses
+   every correction reproduces the key pose exactly, so the result stays continuous.
 """
 
 from __future__ import annotations
@@ -172,7 +176,8 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
                 R_root[frames], root[frames] + offs[side][frames], ankle, R_foot, d.thigh, d.shank
             )
             q[frames, a : a + 6] = sol.angles
-            q[frames, sk.joint_index(f"{side}_toe")] = -lift
+            toe = sk.joint_index(f"{side}_toe")
+            q[frames, toe] = 0.0 if sk.fixed[toe] else -lift
         for f0, f1, f2, P, s_ext in _swings(keyposes, key_frames, eff):
             fr = np.arange(f0, f2 + 1)
             s = swing_parameter(times[[f0, f1, f2]], s_ext, times[fr])
