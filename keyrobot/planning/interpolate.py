@@ -232,6 +232,7 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             q[held, a + 4 : a + 6] = 0.0
 
     q = np.unwrap(q, axis=0)  # analytic IK answers in (-pi, pi]: keep every joint continuous
+    q[:, sk.fixed] = 0.0  # the DOFs the body lacks stay at zero
 
     # Contact table.
     names = tuple(e for e in CONTACT_ORDER if any(e in kp.contacts for kp in keyposes))

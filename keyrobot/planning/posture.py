@@ -166,6 +166,7 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
         reach = np.linalg.norm(palm - shoulder, axis=1)
         near, far = arm_band(sk, side)
         comfort[f"{side}_arm"] = np.where(held, np.maximum(np.maximum(reach - far, near - reach), 0), 0)
+    q[:, sk.fixed] = 0.0  # the DOFs the body lacks (a robot's toes, spine, wrists) stay at zero
     worst = np.max(np.stack(list(excess.values()), 0), 0) if excess else np.zeros(N)
     com = np.einsum("nsi,s->ni", seg_com, masses) / masses.sum()
     return PostureResult(q, R_root, worst, excess, comfort, com)
