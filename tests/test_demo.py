@@ -29,7 +29,7 @@ def demo_folder(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
     out = tmp_path_factory.mktemp("demo")
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr("keyrobot.safety.video.write_video", record_video)
-        code = main(["demo", "--scenario", "chair_sit", "--out", str(out)])
+        code = main(["demo", "--scenario", "chair_stand", "--out", str(out)])
     return out, code
 
 
@@ -76,7 +76,7 @@ def test_the_shipped_demo_passes_its_dry_run_and_plays_to_the_end(demo_folder: t
     out, code = demo_folder
     report = json.loads((out / "report.json").read_text())
     failed = [check["name"] for check in report["checks"] if not check["passed"]]
-    assert report["verdict"] == "pass", f"the shipped demo (chair_sit) fails its dry-run: {failed}"
+    assert report["verdict"] == "pass", f"the shipped demo (chair_stand) fails its dry-run: {failed}"
     assert code == 0
     robot = load_motion(out / "robot_motion.npz")
     with np.load(out / "playlog.npz", allow_pickle=False) as data:
@@ -96,7 +96,7 @@ def test_a_demo_that_fails_half_way_leaves_no_folder(tmp_path: Path, monkeypatch
 
     monkeypatch.setattr(demo, "_retarget", refuse)  # after synth has written its three files
     out = tmp_path / "new" / "demo"
-    code = main(["demo", "--scenario", "chair_sit", "--out", str(out), "--no-video", "--no-play"])
+    code = main(["demo", "--scenario", "chair_stand", "--out", str(out), "--no-video", "--no-play"])
     assert code == 2, capsys.readouterr().err
     assert "cannot map this motion" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []

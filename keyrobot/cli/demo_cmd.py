@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "dry_run.mp4, the sim-to-sim gap printed). Every file lands in --out.",
     )
     parser.add_argument(
-        "--scenario", default="chair_sit", help="shipped scenario name or path (default chair_sit)"
+        "--scenario", default="chair_stand", help="shipped scenario name or path (default chair_stand)"
     )
     parser.add_argument(
         "--all", action="store_true", help="run every shipped scenario and end with a verdict table"

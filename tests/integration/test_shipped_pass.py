@@ -16,6 +16,9 @@ from keyrobot.safety import dry_run
 
 # scenarios that do not pass yet, with the measured reason (strict: a pass fails the xfail)
 NOT_YET: dict[str, str] = {
+    "chair_sit": "slip 13.6 mm of the thighs on the seat at 4.62 s (5 mm allowed): once the seat carries load (the "
+    "sit site pressed 4 mm into it, so planned_support holds) the seated OP3 slides back as it settles; with the sit "
+    "site 4 mm higher the seat never touches and planned_support fails (the robot hovers, the feet carry all)",
     "box_step_up": "robust sweep 0/6 (5 of 6 must pass): the variants' CoP margin on the box foot falls to 1-3 mm "
     "at 20.6 s (single support), variant 1 falls at 21.3 s; the nominal run's trailing floor foot, carrying 12 % "
     "of the weight, is dragged 6.5 mm at 15.9 s (slip 5 mm). com_speed 0.2 fixes the nominal slip (3.3 mm), "

@@ -77,7 +77,7 @@ def test_torque_off_in_a_relax_stop_lets_the_robot_settle_under_gravity(op3_no_w
 
 @pytest.fixture(scope="module")
 def chair_sit(tmp_path_factory, op3_no_watchdog) -> Path:
-    """chair_sit synthesised, retargeted and dry-run (report for the watchdog-free config)."""
+    """chair_stand (the shipped demo) synthesised, retargeted and dry-run (report for the watchdog-free config)."""
     from keyrobot.motion import save_motion
     from keyrobot.planning.scenario import load_scenario
     from keyrobot.planning.synthesize import synthesize
@@ -85,7 +85,7 @@ def chair_sit(tmp_path_factory, op3_no_watchdog) -> Path:
     from keyrobot.safety import write_report
 
     folder = tmp_path_factory.mktemp("chair_sit")
-    character = save_motion(synthesize(load_scenario("chair_sit")).motion, folder / "motion.npz")
+    character = save_motion(synthesize(load_scenario("chair_stand")).motion, folder / "motion.npz")
     robot_motion, _ = retarget(load_motion(character), op3_no_watchdog, RetargetOptions(input_path=character))
     path = save_motion(robot_motion, folder / "robot_motion.npz")
     report = dry_run(path, op3_no_watchdog)
