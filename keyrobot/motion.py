@@ -9,7 +9,7 @@ that does not follow the schema, with a message naming the file and the field.
 
 from __future__ import annotations
 
-import hashlib
+import io
 import json
 import os
 import tempfile
@@ -18,11 +18,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, BinaryIO, Literal
 
 import numpy as np
 
 from keyrobot.errors import MotionFormatError
+from keyrobot.hashing import sha256_file  # re-exported: stages import it from here
 
 SCHEMA_VERSION = 1
 KINDS = ("character", "robot")
@@ -191,15 +192,6 @@ def new_provenance(inputs: Mapping[str, str | Path] | None = None, **extra: Any)
     return record
 
 
-def sha256_file(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def save_motion(motion: Motion, path: str | Path) -> Path:
     """Validate and write ``motion`` to ``path`` (.npz) atomically; returns the path.
 
@@ -231,17 +223,45 @@ def save_motion(motion: Motion, path: str | Path) -> Path:
     return path
 
 
-def load_motion(path: str | Path, kind: MotionKind | None = None) -> Motion:
-    """Read and validate a motion file; with ``kind``, also require that kind."""
+MAX_ARCHIVE_BYTES = 1 << 30  # uncompressed: an hour of 20 joints at 1 kHz is about 0.6 GB
+
+
+def _read_archive(path: Path | BinaryIO, source: str) -> dict[str, np.ndarray]:
+    """Every array of a ``.npz``, or ``MotionFormatError``: whatever a damaged or foreign archive raises
+    (``BadZipFile``, ``NotImplementedError`` for an unknown compression, ``zlib.error``, an encrypted
+    member's ``RuntimeError``, a truncated array's ``ValueError``) is a file that is not a motion.
+    Sizes are checked before anything is inflated, so a zip bomb is refused, not allocated. ``path`` may
+    also be an open binary file (bytes already read, in a ``BytesIO``)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            size = sum(member.file_size for member in archive.infolist())
+        if not isinstance(path, Path):
+            path.seek(0)
+        if size > MAX_ARCHIVE_BYTES:
+            raise MotionFormatError(
+                f"{source}: the archive inflates to {size / 2**20:.0f} MiB, more than the "
+                f"{MAX_ARCHIVE_BYTES / 2**20:.0f} MiB a motion file may hold"
+            )
+        with np.load(path, allow_pickle=False) as archive:
+            return {name: archive[name] for name in archive.files}
+    except MotionFormatError:
+        raise
+    except Exception as error:  # any failure to read the archive means the same
+        reason = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
+        raise MotionFormatError(f"{source}: not a readable motion .npz file ({reason})") from None
+
+
+def load_motion(path: str | Path, kind: MotionKind | None = None, *, data: bytes | None = None) -> Motion:
+    """Read and validate a motion file; with ``kind``, also require that kind.
+
+    With ``data`` the motion is parsed from those bytes (the file's content read once by the caller,
+    e.g. the bytes the playback gate hashed) and ``path`` only names it in messages.
+    """
     path = Path(path)
     source = str(path)
-    if not path.is_file():
+    if data is None and not path.is_file():
         raise MotionFormatError(f"{source}: no such motion file")
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            contents = {name: archive[name] for name in archive.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
-        raise MotionFormatError(f"{source}: not a readable motion .npz file ({error})") from None
+    contents = _read_archive(io.BytesIO(data) if data is not None else path, source)
     missing = sorted(set(_ALL_FIELDS) - set(contents))
     if missing:
         raise MotionFormatError(

@@ -8,13 +8,14 @@ written into one folder. The play stage goes through the same safety gate as
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from keyrobot.errors import InputError
+from keyrobot.errors import InputError, KeyrobotError
 
 DEFAULT_OUT = Path("keyrobot-demo")
 
@@ -36,10 +37,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "demo",
         help="run synth, retarget, simulate and play on a shipped scenario (emulated bus)",
         description="Synthesise a shipped scenario, retarget it onto the default robot (OP3-class), dry-run it "
-        "in MuJoCo and play it on a fresh emulated servo bus. Every file lands in --out.",
+        "in MuJoCo and play it on a fresh emulated servo bus, then once more on the MuJoCo twin (twin.mp4 beside "
+        "dry_run.mp4, the sim-to-sim gap printed). Every file lands in --out.",
     )
     parser.add_argument(
-        "--scenario", default="chair_sit", help="shipped scenario name or path (default chair_sit)"
+        "--scenario", default="chair_stand", help="shipped scenario name or path (default chair_stand)"
     )
     parser.add_argument(
         "--all", action="store_true", help="run every shipped scenario and end with a verdict table"
@@ -50,6 +52,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--robot", default="op3", help="robot config path or shipped name (default op3)")
     parser.add_argument("--no-video", action="store_true", help="skip the off-screen MP4 of the dry-run")
     parser.add_argument("--no-play", action="store_true", help="stop after the dry-run")
+    parser.add_argument(
+        "--no-twin", action="store_true",
+        help="skip playing the motion again on the MuJoCo twin (its video twin.mp4 and the sim-to-sim gap)",
+    )  # fmt: skip
     parser.set_defaults(func=run)
 
 
@@ -59,7 +65,7 @@ def _stage(index: int, name: str, message: str) -> float:
 
 
 def run_scenario(
-    scenario_spec: str, robot_spec: str, out: Path, video: bool = True, play: bool = True
+    scenario_spec: str, robot_spec: str, out: Path, video: bool = True, play: bool = True, twin: bool = True
 ) -> DemoResult:
     """Run the four stages on one scenario, writing into ``out``; returns what happened."""
     from keyrobot.character.bvh import write_bvh
@@ -120,6 +126,8 @@ def run_scenario(
 
     if play:
         result.played = _play(robot_path, report_path, robot, out / "playlog.npz", result)
+        if twin and result.verdict == "pass":
+            _play_twin(robot_path, report_path, robot, out, video, result, dry)
     result.seconds = time.perf_counter() - started
     return result
 
@@ -145,12 +153,16 @@ def _retarget_summary(report: dict[str, Any]) -> str:
 
 
 def _dry_run(robot_path: Path, robot: Any) -> tuple[dict[str, Any], Any]:
+    """The dry-run at the rate play streams, always with the robot config's robust variants."""
+    from keyrobot.cli.play_cmd import stream_rate
     from keyrobot.safety.api import dry_run_full
+    from keyrobot.safety.options import DryRunOptions
 
-    return dry_run_full(robot_path, robot)
+    return dry_run_full(robot_path, robot, DryRunOptions(rate_hz=stream_rate(None, robot), robust=None))
 
 
 def _play(robot_path: Path, report_path: Path, robot: Any, log_path: Path, result: DemoResult) -> str:
+    from keyrobot.cli.play_cmd import emulated_setups, read_motion_once, stream_rate
     from keyrobot.dynamixel.bus import DynamixelBus
     from keyrobot.dynamixel.emulator import emulated_bus
     from keyrobot.errors import GateRefusedError
@@ -158,14 +170,18 @@ def _play(robot_path: Path, report_path: Path, robot: Any, log_path: Path, resul
     from keyrobot.playback.gate import check_gate
 
     t0 = _stage(4, "play", "streaming on a fresh emulated Protocol 2.0 bus (real dynamixel-sdk over a pty)")
+    data, motion = read_motion_once(robot_path)
+    rate = stream_rate(None, robot)
     try:
-        gate = check_gate(robot_path, robot.path, report_path, None)
+        gate = check_gate(robot_path, robot, report_path, None, rate_hz=rate, motion_bytes=data)
     except GateRefusedError as refusal:
         print(f"      not played: {refusal}")
         return "refused by the gate"
-    with emulated_bus(robot) as emulator:
+    # the emulated robot is put down at the dry-run's start pose, as a real one must be
+    with emulated_bus(emulated_setups(robot, None, gate.start_pose)) as emulator:
         bus = DynamixelBus(emulator.port, robot)
-        outcome = play(robot_path, robot, bus, PlaybackOptions(gate=gate, log_path=log_path, quiet=True))
+        options = PlaybackOptions(rate_hz=rate, gate=gate, log_path=log_path, quiet=True)
+        outcome = play(motion, robot, bus, options)
     if outcome.log_path is not None:
         result.files.append(outcome.log_path)
     summary = outcome.summary
@@ -173,18 +189,73 @@ def _play(robot_path: Path, report_path: Path, robot: Any, log_path: Path, resul
     return "completed" if outcome.completed else f"stopped: {outcome.detail}"
 
 
+def _play_twin(
+    robot_path: Path, report_path: Path, robot: Any, out: Path, video: bool, result: DemoResult, dry: Any
+) -> None:
+    """Play the motion again on the MuJoCo twin: its video beside the dry-run's, the sim-to-sim gap printed."""
+    from keyrobot.cli.twin_run import twin_session
+    from keyrobot.dynamixel.bus import DynamixelBus
+    from keyrobot.playback import PlaybackOptions, play
+    from keyrobot.playback.gate import check_gate
+    from keyrobot.safety.video import video_available
+
+    t0 = time.perf_counter()
+    print(
+        "      and on the digital twin (the same bus, MuJoCo physics behind the servos)",
+        file=sys.stderr,
+        flush=True,
+    )
+    gate = check_gate(robot_path, robot.path, report_path, None)
+    log_path = out / "twin_playlog.npz"
+    mp4 = out / "twin.mp4" if video and not video_available() else None
+    try:
+        with twin_session(robot, robot_path, None) as session:
+            bus = DynamixelBus(session.port, robot)
+            outcome = play(robot_path, robot, bus, PlaybackOptions(gate=gate, log_path=log_path, quiet=True))
+            lines = session.finish(outcome.log_path, mp4, outcome.summary.target_rate_hz, dry)
+    except KeyrobotError as error:  # the twin is an extra: its failure does not undo the demo's verdict
+        print(f"      twin playback failed: {error}")
+        return
+    if outcome.log_path is not None:
+        result.files.append(outcome.log_path)
+    if mp4 is not None:
+        result.files.append(mp4)
+    state = "completed" if outcome.completed else f"stopped: {outcome.detail}"
+    for line in [f"twin playback {state}", *lines]:
+        print(f"      {line}")
+    print(f"      ({time.perf_counter() - t0:.1f} s)")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the demo on one scenario (or all with --all); exit 0 only when every motion passed and played."""
+    from keyrobot.cli.outputs import created_folders
     from keyrobot.resources import shipped_scenarios
 
     names = shipped_scenarios() if args.all else [args.scenario]
     if not names:
         raise InputError("no shipped scenarios found in the installed package")
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.robot_config import load_robot_config
+
+    load_robot_config(args.robot)  # bad input is refused before anything is announced or written
+    for name in names:
+        load_scenario(name)
     results = []
+    fresh = created_folders(args.out)  # a demo that fails removes the folders it made
     for name in names:
         folder = args.out / Path(name).stem if args.all else args.out
         print(f"== keyrobot demo: {Path(name).stem} -> {folder}/", file=sys.stderr)
-        results.append(run_scenario(name, args.robot, folder, video=not args.no_video, play=not args.no_play))
+        made = fresh or created_folders(folder)
+        try:
+            results.append(
+                run_scenario(
+                    name, args.robot, folder, video=not args.no_video, play=not args.no_play, twin=not args.no_twin
+                )
+            )
+        except BaseException:
+            if made:
+                shutil.rmtree(made[0], ignore_errors=True)
+            raise
     print()
     print(f"{'scenario':<16} {'dry-run':<8} {'playback':<24} {'time':>7}")
     for r in results:

@@ -22,6 +22,7 @@ from keyrobot.playback.bus_protocol import ServoBus
 from keyrobot.playback.clock import DEFAULT_SPIN_NS, DeadlineClock
 from keyrobot.playback.exit_codes import ExitCode, StopReason
 from keyrobot.playback.gate import GateDecision, check_gate
+from keyrobot.playback.limits import HOLD_LAST_RANGE_S, RATE_RANGE_HZ
 from keyrobot.playback.monitor import (
     DEFAULT_MAX_COMM_FAILURES,
     DEFAULT_MAX_TEMPERATURE_C,
@@ -108,20 +109,63 @@ def _setting(explicit: Any, section: dict[str, Any], key: str, default: Any) -> 
     return explicit if explicit is not None else section.get(key, default)
 
 
+# the numbers of a robot config's [playback] table: (low, high, low end excluded, integer)
+_SECTION_RANGES: dict[str, tuple[float, float, bool, bool]] = {
+    "rate_hz": (*RATE_RANGE_HZ, False, False),
+    "max_comm_failures": (1, 1000, False, True),
+    "max_tracking_error": (0.0, math.pi, True, False),
+    "max_temperature_c": (0.0, 100.0, True, False),
+}
+
+
+def check_playback_section(section: dict[str, Any], source: Any) -> None:
+    """Refuse a ``[playback]`` value of the wrong type or outside its range, naming file, key and range."""
+    for key, (low, high, open_low, integer) in _SECTION_RANGES.items():
+        if key not in section:
+            continue
+        value = section[key]
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        inside = (
+            number and math.isfinite(value) and (value > low if open_low else value >= low) and value <= high
+        )
+        if not inside or (integer and not isinstance(value, int)):
+            allowed = f"{'> ' if open_low else ''}{low:g}..{high:g}" + (" (an integer)" if integer else "")
+            raise InputError(f"robot config {source}: key 'playback.{key}' is {value!r}, allowed: {allowed}")
+    if "on_stop" in section and section["on_stop"] not in POLICIES:
+        raise InputError(
+            f"robot config {source}: key 'playback.on_stop' is {section['on_stop']!r}, allowed: "
+            + ", ".join(POLICIES)
+        )
+
+
 def _check_options(options: PlaybackOptions) -> None:
     """Refuse option values outside their ranges (``InputError``, exit 2), naming the option."""
     if options.read_every < 1:
         raise InputError(f"read_every (--read-every) is {options.read_every}, allowed: an integer >= 1")
-    if not options.hold_last_s >= 0:
-        raise InputError(f"hold_last_s (--hold-last) is {options.hold_last_s}, allowed: >= 0 s")
-    if not options.health_every_s > 0:
-        raise InputError(f"health_every_s is {options.health_every_s}, allowed: > 0 s")
-    if options.rate_hz is not None and not (options.rate_hz > 0 and math.isfinite(options.rate_hz)):
-        raise InputError(f"rate_hz (--rate) is {options.rate_hz}, allowed: a finite rate > 0 Hz")
+    low, high = HOLD_LAST_RANGE_S
+    if not low <= options.hold_last_s <= high:
+        raise InputError(f"hold_last_s (--hold-last) is {options.hold_last_s}, allowed: {low:g}..{high:g} s")
+    if not (options.health_every_s > 0 and math.isfinite(options.health_every_s)):
+        raise InputError(f"health_every_s is {options.health_every_s}, allowed: a finite time > 0 s")
+    low, high = RATE_RANGE_HZ
+    if options.rate_hz is not None and not low <= options.rate_hz <= high:
+        raise InputError(f"rate_hz (--rate) is {options.rate_hz}, allowed: {low:g}..{high:g} Hz")
     for name in ("max_comm_failures", "max_tracking_error", "max_temperature_c"):
         value = getattr(options, name)
-        if value is not None and not value > 0:
-            raise InputError(f"{name} is {value}, allowed: > 0")
+        if value is not None and not (value > 0 and math.isfinite(value)):
+            raise InputError(f"{name} is {value}, allowed: a finite value > 0")
+
+
+def _check_rate(rate_hz: float, watchdog_ms: int) -> None:
+    """The rate (also a config's ``[playback] rate_hz``) in range, and fast enough for the watchdog."""
+    low, high = RATE_RANGE_HZ
+    if not low <= rate_hz <= high:
+        raise InputError(f"rate_hz (--rate) is {rate_hz:g}, allowed: {low:g}..{high:g} Hz")
+    if watchdog_ms and 1e3 / rate_hz > watchdog_ms / 2:
+        raise InputError(
+            f"rate_hz (--rate) is {rate_hz:g} Hz: a period longer than half the {watchdog_ms} ms bus "
+            f"watchdog ([bus] watchdog_ms) would trip it; allowed: >= {2e3 / watchdog_ms:g} Hz"
+        )
 
 
 def _resolve(motion: Any, robot_config: Any) -> tuple[Any, Path | None, Any]:
@@ -137,7 +181,9 @@ def _resolve(motion: Any, robot_config: Any) -> tuple[Any, Path | None, Any]:
     return motion, motion_path, robot_config
 
 
-def _gate(motion_path: Path | None, robot_config: Any, options: PlaybackOptions) -> GateDecision | None:
+def _gate(
+    motion_path: Path | None, robot_config: Any, options: PlaybackOptions, rate_hz: float
+) -> GateDecision | None:
     if options.gate is not None:
         return options.gate
     if options.skip_safety_check_i_accept_the_risk:
@@ -147,7 +193,9 @@ def _gate(motion_path: Path | None, robot_config: Any, options: PlaybackOptions)
             "play() got an in-memory motion and no gate decision: pass the motion's path, or "
             "options.gate=check_gate(motion_path, robot_config.path)"
         )
-    return check_gate(motion_path, robot_config.path, options.report_path, options.min_robust_pass_rate)
+    return check_gate(
+        motion_path, robot_config, options.report_path, options.min_robust_pass_rate, rate_hz=rate_hz
+    )
 
 
 def play(
@@ -175,6 +223,7 @@ def play(
     _check_options(options)
     motion, motion_path, robot_config = _resolve(motion, robot_config)
     section = robot_config.section("playback") if hasattr(robot_config, "section") else {}
+    check_playback_section(section, getattr(robot_config, "path", "(in memory)"))
     rate_hz = float(_setting(options.rate_hz, section, "rate_hz", DEFAULT_RATE_HZ))
     on_stop = str(_setting(options.on_stop, section, "on_stop", "hold"))
     if on_stop not in POLICIES:
@@ -186,9 +235,14 @@ def play(
         ),
         float(_setting(options.max_temperature_c, section, "max_temperature_c", DEFAULT_MAX_TEMPERATURE_C)),
     )
-    gate = _gate(motion_path, robot_config, options)
-    commands = build_command_stream(motion, robot_config, rate_hz)
     watchdog_ms = int(getattr(robot_config.bus, "watchdog_ms", 0) or 0)
+    _check_rate(rate_hz, watchdog_ms)
+    gate = _gate(motion_path, robot_config, options, rate_hz)
+    if gate is not None and gate.rate_hz is not None and abs(gate.rate_hz - rate_hz) > 1e-9:
+        raise GateRefusedError(
+            f"the gate passed a report for {gate.rate_hz:g} Hz, play streams at {rate_hz:g} Hz"
+        )
+    commands = build_command_stream(motion, robot_config, rate_hz)
     settings = LoopSettings(
         options.read_every,
         max(1, round(options.health_every_s * rate_hz)),
@@ -205,6 +259,7 @@ def play(
         motion=str(motion_path) if motion_path else None,
         robot_config=str(robot_config.path),
         gate="skipped" if gate is None or gate.skipped else str(gate.report_path),
+        gate_record=gate.record() if gate is not None else None,
         on_stop=on_stop,
         limits={
             "max_comm_failures": limits.max_comm_failures,
@@ -221,6 +276,8 @@ def play(
         bus.verify()
         bus.configure()
         present = np.asarray(bus.read_present_positions(), float)
+        if gate is not None:
+            gate.check_start_pose(present, names)  # the soft start from here is the one simulated
         ramp = plan_ramp(present, commands.first, robot_config, rate_hz)
         outside = (present < robot_config.lower - 0.05) | (present > robot_config.upper + 0.05)
         if np.any(outside):
@@ -243,6 +300,7 @@ def play(
                 bus, commands, ramp, robot_config, limits, telemetry, settings, flag, options
             )
             stop = execute_stop(on_stop, bus, last, robot_config, commands.first, rate_hz, options.spin_ns)
+            verdict = _worst(verdict, stop)
     except BaseException as error:
         # An unexpected error (a driver bug, a bad value): still run the policy and keep the log.
         if torque_was_on and not telemetry.stop_reason:
@@ -251,10 +309,11 @@ def play(
             last = _last_commanded(telemetry, commands.first)
             outcome = execute_stop(on_stop, bus, last, robot_config, commands.first, rate_hz, options.spin_ns)
             telemetry.stop_policy, telemetry.stop_outcome = outcome.policy, outcome.detail
+            _count_bus_errors(telemetry, bus)
             _save(telemetry, log_path, say)
         _close(bus, opened_here, torque_off=not torque_was_on or on_stop == "relax", say=say)
         raise
-    telemetry.bus_retries = int(getattr(getattr(bus, "stats", None), "retries", 0))
+    _count_bus_errors(telemetry, bus)
     telemetry.stop_reason = verdict.reason.value
     telemetry.stop_detail = verdict.detail
     telemetry.stop_policy = stop.policy
@@ -285,6 +344,8 @@ def _run(
         "cycles": ramp_outcome.cycles,
         "comm_errors": ramp_outcome.comm_errors,
     }
+    if ramp_outcome.port_lost is not None:
+        return Verdict(StopReason.COMM_LOSS, f"soft start: {ramp_outcome.port_lost}"), ramp_outcome.last_goal
     if ramp_outcome.interrupted:
         return signal_verdict(flag), ramp_outcome.last_goal
     progress = ProgressLine(options.progress_stream, enabled=not options.quiet)
@@ -303,6 +364,27 @@ def _run(
     finally:
         progress.finish()
     return verdict, streamer.last_commanded
+
+
+def _count_bus_errors(telemetry: Telemetry, bus: ServoBus) -> None:
+    """Copy the bus's counters since open (setup, soft start, stream and stop) into the telemetry:
+    retried transactions, and every transaction that went unanswered or corrupt (retried or failed)."""
+    stats = getattr(bus, "stats", None)
+    retries, failures = int(getattr(stats, "retries", 0)), int(getattr(stats, "failures", 0))
+    telemetry.bus_retries = retries
+    telemetry.lost_packets = retries + failures
+
+
+def _worst(verdict: Verdict, stop: StopOutcome) -> Verdict:
+    """A stop whose policy could not reach the servos because the port failed is a communication loss,
+    whatever ended the stream (a signal, a tracking error): the robot is not in the policy's state."""
+    if not stop.port_lost or verdict.reason is StopReason.COMM_LOSS:
+        return verdict
+    return Verdict(
+        StopReason.COMM_LOSS,
+        f"{verdict.detail}; then the port failed, so the {stop.policy} policy did not reach the servos: "
+        f"{stop.port_lost}",
+    )
 
 
 def _last_commanded(telemetry: Telemetry, fallback: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from keyrobot.errors import CommError
+from keyrobot.errors import CommError, PortLostError
 from keyrobot.playback.bus_protocol import ServoBus
 from keyrobot.playback.clock import DeadlineClock
 
@@ -42,12 +42,14 @@ def plan_ramp(start: np.ndarray, goal: np.ndarray, robot_config: Any, rate_hz: f
 
 @dataclass(frozen=True)
 class RampOutcome:
-    """How a streamed ramp went: cycles written, write failures, and whether it was cut short."""
+    """How a streamed ramp went: cycles written, write failures, whether it was cut short, and the
+    port failure that ended it (None while the port works)."""
 
     cycles: int
     comm_errors: int
     interrupted: bool
     last_goal: np.ndarray
+    port_lost: PortLostError | None = None
 
 
 def stream_ramp(
@@ -57,10 +59,11 @@ def stream_ramp(
     should_stop: Callable[[], bool] | None = None,
     on_error: Callable[[str], None] | None = None,
 ) -> RampOutcome:
-    """Write the ramp's samples at its rate on absolute deadlines (write only, no reads).
+    """Write the ramp's samples at its rate on absolute deadlines (write only, no reads), in order.
 
-    Write failures are counted and skipped (a ramp is best effort when the bus is failing);
-    ``should_stop`` is polled once per cycle and cuts the ramp short.
+    Write failures are counted and skipped (a ramp is best effort when the bus is failing), except a
+    failed port: nothing more can be sent, so the ramp ends there; ``should_stop`` is polled once per
+    cycle and cuts the ramp short.
     """
     clock = DeadlineClock(ramp.rate_hz, spin_ns=spin_ns)
     clock.start()
@@ -69,13 +72,19 @@ def stream_ramp(
     cycles = 0
     last = ramp.samples[0]
     while True:
-        slot = clock.next_slot()
-        index = min(slot.index, n - 1)
+        clock.next_slot()
+        # one sample per cycle written: after an overrun the ramp takes longer, it never jumps ahead
+        # (a skipped sample would be a step faster than the velocity limit)
+        index = min(cycles, n - 1)
         if should_stop is not None and should_stop():
             return RampOutcome(cycles, errors, True, last)
         try:
             bus.write_goal_positions(ramp.samples[index])
             last = ramp.samples[index]
+        except PortLostError as error:
+            if on_error is not None:
+                on_error(str(error))
+            return RampOutcome(cycles + 1, errors + 1, True, last, error)
         except CommError as error:
             errors += 1
             if on_error is not None:

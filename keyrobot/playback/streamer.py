@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from keyrobot.errors import CommError, ServoHardwareError
+from keyrobot.errors import CommError, PortLostError, ServoHardwareError
 from keyrobot.playback.bus_protocol import ServoBus
 from keyrobot.playback.clock import DeadlineClock
 from keyrobot.playback.exit_codes import StopReason
@@ -131,9 +131,10 @@ class Streamer:
         gap_ns = woke_ns - self._last_write_ns
         if self._watchdog_ns and self._last_write_ns and gap_ns > self._watchdog_ns:
             return Verdict(
-                StopReason.COMM_LOSS,
+                StopReason.WATCHDOG,
                 f"no goal written for {gap_ns / 1e6:.0f} ms, longer than the {self._watchdog_ns / 1e6:.0f} ms bus "
-                "watchdog: the servos have stopped on their own (host stalled)",
+                "watchdog: the servos have stopped on their own (the host stalled, or retries on a silent bus "
+                "took that long)",
             )
         row = tel.begin_cycle(index, deadline_ns, woke_ns, skipped, late)
         goal_row = min(index, self.commands.n - 1)
@@ -152,6 +153,8 @@ class Streamer:
             self.last_commanded = goal
         except ServoHardwareError as error:
             return self._hardware(row, error)
+        except PortLostError as error:
+            return self._port_lost(row, goal, "goal write", error)
         except CommError as error:
             failed = f"goal write: {error}"
         tel.written_ns[row] = self._last_write_ns if failed is None else self.clock.now_ns()
@@ -166,6 +169,8 @@ class Streamer:
                 tel.tracking_error[row] = error_rad
             except ServoHardwareError as error:
                 return self._hardware(row, error)
+            except PortLostError as error:
+                return self._port_lost(row, goal, "position read", error)
             except CommError as error:
                 failed = f"position read: {error}"
         alert = bool(getattr(self.bus, "alerts", None)) and row - self._health_row >= _ALERT_HEALTH_EVERY
@@ -178,8 +183,12 @@ class Streamer:
                 self._health_row = row
                 tel.record_health(self.clock.now_ns(), health)
                 verdict = self.monitor.health(health) or verdict
+                if verdict is None and health_due:
+                    verdict = self._watchdog_verdict()
             except ServoHardwareError as error:
                 return self._hardware(row, error)
+            except PortLostError as error:
+                return self._port_lost(row, goal, "health read", error)
             except CommError as error:
                 failed = f"health read: {error}"
         if failed is not None:
@@ -187,6 +196,10 @@ class Streamer:
             verdict = self.monitor.comm_failed(failed) or verdict
         else:
             self.monitor.comm_ok()
+        if verdict is not None and verdict.reason in (StopReason.TRACKING_ERROR, StopReason.COMM_LOSS):
+            # a servo whose watchdog tripped stops and refuses goals: it lags (tracking) or, on a
+            # lossy bus, it is what the failed cycles did; name the true cause
+            verdict = self._watchdog_verdict() or verdict
         if self.progress is not None and self.progress.enabled:
             self._show(index, tel)
         return verdict
@@ -202,6 +215,33 @@ class Streamer:
         goal_row = min(goal_row, self.commands.n - 1)
         if self._next is None or self._next[0] != goal_row:
             self._next = (goal_row, self.cycle.prepare(self.commands.positions[goal_row]))
+
+    def _watchdog_verdict(self) -> Verdict | None:
+        """A watchdog verdict when a servo's Bus Watchdog has tripped (on a bus that can tell)."""
+        tripped_watchdogs = getattr(self.bus, "tripped_watchdogs", None)
+        if tripped_watchdogs is None or not self._watchdog_ns:
+            return None
+        try:
+            tripped = tripped_watchdogs()
+        except CommError:
+            return None
+        if not tripped:
+            return None
+        return Verdict(
+            StopReason.WATCHDOG,
+            f"the bus watchdog tripped on {', '.join(tripped)}: no packet reached "
+            f"{'it' if len(tripped) == 1 else 'them'} within {self._watchdog_ns / 1e6:.0f} ms, so "
+            f"{'it' if len(tripped) == 1 else 'they'} stopped and refused goals (packet loss or a stalled host)",
+        )
+
+    def _port_lost(self, row: int, goal: np.ndarray, what: str, error: PortLostError) -> Verdict:
+        """The port failed: no retry can help, so the stream stops at once (a communication loss)."""
+        tel = self.telemetry
+        if not np.isfinite(tel.commanded[row]).all():
+            tel.commanded[row] = goal
+            tel.written_ns[row] = self.clock.now_ns()
+        tel.record_comm_error(row, f"{what}: {error}")
+        return Verdict(StopReason.COMM_LOSS, f"{what}: {error}")
 
     def _hardware(self, row: int, error: Exception) -> Verdict:
         self.telemetry.commanded[row] = self.last_commanded

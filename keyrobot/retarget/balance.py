@@ -23,22 +23,30 @@ class SupportPolygon(NamedTuple):
     vertices: np.ndarray
 
 
+_OUTWARD = np.array([1.0, -1.0])
+_CORNERS = np.array([[1.0, 1.0, 0.0], [-1.0, 1.0, 0.0], [-1.0, -1.0, 0.0], [1.0, -1.0, 0.0]])
+
+
 def convex_hull(points_xy: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull (h, 2) of points (n, 2) (Andrew's monotone chain)."""
-    pts = np.unique(np.round(points_xy, 12), axis=0)
+    rounded = points_xy.round(12)
+    ordered = rounded[np.lexsort((rounded[:, 1], rounded[:, 0]))]  # by x, then y (as np.unique(axis=0))
+    distinct = np.logical_or.reduce(ordered[1:] != ordered[:-1], axis=1)
+    pts = np.concatenate((ordered[:1], ordered[1:][distinct]))
     if len(pts) <= 2:
         return pts
 
-    def cross(o: np.ndarray, a: np.ndarray, c: np.ndarray) -> float:
-        return float((a[0] - o[0]) * (c[1] - o[1]) - (a[1] - o[1]) * (c[0] - o[0]))
+    def cross(o: list[float], a: list[float], c: list[float]) -> float:
+        return (a[0] - o[0]) * (c[1] - o[1]) - (a[1] - o[1]) * (c[0] - o[0])
 
-    lower: list[np.ndarray] = []
-    for p in pts:
+    points = pts.tolist()  # Python floats: the chain's scalar arithmetic is 10x faster than on numpy scalars
+    lower: list[list[float]] = []
+    for p in points:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
             lower.pop()
         lower.append(p)
-    upper: list[np.ndarray] = []
-    for p in pts[::-1]:
+    upper: list[list[float]] = []
+    for p in points[::-1]:
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
@@ -46,11 +54,17 @@ def convex_hull(points_xy: np.ndarray) -> np.ndarray:
 
 
 def patch_corners(
-    p_site_world: np.ndarray, R_site_world: np.ndarray, half_size: tuple[float, ...]
+    p_site_world: np.ndarray,
+    R_site_world: np.ndarray,
+    support: tuple[float, ...] | tuple[tuple[float, float], ...],
 ) -> np.ndarray:
-    """(4, 2) ground projection of a rectangle of half sizes (x, y) [m] in a site's x-y plane."""
-    hx, hy = half_size
-    local = np.array([[hx, hy, 0.0], [-hx, hy, 0.0], [-hx, -hy, 0.0], [hx, -hy, 0.0]])
+    """(M, 2) ground projection of a support patch in a site's x-y plane: ``support`` is either the
+    half sizes (x, y) [m] of a rectangle (its 4 corners) or the (M, 2) vertices of its polygon [m]."""
+    points = np.asarray(support, float)
+    if points.ndim == 1:
+        local = _CORNERS * (points[0], points[1], 0.0)
+    else:
+        local = np.column_stack([points, np.zeros(len(points))])
     return (p_site_world + local @ R_site_world.T)[:, :2]
 
 
@@ -66,10 +80,10 @@ def support_polygon(points_xy: np.ndarray) -> SupportPolygon | None:
         return None
     if len(hull) < 3:
         return None
-    edges = np.roll(hull, -1, axis=0) - hull
-    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    return SupportPolygon(normals, np.einsum("ij,ij->i", normals, hull), hull)
+    edges = np.concatenate((hull[1:], hull[:1])) - hull  # to the next vertex
+    normals = edges[:, ::-1] * _OUTWARD  # (e_y, -e_x): outward for a counter-clockwise hull
+    normals /= np.sqrt(np.add.reduce(normals * normals, axis=1))[:, None]
+    return SupportPolygon(normals, np.add.reduce(normals * hull, axis=1), hull)
 
 
 def signed_margin(polygon: SupportPolygon, p_xy: np.ndarray) -> float:

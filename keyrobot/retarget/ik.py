@@ -1,18 +1,23 @@
-"""Whole-body differential IK per frame: a small QP on MuJoCo Jacobians, warm-started.
+"""Whole-body differential IK per frame: one small QP on MuJoCo Jacobians per Gauss-Newton step, warm-started.
 
-One Gauss-Newton step at configuration q solves for dq (nv: floating base + joints)::
+A step at configuration q solves for dq (nv: floating base 6 + joints; solver: daqp, ``qp.py``)::
 
     min  sum_k |W_k (J_k dq - e_k)|^2 + w_p^2 |dq_j - (q_posture - q_j)|^2 + lambda |dq|^2
-    s.t. lower + margin <= q_j + dq_j <= upper - margin,  |dq| <= max_step     (joint limits, trust region)
-         |q_j + dq_j - q_j,previous frame| <= k v_max dt                     (joint velocity limit)
-         A_poly (c + J_com,xy dq) <= b_poly - com_margin                     (CoM over the supports)
-         n_i' (J_2 - J_1) dq >= -0.5 (d_i - collision_distance)             (self-collision damper, per near pair)
+    s.t. J_s dq = e_s                                          supporting contacts (stance feet, seat): exact
+         lower + margin <= q_j + dq_j <= upper - margin,  |dq| <= max_step     joint limits, trust region
+         |q_j + dq_j - q_j,previous frame| <= k v_max dt                      joint velocity limit
+         A_poly (c + J_com,xy dq) <= b_poly - com_margin                      CoM inside the supports
+         |c + J_com,xy dq - c_previous frame| <= com_speed dt                  CoM speed box
+         n_i' (J_2 - J_1) dq >= -0.5 (d_i - d_min)        self-collision / floor damper, per near geom pair
 
-with e_k the site position errors (and orientation errors as rotation vectors) of the
-pelvis, feet, hands and seat tasks. Hinge-joint limits are linear in q, so they hold
-exactly after integration (the QP's row bounds are the limits themselves); the CoM and
-collision rows are re-linearised every iteration. Supporting contacts get large task
-weights and frozen targets, so they do not slide.
+e_k are the site position errors and world-frame rotation vectors of the pelvis, feet, hands
+and seat tasks; J_s, e_s the rows of the supporting tasks. The limits and the trust region
+are the QP's simple bounds (hinge limits are linear in q, so they hold exactly after
+integration); the CoM and collision rows are re-linearised every step. When the rows conflict,
+``FrameSolver._staged_qp`` relaxes them in stages (CoM speed box, then the velocity limit,
+then balance and collision rows with slack, the stance equalities last) and counts the frame
+as a fallback; a QP that daqp reports infeasible, including contradicting equalities, is
+never used as a step.
 """
 
 from __future__ import annotations
@@ -31,6 +36,12 @@ _COM_GUARD = 0.002  # m added to the CoM margin inside the IK, so re-linearisati
 _CONVERGED_STEP = 1e-6
 _COLLISION_GAIN = 0.5
 _SLACK_WEIGHT = 1e4  # cost of violating a softened balance/collision row [1/m]
+_FIRST = np.ones(1, dtype=bool)
+# (3, 9): r @ _LEVI_CIVITA reshaped (3, 3) is the cross-product matrix of r, [r]x n = r x n
+_LEVI_CIVITA = np.array(
+    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], float
+)
+_ABSORBED_CONFLICT = 5e-4  # m of slack a step may take instead of dropping the velocity limit (< _COM_GUARD)
 
 
 @dataclass
@@ -44,18 +55,53 @@ class FrameTask:
     R_target_world: np.ndarray
     weight: float | np.ndarray
     orientation_weight: float
-    hard: bool = False  # a supporting contact: an equality row (kept while the QP stays feasible)
+    hard: bool = False  # a supporting contact: equality rows (kept unless even the softened QP is infeasible)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (broadcasting; np.cross's axis handling costs more than the product here)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
+def _quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (4,) w-first of a rotation matrix (3, 3)."""
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, R.reshape(9))
+    return quat
 
 
 def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) [rad], world frame, that turns R_current onto R_target."""
-    E = R_target @ R_current.T
-    v = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-    s = float(np.sqrt(v @ v))
-    if s < 1e-9:
-        return v
-    c = 0.5 * (E[0, 0] + E[1, 1] + E[2, 2] - 1.0)
-    return v * (np.arctan2(s, c) / s)
+    """Rotation vector (3,) [rad], world frame, that turns R_current onto R_target (as the IK's tasks)."""
+    q_current, q_error, out = _quaternion(R_current), np.empty(4), np.empty(3)
+    mujoco.mju_negQuat(q_current, q_current)
+    mujoco.mju_mulQuat(q_error, _quaternion(R_target), q_current)
+    mujoco.mju_quat2Vel(out, q_error, 1.0)
+    return out
+
+
+def _contiguous(index: np.ndarray) -> np.ndarray | slice:
+    """``index`` as a slice when it is a contiguous ascending range, else unchanged."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
+
+
+def kinematic_chains(model: mujoco.MjModel) -> np.ndarray:
+    """(nbody, nv) 1.0 where a dof moves the body (the dofs mj_jac walks from the body to the root)."""
+    chains = np.zeros((model.nbody, model.nv))
+    for body in range(model.nbody):
+        moving = body
+        while moving and not model.body_dofnum[moving]:  # a fixed body moves with its parent
+            moving = model.body_parentid[moving]
+        if not moving:
+            continue
+        dof = model.body_dofadr[moving] + model.body_dofnum[moving] - 1
+        while dof >= 0:
+            chains[body, dof] = 1.0
+            dof = model.dof_parentid[dof]
+    return chains
 
 
 class FrameSolver:
@@ -73,9 +119,21 @@ class FrameSolver:
         self.upper_q[narrow] = middle[narrow]
         self.jq = kin.joint_qpos
         self.jd = kin.joint_dof
-        self.eye = np.eye(nv)
-        self.bound_rows = np.vstack([self.eye, -self.eye])
+        # the same as slices where they are contiguous (the OP3's): views instead of fancy indexing
+        self._jq_index, self._jd_index = _contiguous(self.jq), _contiguous(self.jd)
         self.max_step = np.full(nv, config.max_step)
+        self._damping = config.damping * np.eye(nv)
+        self._priors: dict[bytes, np.ndarray] = {}
+        self._chain = kinematic_chains(kin.model)
+        roots = np.unique(kin.model.body_rootid[kin.model.body_dofnum > 0])
+        if roots.shape[0] != 1:
+            raise ValueError(
+                f"the retargeting model must be one kinematic tree under the base, it has {roots.shape[0]}"
+            )
+        self._root = int(roots[0])
+        self._pair_key = np.array([kin.model.ngeom, 1])
+        self._pair_tables: dict[tuple[frozenset[int], bytes], tuple[np.ndarray, np.ndarray]] = {}
+        self._intended_tables: dict[tuple[tuple[int, int], ...], np.ndarray] = {}
         self.collision_rows = 0
         self.iterations_used = 0
         self.qp_fallbacks = 0
@@ -92,7 +150,11 @@ class FrameSolver:
     ) -> tuple[QPResult, np.ndarray, np.ndarray]:
         """Solve with every row group; on a conflict drop, in order, the CoM speed box and the
         joint velocity limit (time scaling restores it); if balance and self-collision still
-        conflict, they become soft rows with heavily weighted slack (counted as a fallback)."""
+        conflict, they become soft rows with heavily weighted slack (counted as a fallback).
+
+        A conflict smaller than ``_ABSORBED_CONFLICT`` (inside the CoM guard) is absorbed as slack
+        before the velocity limit is dropped: without the limit the step catches up on the tracking
+        lag at once (chair_sit frame 190: 0.25 rad in one frame for a 0.3 mm conflict)."""
         stages = [
             (("balance", "box", "collision"), bounds),
             (("balance", "collision"), bounds),
@@ -107,8 +169,11 @@ class FrameSolver:
             if signature in tried:
                 continue
             tried.add(signature)
-            result = self._solve_with(H, g, equality, [self.bound_rows, *[groups[n][0] for n in present]],
-                                      [upper, -lower, *[groups[n][1] for n in present]])  # fmt: skip
+            if upper is plain[0] and present:
+                absorbed = self._absorb_small_conflict(H, g, [groups[n] for n in present], equality, bounds)
+                if absorbed is not None:
+                    return absorbed, bounds[1], bounds[0]
+            result = self._solve_with(H, g, equality, [groups[n] for n in present], lower, upper)
             if result.converged:
                 break
         if result is None or not result.converged:
@@ -116,47 +181,106 @@ class FrameSolver:
             self.qp_fallbacks += 1
             upper, lower = plain
             soft = [groups[n] for n in ("balance", "collision") if n in groups]
+            A_soft = np.vstack([a for a, _ in soft]) if soft else np.zeros((0, H.shape[0]))
+            b_soft = np.concatenate([v for _, v in soft]) if soft else np.zeros(0)
             if equality is not None:  # the supporting contacts stay exact if that is feasible
-                n_eq = equality[0].shape[0]
-                soft_rows = [a for a, _ in soft]
                 result = solve_soft_qp(
-                    H, g, np.vstack([equality[0], self.bound_rows]), np.concatenate([equality[1], upper, -lower]),
-                    np.vstack(soft_rows) if soft_rows else np.zeros((0, H.shape[0])),
-                    np.concatenate([v for _, v in soft]) if soft else np.zeros(0), _SLACK_WEIGHT, n_eq,
+                    H, g, equality[0], equality[1], A_soft, b_soft, _SLACK_WEIGHT, equality[0].shape[0],
+                    lower, upper,
                 )  # fmt: skip
                 if result.converged:
                     return result, lower, upper
-            result = solve_soft_qp(
-                H,
-                g,
-                self.bound_rows,
-                np.concatenate([upper, -lower]),
-                np.vstack([a for a, _ in soft]) if soft else np.zeros((0, H.shape[0])),
-                np.concatenate([v for _, v in soft]) if soft else np.zeros(0),
-                _SLACK_WEIGHT,
-            )
+            no_rows = np.zeros((0, H.shape[0]))
+            result = solve_soft_qp(H, g, no_rows, np.zeros(0), A_soft, b_soft, _SLACK_WEIGHT, 0, lower, upper)
         return result, lower, upper
+
+    def _absorb_small_conflict(
+        self,
+        H: np.ndarray,
+        g: np.ndarray,
+        soft: list[tuple[np.ndarray, np.ndarray]],
+        equality: tuple[np.ndarray, np.ndarray] | None,
+        bounds: tuple[np.ndarray, np.ndarray],
+    ) -> QPResult | None:
+        """The step with the ``soft`` rows (balance, collision) as slack rows inside the velocity
+        bounds, if no row needs more than ``_ABSORBED_CONFLICT`` [m] of slack; else None."""
+        A_soft = np.vstack([a for a, _ in soft])
+        b_soft = np.concatenate([v for _, v in soft])
+        A_eq, b_eq = equality if equality is not None else (np.zeros((0, H.shape[0])), np.zeros(0))
+        upper, lower = bounds
+        result = solve_soft_qp(H, g, A_eq, b_eq, A_soft, b_soft, _SLACK_WEIGHT, A_eq.shape[0], lower, upper)
+        if not result.converged or float(np.max(A_soft @ result.x - b_soft)) > _ABSORBED_CONFLICT:
+            return None
+        return result
 
     def _solve_with(
         self,
         H: np.ndarray,
         g: np.ndarray,
         equality: tuple[np.ndarray, np.ndarray] | None,
-        rows: list[np.ndarray],
-        rhs: list[np.ndarray],
+        groups: list[tuple[np.ndarray, np.ndarray]],
+        lower: np.ndarray,
+        upper: np.ndarray,
     ) -> QPResult:
-        """The QP with the stance equalities (if any) first, then the inequality rows."""
-        if equality is None:
-            return solve_qp(H, g, np.vstack(rows), np.concatenate(rhs))
-        A = np.vstack([equality[0], *rows])
-        b = np.concatenate([equality[1], *rhs])
-        result = solve_qp(H, g, A, b, n_eq=equality[0].shape[0])
-        shift = equality[0].shape[0]
-        return QPResult(result.x, [i - shift for i in result.active if i >= shift], result.converged)
+        """The QP with the stance equalities (if any) first, then the inequality row groups, within the
+        bounds (``active`` indexes the rows in that order)."""
+        blocks = ([equality] if equality is not None else []) + groups
+        if not blocks:
+            return solve_qp(H, g, np.zeros((0, H.shape[0])), np.zeros(0), 0, lower, upper)
+        A = np.concatenate([a for a, _ in blocks])
+        b = np.concatenate([v for _, v in blocks])
+        return solve_qp(H, g, A, b, 0 if equality is None else equality[0].shape[0], lower, upper)
+
+    def _prior(self, w_post2: np.ndarray) -> np.ndarray:
+        """damping * I + the posture weights^2 on the joints' diagonal (nv, nv), cached per weights."""
+        key = w_post2.tobytes()
+        prior = self._priors.get(key)
+        if prior is None:
+            prior = self._damping.copy()
+            prior[self.jd, self.jd] += w_post2
+            self._priors[key] = prior
+        return prior
+
+    def _pair_rows(self, protected: tuple[set[int], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Per body pair (b1, b2): the dofs a collision row of the pair acts on, (nbody, nbody, nv)
+        +1/-1/0 (the chain of b1 minus the chain of b2, the supporting limbs' dofs zeroed where
+        exactly one of the pair is on a supporting limb), and (nbody, nbody) bool: both are
+        (their stances decide; such a row could only conflict). Cached per stance set."""
+        bodies, dofs = protected
+        key = (frozenset(bodies), dofs.tobytes())
+        cached = self._pair_tables.get(key)
+        if cached is None:
+            chain = self._chain
+            table = chain[:, None, :] - chain[None, :, :]
+            on_limb = np.zeros(chain.shape[0], dtype=bool)
+            on_limb[list(bodies)] = True
+            hits = on_limb[:, None].astype(int) + on_limb[None, :]
+            not_base = np.ones(chain.shape[0], dtype=bool)
+            not_base[self.kin.base_body] = False
+            pushes = (hits == 1) & not_base[:, None] & not_base[None, :]
+            free = np.ones(chain.shape[1])
+            free[dofs] = 0.0
+            table[pushes] *= free
+            cached = self._pair_tables[key] = (table, hits == 2)
+        return cached
+
+    def _intended_contacts(self, ignore: list[tuple[int, int]]) -> np.ndarray:
+        """(nbody, n_objects + 1) bool: (robot body, scene object) pairs that touch on purpose; the last
+        column (object -1, a robot geom) is False. Cached per set of pairs."""
+        key = tuple(ignore)
+        table = self._intended_tables.get(key)
+        if table is None:
+            table = np.zeros((self.kin.model.nbody, len(self.kin.scene_objects) + 1), dtype=bool)
+            for body, obj in ignore:
+                table[body, obj] = True
+            self._intended_tables[key] = table
+        return table
 
     def _collision_constraints(
         self, ignore: list[tuple[int, int]], protected: tuple[set[int], np.ndarray]
     ) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity-damper rows ``rows dq <= rhs`` (k, nv), (k,) of the geom pairs nearer than the
+        activation distance (one per pair, its closest point), from one mj_collision."""
         m, d, kin = self.kin.model, self.kin.data, self.kin
         mujoco.mj_collision(m, d)
         n = d.ncon
@@ -167,53 +291,41 @@ class FrameSolver:
         dist = contact.dist[:n]
         geoms = contact.geom[:n]
         # one row per geom pair: its closest contact point
-        key = geoms[:, 0] * m.ngeom + geoms[:, 1]
+        key = geoms @ self._pair_key
         order = np.lexsort((dist, key))
-        first = order[np.concatenate([[True], key[order][1:] != key[order][:-1]])]
-        n = first.shape[0]
-        frame = contact.frame[first]
-        pos = contact.pos[first]
+        sorted_key = key[order]
+        first = order[np.concatenate((_FIRST, sorted_key[1:] != sorted_key[:-1]))]
         pair_geoms = geoms[first]
         bodies = m.geom_bodyid[pair_geoms]
-        scene_object = np.maximum(kin.geom_object[pair_geoms[:, 0]], kin.geom_object[pair_geoms[:, 1]])
-        keep = np.ones(n, dtype=bool)
-        for body, obj in ignore:
-            keep &= ~((scene_object == obj) & ((bodies[:, 0] == body) | (bodies[:, 1] == body)))
-        if not keep.all():
-            first, frame, pos, bodies, scene_object = (
-                first[keep],
-                frame[keep],
-                pos[keep],
-                bodies[keep],
-                scene_object[keep],
+        scene_object = np.maximum.reduce(kin.geom_object[pair_geoms], axis=1)
+        if ignore:
+            keep = ~np.logical_or.reduce(
+                self._intended_contacts(ignore)[bodies, scene_object[:, None]], axis=1
             )
-            n = first.shape[0]
-        rows = np.empty((n, kin.nv))
-        both_stance = np.zeros(n, dtype=bool)
-        jac1 = np.zeros((3, kin.nv))
-        jac2 = np.zeros((3, kin.nv))
-        for i in range(n):
-            mujoco.mj_jac(m, d, jac1, None, pos[i], bodies[i, 0])
-            mujoco.mj_jac(m, d, jac2, None, pos[i], bodies[i, 1])
-            # distance grows when geom 2 moves along the normal (geom 1 -> geom 2) relative to geom 1
-            rows[i] = -(frame[i, :3] @ (jac2 - jac1))
-            # a supporting limb is not pushed aside by another limb: that limb must make room
-            hits = (bodies[i, 0] in protected[0]) + (bodies[i, 1] in protected[0])
-            if hits == 1 and kin.base_body not in (bodies[i, 0], bodies[i, 1]):
-                rows[i, protected[1]] = 0.0
-            elif hits == 2:  # two supporting limbs: their stances decide, the row could only conflict
-                both_stance[i] = True
+            first, bodies, scene_object = first[keep], bodies[keep], scene_object[keep]
+        frame = contact.frame[first]
+        normal = frame[:, :3]
+        # distance grows when geom 2 moves along the normal (geom 1 -> geom 2) relative to geom 1:
+        # row = -n' (J_2(p) - J_1(p)). As mj_jac builds J(p) from the com-based motion dofs (cdof:
+        # angular a_i, linear l_i) of a body's chain, n' J(p)_i = ((p - c) x n)' a_i + n' l_i with
+        # c the robot's subtree com: one 6-vector per pair, all pairs in one product
+        arm = ((contact.pos[first] - d.subtree_com[self._root]) @ _LEVI_CIVITA).reshape(-1, 3, 3) @ normal[
+            :, :, None
+        ]
+        line = np.concatenate((arm[:, :, 0], normal), axis=1)  # (k, 6)
+        table, both_supporting = self._pair_rows(protected)
+        rows = (line @ d.cdof.T) * table[bodies[:, 0], bodies[:, 1]]
         # robot-robot pairs keep the collision distance; robot-scene pairs may touch, not penetrate.
         # Velocity damper: a step closes at most half of the remaining gap (and a pair already
         # too close recovers half of its shortfall), so the arms approach the body smoothly.
-        d = dist[first]
-        d_min = np.where(scene_object >= 0, 0.0, self.config.collision_distance)
-        rhs = _COLLISION_GAIN * (d - d_min)
-        if both_stance.any():
-            rows, rhs, scene_object = rows[~both_stance], rhs[~both_stance], scene_object[~both_stance]
-            n = rows.shape[0]
+        rhs = _COLLISION_GAIN * (
+            dist[first] - np.where(scene_object >= 0, 0.0, self.config.collision_distance)
+        )
+        drop = both_supporting[bodies[:, 0], bodies[:, 1]]
+        if drop.any():
+            rows, rhs, scene_object = rows[~drop], rhs[~drop], scene_object[~drop]
         self.last_scene_rows = scene_object >= 0
-        self.collision_rows += n
+        self.collision_rows += rows.shape[0]
         return rows, rhs
 
     def solve(
@@ -228,63 +340,84 @@ class FrameSolver:
         ignore: list[tuple[int, int]] = (),  # type: ignore[assignment]
         q_step: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         protected: tuple[set[int], np.ndarray] = (set(), np.zeros(0, dtype=int)),
+        kinematics_current: bool = False,
     ) -> np.ndarray:
-        """Iterate Gauss-Newton QP steps from ``qpos`` (nq,); returns the new qpos (a copy).
+        """Iterate up to ``iterations`` Gauss-Newton QP steps from ``qpos`` (nq,) (stopping when a step
+        is below 1e-6); returns the new qpos (a copy), joints clipped into the limits minus margin.
 
-        ``polygons``: (polygon, floor) pairs the CoM must be inside (by the margin); ``floor`` (k,)
-        per edge is the lowest right-hand side allowed (the rate limit of the CoM correction,
-        from the frame's start), or None for the full margin now. ``com_box``: (p_com_xy (2,) of
-        the previous frame, radius [m]): how far the CoM may move in this frame. ``ignore``:
-        (robot body, scene object) pairs whose collisions are intended (a hand grasping a bar).
+        ``tasks``: the frame's site tasks; those marked ``hard`` (supporting contacts) become equality
+        rows. ``q_posture`` (J,) [rad] and ``posture_weights`` (J,): the posture prior.
+        ``polygons``: (polygon, floor) pairs the CoM must be inside by the margin; ``floor`` (k,) per
+        edge is the CoM's offset at the frame's start (an anticipated polygon: the CoM may not move
+        further out, and a soft pull of weight ``com_weight`` brings it in), or None for the full
+        margin at once. ``com_box``: (p_com_xy (2,) of the previous frame, radius [m]): how far the
+        CoM may move in this frame. ``ignore``: (robot body, scene object) pairs that touch on
+        purpose (a stance foot on the floor, a hand grasping a bar): no collision row.
         ``q_step``: (lowest, highest) (J,) joint positions [rad] reachable from the previous frame
         at the IK velocity limit, and the base's largest displacement (6,) [m, rad] in this frame.
         ``protected``: (bodies, dofs) of the supporting limbs, which collision rows do not push.
+        ``kinematics_current``: the caller has just run ``kin.set_qpos(qpos)`` (the first step skips it).
         """
         kin, cfg = self.kin, self.config
         m, d = kin.model, kin.data
         q = qpos.copy()
         nv = kin.nv
-        jd, jq = self.jd, self.jq
-        w_post = cfg.posture_weight * posture_weights
-        # a posture target beyond a limit (minus margin) would keep that bound active in every step
-        q_posture = np.clip(q_posture, self.lower_q, self.upper_q)
-        damping = cfg.damping * self.eye
-        rows = sum(3 + (3 if t.orientation_weight > 0 else 0) for t in tasks) + 2
-        J = np.zeros((rows, nv))
-        e = np.zeros(rows)
-        dq = np.zeros(nv)
+        jd, jq = self._jd_index, self._jq_index
+        # posture prior on the joints: w_p^2 |dq_j - (q_posture - q_j)|^2; a posture target beyond
+        # a limit (minus margin) would keep that bound active in every step
+        w_post2 = (cfg.posture_weight * posture_weights) ** 2
+        q_posture = np.minimum(np.maximum(q_posture, self.lower_q), self.upper_q)
+        H_prior = self._prior(w_post2)
+        # the tasks as arrays: S sites, 6 rows each (position, then orientation; weight 0 = unused)
+        S = len(tasks)
+        sites = [t.site for t in tasks]
+        p_target = np.array([t.p_target_world for t in tasks])
+        w_rows = np.empty((S, 6))
+        hard_rows = np.zeros((S, 6), dtype=bool)
+        for k, t in enumerate(tasks):
+            w_rows[k, :3] = t.weight  # a number or (3,) per world axis
+            w_rows[k, 3:] = t.orientation_weight
+            if t.hard:
+                hard_rows[k, :3] = True
+                hard_rows[k, 3:] = t.orientation_weight > 0
+        hard_rows = hard_rows.ravel()
+        any_hard = any(t.hard for t in tasks)
+        jac = np.empty((S, 6, nv))
+        jac_rows = jac.reshape(6 * S, nv)
+        error = np.zeros((S, 6))
+        # oriented tasks: target quaternions, and per iteration the world-frame rotation vector of
+        # q_target * q_site^-1 (MuJoCo's quaternion routines: a few C calls instead of numpy on 3x3s)
+        oriented = [
+            (k, t.site, _quaternion(t.R_target_world))
+            for k, t in enumerate(tasks)
+            if t.orientation_weight > 0
+        ]
+        q_site, q_error = np.empty(4), np.empty(4)
+        error_rows = error.reshape(6 * S)
+        w_flat = w_rows.reshape(6 * S, 1)
+        w_error = w_rows.reshape(6 * S)
         need_com = bool(polygons) or com_box is not None
         base_moved = np.zeros(6)  # base displacement in this frame so far (tangent space, approx.)
-        for _ in range(iterations):
-            kin.set_qpos(q)
-            r = 0
-            eq_A: list[np.ndarray] = []
-            eq_b: list[np.ndarray] = []
-            for task in tasks:
-                jacp, jacr = kin.site_jacobian(task.site)
-                p_site = d.site_xpos[task.site]
-                w = np.asarray(task.weight)
-                J[r : r + 3] = w * jacp if w.ndim == 0 else w[:, None] * jacp
-                e[r : r + 3] = w * (task.p_target_world - p_site)
-                r += 3
-                if task.hard:
-                    eq_A.append(jacp.copy())
-                    eq_b.append(task.p_target_world - p_site)
-                if task.orientation_weight > 0:
-                    R_site = d.site_xmat[task.site].reshape(3, 3)
-                    J[r : r + 3] = task.orientation_weight * jacr
-                    e_rot = rotation_error(task.R_target_world, R_site)
-                    e[r : r + 3] = task.orientation_weight * e_rot
-                    r += 3
-                    if task.hard:
-                        eq_A.append(jacr.copy())
-                        eq_b.append(e_rot)
+        for iteration in range(iterations):
+            if iteration or not kinematics_current:
+                kin.set_qpos(q)
+            for k, site in enumerate(sites):
+                mujoco.mj_jacSite(m, d, jac[k, :3], jac[k, 3:], site)
+            error[:, :3] = p_target - d.site_xpos[sites]
+            for k, site, q_target in oriented:
+                mujoco.mju_mat2Quat(q_site, d.site_xmat[site])
+                mujoco.mju_negQuat(q_site, q_site)
+                mujoco.mju_mulQuat(q_error, q_target, q_site)
+                mujoco.mju_quat2Vel(error[k, 3:], q_error, 1.0)
+            J = w_flat * jac_rows
+            H = J.T @ J + H_prior
+            g = -(J.T @ (w_error * error_rows))
+            q_joints = q[jq]
+            g[jd] -= w_post2 * (q_posture - q_joints)
             balance_A, balance_b = [], []
             if need_com:
                 c = d.subtree_com[kin.base_body][:2]
                 jac_com = kin.com_jacobian()[:2]
-                J[r:] = 0.0
-                e[r:] = 0.0
                 for polygon, floor in polygons:
                     rhs = polygon.b - (cfg.com_margin + _COM_GUARD)
                     if floor is not None:
@@ -292,52 +425,47 @@ class FrameSolver:
                         violation = polygon.A @ c - rhs
                         worst = int(np.argmax(violation))
                         if violation[worst] > 0:
-                            J[r:] = cfg.com_weight * jac_com
-                            e[r:] = -cfg.com_weight * violation[worst] * polygon.A[worst]
+                            J_pull = cfg.com_weight * jac_com
+                            H += J_pull.T @ J_pull
+                            g += J_pull.T @ (cfg.com_weight * violation[worst] * polygon.A[worst])
                         rhs = np.maximum(rhs, floor)
                     balance_A.append(polygon.A @ jac_com)
                     balance_b.append(rhs - polygon.A @ c)
-            H = J.T @ J + damping
-            g = -(J.T @ e)
-            H[jd, jd] += w_post**2
-            g[jd] -= w_post**2 * (q_posture - q[jq])
             # joint limits and trust region, then the velocity limit where the limits allow it
             upper = self.max_step.copy()
-            lower = -self.max_step.copy()
-            upper[jd] = np.minimum(upper[jd], self.upper_q - q[jq])
-            lower[jd] = np.maximum(lower[jd], self.lower_q - q[jq])
+            lower = -self.max_step
+            upper[jd] = np.minimum(self.max_step[jd], self.upper_q - q_joints)
+            lower[jd] = np.maximum(lower[jd], self.lower_q - q_joints)
             lower = np.minimum(lower, upper)
             plain = (upper.copy(), lower.copy())
             if q_step is not None:
                 q_lo, q_hi, base = q_step
-                upper[jd] = np.maximum(np.minimum(upper[jd], q_hi - q[jq]), lower[jd])
-                lower[jd] = np.minimum(np.maximum(lower[jd], q_lo - q[jq]), upper[jd])
-                moved = base_moved + 0.0
-                upper[:6] = np.minimum(upper[:6], base - moved)
-                lower[:6] = np.maximum(lower[:6], -base - moved)
-                lower[:6] = np.minimum(lower[:6], upper[:6])
+                upper[jd] = np.maximum(np.minimum(upper[jd], q_hi - q_joints), lower[jd])
+                lower[jd] = np.minimum(np.maximum(lower[jd], q_lo - q_joints), upper[jd])
+                upper[:6] = np.minimum(upper[:6], base - base_moved)
+                lower[:6] = np.minimum(np.maximum(lower[:6], -base - base_moved), upper[:6])
             groups: dict[str, tuple[np.ndarray, np.ndarray]] = {}
             if balance_A:
-                groups["balance"] = (np.vstack(balance_A), np.concatenate(balance_b))
+                groups["balance"] = (np.concatenate(balance_A), np.concatenate(balance_b))
             if com_box is not None:
                 centre, radius = com_box
                 groups["box"] = (
-                    np.vstack([jac_com, -jac_com]),
-                    np.concatenate([centre + radius - c, c - (centre - radius)]),
+                    np.concatenate((jac_com, -jac_com)),
+                    np.concatenate((centre + radius - c, c - (centre - radius))),
                 )
             if cfg.collision_distance >= 0:
                 rows_c, rhs_c = self._collision_constraints(ignore, protected)
                 if rows_c.shape[0]:
                     groups["collision"] = (rows_c, rhs_c)
-            equality = (np.vstack(eq_A), np.concatenate(eq_b)) if eq_A else None
+            equality = (jac_rows[hard_rows], error_rows[hard_rows]) if any_hard else None
             result, lower, upper = self._staged_qp(H, g, groups, (upper, lower), plain, equality)
             dq = result.x
             # Joint limits are linear in q: clip the round-off so they hold exactly.
-            dq[jd] = np.clip(dq[jd], lower[jd], upper[jd])
+            dq[jd] = np.minimum(np.maximum(dq[jd], lower[jd]), upper[jd])
             mujoco.mj_integratePos(m, q, dq, 1.0)
             base_moved += dq[:6]
             self.iterations_used += 1
             if float(dq @ dq) < _CONVERGED_STEP**2:
                 break
-        q[jq] = np.clip(q[jq], self.lower_q, self.upper_q)
+        q[jq] = np.minimum(np.maximum(q[jq], self.lower_q), self.upper_q)
         return q

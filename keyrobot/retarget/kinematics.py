@@ -7,6 +7,9 @@ steps = base linear (3, world frame) [m], base angular (3, base frame) [rad], jo
 
 from __future__ import annotations
 
+import copy
+import json
+
 import mujoco
 import numpy as np
 
@@ -40,11 +43,37 @@ def add_scene(spec: mujoco.MjSpec, scene: dict, with_floor: bool = False) -> Non
             )
 
 
+_COMPILED: dict[tuple, mujoco.MjModel] = {}  # compiled models by their inputs; callers get copies
+_COMPILED_KEPT = 8
+
+
 def load_model(
     robot: RobotConfig, config: RetargetConfig, scene: dict | None = None, floor: bool = False
 ) -> mujoco.MjModel:
     """The robot's MJCF compiled with the ``[retarget.sites]`` the retargeting adds (and, given a
-    scene dict, the scene's geoms named ``scene/<object>/<geom>``; with ``floor``, the plane z = 0)."""
+    scene dict, the scene's geoms named ``scene/<object>/<geom>``; with ``floor``, the plane z = 0).
+
+    A fresh copy of a model compiled earlier in the process from the same file (path, size and
+    modification time), sites, scene and floor: a retarget builds two, and a process that
+    retargets several motions need not compile them again."""
+    try:
+        stat = robot.mjcf_path.stat()
+    except OSError:
+        return _compile(robot, config, scene, floor)  # reports the missing file
+    sites = tuple((site.name, site.body, tuple(site.pos)) for site in config.extra_sites)
+    scene_key = None if scene is None else json.dumps(scene, sort_keys=True, default=str)
+    key = (str(robot.mjcf_path), stat.st_mtime_ns, stat.st_size, sites, scene_key, floor)
+    model = _COMPILED.get(key)
+    if model is None:
+        model = _compile(robot, config, scene, floor)
+        if len(_COMPILED) >= _COMPILED_KEPT:
+            _COMPILED.pop(next(iter(_COMPILED)))
+        _COMPILED[key] = model
+    return copy.copy(model)
+
+
+def _compile(robot: RobotConfig, config: RetargetConfig, scene: dict | None, floor: bool) -> mujoco.MjModel:
+    """Compile the model :func:`load_model` describes."""
     try:
         spec = mujoco.MjSpec.from_file(str(robot.mjcf_path))
         if scene is not None or floor:
@@ -57,7 +86,7 @@ def load_model(
                     f"{robot.path}: key 'retarget.sites.{site.name}.body': names body '{site.body}', "
                     f"which the MJCF does not have; bodies: {bodies}"
                 )
-            body.add_site(name=site.name, pos=list(site.pos))
+            body.add_site(name=site.name, pos=list(site.pos), quat=list(site.quat))
         return spec.compile()
     except ValueError as error:
         raise ConfigError(f"{robot.mjcf_path}: MuJoCo cannot load the model: {error}") from None
@@ -100,6 +129,10 @@ class RobotKinematics:
         keyframes = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_KEY, i) or "" for i in range(m.nkey))
         validate_against_model(config, site_names, robot.joint_names, keyframes, str(robot.path))
         self.site_id = {name: i for i, name in enumerate(site_names) if name}
+        # the feet's sites (derived: l_sole/r_sole, or <name>_derived where the MJCF has its own elsewhere)
+        self.sole_sites = [
+            self.site_id[e.site] for e in config.effectors if e.effector in ("l_foot", "r_foot")
+        ]
         jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in robot.joint_names]
         self.joint_names = robot.joint_names
         self.joint_qpos = np.array([m.jnt_qposadr[j] for j in jids], dtype=int)
@@ -173,9 +206,9 @@ class RobotKinematics:
         return height
 
     def neutral_site_height(self, site: str) -> float:
-        """Height [m] of a site above the lowest site named ``*_sole`` in the neutral configuration."""
+        """Height [m] of a site above the lower of the feet's sites in the neutral configuration."""
         self.set_qpos(self.neutral_qpos)
-        soles = [i for name, i in self.site_id.items() if name.endswith("sole")]
+        soles = self.sole_sites or [i for name, i in self.site_id.items() if name.endswith("sole")]
         lowest = min(self.data.site_xpos[i, 2] for i in soles) if soles else 0.0
         return float(self.data.site_xpos[self.site_id[site], 2] - lowest)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from keyrobot.motion import load_motion
 from keyrobot.retarget import retarget
 from keyrobot.robot_config import RobotConfig, load_robot_config
 from tests.retarget.support import march_motion, squat_motion, with_hand_on_ground
@@ -32,13 +33,11 @@ SHIPPED = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_c
 
 
 @pytest.fixture(scope="session")
-def shipped(op3: RobotConfig) -> dict:
-    """name -> (character motion, robot motion, report) for the shipped scenarios (synth, then retarget)."""
-    planning = pytest.importorskip("keyrobot.planning.synthesize", reason="the synth stage is not merged")
-    scenario_module = pytest.importorskip("keyrobot.planning.scenario")
+def shipped(shipped_pipeline) -> dict:
+    """name -> (character motion, robot motion, report) for the shipped scenarios (synth, then retarget),
+    from ``shipped_pipeline`` (tests/conftest.py: once per run, shared by the workers and tests/integration)."""
     out = {}
     for name in SHIPPED:
-        character = planning.synthesize(scenario_module.load_scenario(name), fps=100.0).motion
-        robot_motion, report = retarget(character, op3)
-        out[name] = (character, robot_motion, report)
+        character, robot_motion, report = shipped_pipeline(name)
+        out[name] = (load_motion(character), load_motion(robot_motion), report)
     return out

@@ -106,10 +106,10 @@ STATICS_FAILURES = {  # measured (retarget report, equilibrium entry); the robot
 
 def _effector_contacts(robot_motion, measured_motion, op3: RobotConfig, t: int, model) -> list:
     """The statics contacts of frame t: every labelled effector whose site is on its target's surface."""
-    from keyrobot.retarget.config import parse_retarget_section
+    from keyrobot.retarget.config import load_retarget_config
     from keyrobot.statics import effective_friction, parse_statics_section, point_contact, rectangle_contact
 
-    config = parse_retarget_section(op3.section("retarget"))
+    config = load_retarget_config(op3)
     margin = parse_statics_section(op3.section("statics")).friction_margin
     scene = robot_motion.metadata["scene"]
     out = []
@@ -148,12 +148,12 @@ def _effector_contacts(robot_motion, measured_motion, op3: RobotConfig, t: int, 
 
 def _equilibrium_failures(robot_motion, op3: RobotConfig) -> list[tuple[float, str, str]]:
     """(time, limiting contact or joint, contacts) of every frame that fails the test with torque limits."""
-    from keyrobot.retarget.config import parse_retarget_section
+    from keyrobot.retarget.config import load_retarget_config
     from keyrobot.retarget.kinematics import load_model
     from keyrobot.statics import actuation_terms, parse_statics_section, solve_equilibrium
 
     statics = parse_statics_section(op3.section("statics"))
-    model = load_model(op3, parse_retarget_section(op3.section("retarget")))
+    model = load_model(op3, load_retarget_config(op3))
     data = mujoco.MjData(model)
     measured_motion = measure(robot_motion, op3)
     sag = robot_motion.metadata.get("sag_compensation") or {}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from keyrobot.errors import ConfigError
-from keyrobot.retarget.config import RetargetConfig, parse_retarget_section
+from keyrobot.retarget.config import RetargetConfig, load_retarget_config, parse_retarget_section
 from keyrobot.robot_config import load_robot_config
 
 
@@ -21,5 +21,5 @@ def test_an_old_config_with_grasp_disables_balance_is_told_to_delete_it(value: b
 
 
 def test_the_shipped_config_has_no_grasp_exemption() -> None:
-    config = parse_retarget_section(load_robot_config("op3").section("retarget"))
+    config = load_retarget_config(load_robot_config("op3"))
     assert isinstance(config, RetargetConfig) and not hasattr(config, "grasp_disables_balance")

@@ -20,6 +20,7 @@ def character_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return save_motion(march_motion(), tmp_path_factory.mktemp("cli") / "march.npz")
 
 
+@pytest.mark.slow(seconds=3)
 def test_writes_robot_motion_report_and_plot(character_file: Path, tmp_path: Path, capsys) -> None:
     out, png = tmp_path / "robot.npz", tmp_path / "joints.png"
     assert (
@@ -83,7 +84,7 @@ def _config_with(tmp_path: Path, old: str, new: str) -> Path:
 
 
 def test_mapping_names_missing_site(character_file: Path, tmp_path: Path, capsys) -> None:
-    config = _config_with(tmp_path, 'site = "l_hand"', 'site = "l_gripper"')
+    config = _config_with(tmp_path, "[retarget.effectors.l_hand]", '[retarget.effectors.l_hand]\nsite = "l_gripper"')
     out = tmp_path / "o.npz"
     _fails(["retarget", str(character_file), "--robot", str(config), "-o", str(out)],
            r"key 'retarget.effectors.l_hand.site': names site 'l_gripper', which the MJCF does not have; sites: .*l_sole",
@@ -128,7 +129,7 @@ def test_bad_margin(character_file: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "o.npz"
     _fails(
         ["retarget", str(character_file), "--margin", "0.9", "-o", str(out)],
-        r"joint margin 0.9 rad is outside",
+        r"--margin 0.9 is outside the allowed range 0..0.5 rad",
         out,
         capsys,
     )

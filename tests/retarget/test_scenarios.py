@@ -14,9 +14,6 @@ from keyrobot.robot_config import RobotConfig
 from keyrobot.scene import scene_from_dict
 from tests.retarget.support import com_margins, measure, quasi_static_mask, stance_runs
 
-planning = pytest.importorskip("keyrobot.planning.synthesize", reason="the synth stage is not merged")
-scenario_module = pytest.importorskip("keyrobot.planning.scenario")
-
 SCENARIOS = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
 FEET = {"l_foot": "l_sole", "r_foot": "r_sole"}
 SUPPORTS = {
@@ -32,6 +29,10 @@ SLIDE_LIMITATIONS = {
     "OP3: at the left foot's lift-off (13.4 s) the hands are 116-157 mm off their rungs, the balance rows conflict "
     "with the stances and the foot slides 5.7 mm in the fallback; op3/ladder_climb replaces it",
 }
+
+
+# ``shipped`` (tests/retarget/conftest.py) is synthesised and retargeted once per run (tests/conftest.py)
+pytestmark = pytest.mark.slow(seconds=12)
 
 
 @pytest.fixture(scope="module")
