@@ -37,10 +37,10 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from keyrobot.errors import ConfigError
 from keyrobot.robot_config import RobotConfig
+from keyrobot.statics.hull import convex_hull
 
 _AXIS_TOLERANCE = 0.1  # x limb extent: joint axes this close to one point form one joint centre
 _FACE_TOLERANCE = 0.001  # m: points this close to the lowest point belong to the lowest face
@@ -301,21 +301,6 @@ def _lowest_face(
     return points[depth >= lowest - _FACE_TOLERANCE], lowest
 
 
-def _hull(points_2d: np.ndarray) -> np.ndarray:
-    """(M, 2) convex hull vertices, counter-clockwise; a segment or a point when the points are collinear."""
-    unique = np.unique(np.round(points_2d, 9), axis=0)
-    if len(unique) >= 3:
-        try:
-            return unique[ConvexHull(unique).vertices]
-        except QhullError:
-            pass
-    if len(unique) == 1:
-        return unique
-    direction = unique[-1] - unique[0]
-    order = np.argsort(unique @ direction)
-    return unique[[order[0], order[-1]]]
-
-
 def _bounding_rectangle(polygon: np.ndarray) -> tuple[np.ndarray, float, float]:
     """(centre (2,), half length (x), half width (y)) of the axis-aligned bounding rectangle."""
     low, high = polygon.min(axis=0), polygon.max(axis=0)
@@ -561,7 +546,7 @@ def _sole(measurer: _Measurer, foot_bodies: list[int], ankle: np.ndarray, side: 
     face = measurer.to_base(face_world)
     sole_z = float(face[:, 2].min())
     measurer.sole_z[side] = sole_z
-    polygon_base = _hull(face[:, :2])
+    polygon_base = convex_hull(face[:, :2])
     centre_xy, half_length, half_width = _bounding_rectangle(polygon_base)
     centre_base = np.array([centre_xy[0], centre_xy[1], sole_z])
     foot = foot_bodies[0]
@@ -699,7 +684,7 @@ def _seat(measurer: _Measurer, legs: dict[str, Leg], pelvis: np.ndarray) -> Seat
     finally:
         measurer.set_qpos(m.qpos0)
     seat_z = float(face[:, 2].min())
-    patch_base = _hull(face[:, :2])
+    patch_base = convex_hull(face[:, :2])
     centre, half_length, half_width = _bounding_rectangle(patch_base)
     point = np.array([centre[0], centre[1], seat_z])
     return Seat(

@@ -4,27 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from keyrobot.statics.hull import convex_hull
 
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """Convex hull (M, 2) counter-clockwise of points (N, 2) (Andrew's monotone chain)."""
-    pts = np.unique(np.round(np.asarray(points, float)[:, :2], 9), axis=0)
-    if len(pts) <= 2:
-        return pts
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 1e-12:
-            lower.pop()
-        lower.append(p)
-    upper: list = []
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 1e-12:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+__all__ = ["balance_target", "centroid", "convex_hull", "margin"]
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -14,6 +14,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from keyrobot.statics.hull import convex_hull
+
 
 class SupportPolygon(NamedTuple):
     """Half-plane form: A (k, 2) unit outward normals, b (k,) offsets [m]; vertices (k, 2) CCW [m]."""
@@ -25,32 +27,6 @@ class SupportPolygon(NamedTuple):
 
 _OUTWARD = np.array([1.0, -1.0])
 _CORNERS = np.array([[1.0, 1.0, 0.0], [-1.0, 1.0, 0.0], [-1.0, -1.0, 0.0], [1.0, -1.0, 0.0]])
-
-
-def convex_hull(points_xy: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull (h, 2) of points (n, 2) (Andrew's monotone chain)."""
-    rounded = points_xy.round(12)
-    ordered = rounded[np.lexsort((rounded[:, 1], rounded[:, 0]))]  # by x, then y (as np.unique(axis=0))
-    distinct = np.logical_or.reduce(ordered[1:] != ordered[:-1], axis=1)
-    pts = np.concatenate((ordered[:1], ordered[1:][distinct]))
-    if len(pts) <= 2:
-        return pts
-
-    def cross(o: list[float], a: list[float], c: list[float]) -> float:
-        return (a[0] - o[0]) * (c[1] - o[1]) - (a[1] - o[1]) * (c[0] - o[0])
-
-    points = pts.tolist()  # Python floats: the chain's scalar arithmetic is 10x faster than on numpy scalars
-    lower: list[list[float]] = []
-    for p in points:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list[list[float]] = []
-    for p in points[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
 
 
 def patch_corners(
@@ -71,13 +47,8 @@ def patch_corners(
 def support_polygon(points_xy: np.ndarray) -> SupportPolygon | None:
     """Half-plane form of the convex hull of the patch corners (n, 2); None when degenerate.
 
-    Qhull (scipy) does the hull: the Python monotone chain cost ~1 ms per frame on ladder climbs."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    try:
-        hull = points_xy[ConvexHull(points_xy).vertices]  # counter-clockwise in 2-D
-    except (QhullError, ValueError):
-        return None
+    The hull is the one every stage uses (keyrobot.statics.hull, scipy's Qhull)."""
+    hull = convex_hull(points_xy)
     if len(hull) < 3:
         return None
     edges = np.concatenate((hull[1:], hull[:1])) - hull  # to the next vertex

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from keyrobot.character.rotations import quat_to_matrix
 from keyrobot.errors import RetargetError
 from keyrobot.motion import Motion
 from keyrobot.retarget.config import EffectorMap, RetargetConfig
@@ -117,21 +118,10 @@ OBSTACLE_REACH = 0.03
 """m above a stance surface within which a scene geom counts as an obstacle for the sole patch."""
 
 
-def _quat_matrix(quat: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def geom_hull_points(geom: dict) -> np.ndarray | None:
     """(K, 3) world points whose convex hull contains a scene geom (box, cylinder, capsule), or None."""
     pos = np.asarray(geom.get("pos", [0.0, 0.0, 0.0]), dtype=float)
-    R = _quat_matrix(geom.get("quat", [1.0, 0.0, 0.0, 0.0]))
+    R = quat_to_matrix(np.asarray(geom.get("quat", [1.0, 0.0, 0.0, 0.0]), float))
     size = np.asarray(geom.get("size", []), dtype=float)
     kind = geom.get("type")
     if kind == "box" and size.shape[0] >= 3:
@@ -256,7 +246,7 @@ def swing_lift(
     lift = np.zeros(T)
     if clearance < 0 or len(patch) < 2 or contact.all():
         return lift
-    from keyrobot.retarget.balance import convex_hull
+    from keyrobot.statics.hull import convex_hull
 
     obstacles = []
     for points in scene_geom_points(scene):

@@ -8,13 +8,12 @@ compared at their slot's motion time (slot / rate) with the dry-run's state inte
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from keyrobot.playback.telemetry import write_npz_atomic
 from keyrobot.streaming import sample_positions
 
 
@@ -67,12 +66,4 @@ def add_to_playlog(path: str | Path, key: str, value: Any) -> Path:
     meta = json.loads(str(arrays["meta_json"]))
     meta[key] = value
     arrays["meta_json"] = np.array(json.dumps(meta, default=str))
-    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp.npz", dir=path.parent)
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return write_npz_atomic(path, arrays)

@@ -7,7 +7,6 @@ import pytest
 
 from keyrobot.errors import ConfigError
 from keyrobot.retarget.balance import (
-    convex_hull,
     signed_margin,
     steady_support,
     support_polygon,
@@ -17,6 +16,7 @@ from keyrobot.retarget.config import parse_retarget_section
 from keyrobot.retarget.ik import rotation_error
 from keyrobot.retarget.targets import align_z, contact_intervals, contact_ramp
 from keyrobot.retarget.timescale import finite_differences, time_scale
+from keyrobot.statics.hull import convex_hull
 
 
 def test_support_polygon_margin_and_hull() -> None:

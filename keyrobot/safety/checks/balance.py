@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from keyrobot.character.rotations import quat_to_matrix
 from keyrobot.safety.checks.base import Check, CheckResult
 from keyrobot.safety.context import Context
 
@@ -50,19 +51,6 @@ CRITERIA["placement"] = (
 PLACEMENT_S = 0.25  # [s] at the start of the settle, as for impact
 _ANGLES = np.linspace(0.0, 2 * np.pi, 48, endpoint=False)
 _DIRECTIONS = np.column_stack([np.cos(_ANGLES), np.sin(_ANGLES)])  # (D, 2)
-
-
-def rotation_matrices(quat: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation matrices of (N, 4) w-first unit quaternions."""
-    w, x, y, z = quat.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 def support_function(points: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -149,7 +137,7 @@ def _balance_series(ctx: Context) -> BalanceSeries:
         body = scene.effector_bodies[effector][0]
         foot_bodies.add(body)
         pos = ctx.sensor(f"foot_pos/{effector}")[rows]
-        rotation = rotation_matrices(ctx.sensor(f"foot_quat/{effector}")[rows])
+        rotation = quat_to_matrix(ctx.sensor(f"foot_quat/{effector}")[rows])
         corners = pos[:, None, :] + np.einsum("rij,mj->rmi", rotation, polygon)
         point_sets.append(corners[:, :, :2])
         valid_sets.append(np.repeat(loaded[:, body : body + 1], len(polygon), axis=1))

@@ -169,10 +169,10 @@ def _material_drift(
     """(n,) horizontal displacement [m] of the sole's material point under the centre of pressure, summed
     step by step over the consecutive steps ``run``: a foot rolling about its toe (a planned heel lift)
     does not move that point, a sliding foot does. Unloaded steps keep the last loaded point."""
-    from keyrobot.safety.checks.balance import rotation_matrices
+    from keyrobot.character.rotations import quat_to_matrix
 
     pos = ctx.sensor(f"foot_pos/{effector}")[run]
-    rot = rotation_matrices(ctx.sensor(f"foot_quat/{effector}")[run])
+    rot = quat_to_matrix(ctx.sensor(f"foot_quat/{effector}")[run])
     fz = ctx.contact_fz[run][:, bodies, k]  # (n, b)
     cop = (
         np.einsum("nb,nbd->nd", fz, ctx.contact_point[run][:, bodies, k])
