@@ -99,8 +99,6 @@ STATICS_FAILURES = {  # measured (retarget report, equilibrium entry); the robot
     "bicycle_mount": "human-scale bicycle: 1804 of 8768 frames cannot hold: the hands stay 10-149 mm off the "
     "handlebars, so one foot alone is the support (28.6-29.1, 32.2-35.4, 38.9-44.2, 57.6-63.1, 85.7-87.7 s), "
     "no contact within 10 mm at 84.0-85.1 s, r_ank_pitch above 0.6 of stall at 85.1-85.7 s",
-    "ladder_climb": "human-scale ladder: 25 of 10507 frames cannot hold (13.46-13.70 s): the hands are 116 and "
-    "157 mm off their rungs, and r_knee needs 0.66 of stall on the right foot alone",
 }
 
 
@@ -179,7 +177,7 @@ def _equilibrium_failures(robot_motion, op3: RobotConfig) -> list[tuple[float, s
 @pytest.mark.parametrize(
     "name",
     [
-        pytest.param(n, marks=pytest.mark.xfail(reason=STATICS_FAILURES[n], strict=False)) if n in STATICS_FAILURES else n
+        pytest.param(n, marks=pytest.mark.xfail(reason=STATICS_FAILURES[n], strict=True)) if n in STATICS_FAILURES else n
         for n in ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
     ],
 )

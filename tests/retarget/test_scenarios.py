@@ -25,9 +25,6 @@ MARGIN = 0.05
 SLIDE_LIMITATIONS = {
     "bicycle_mount": "the OP3 cannot mount the scaled bicycle: the handlebars are ~0.3 m out of reach and the "
     "saddle 5 cm off; the stance rows become infeasible and the feet are dragged",
-    "ladder_climb": "with balance on every frame (hands push, no grasp exemption) the human-scale ladder is beyond the "
-    "OP3: at the left foot's lift-off (13.4 s) the hands are 116-157 mm off their rungs, the balance rows conflict "
-    "with the stances and the foot slides 5.7 mm in the fallback; op3/ladder_climb replaces it",
 }
 
 
@@ -58,7 +55,7 @@ def test_no_self_collision(name: str, measured: dict) -> None:
 @pytest.mark.parametrize(
     "name",
     [
-        pytest.param(n, marks=pytest.mark.xfail(reason=SLIDE_LIMITATIONS[n], strict=False))
+        pytest.param(n, marks=pytest.mark.xfail(reason=SLIDE_LIMITATIONS[n], strict=True))
         if n in SLIDE_LIMITATIONS
         else n
         for n in SCENARIOS
