@@ -2,20 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
+
+from tests.scripts import load_script
 
 PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_playback.py"
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_playback", PATH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(PATH, "bench_playback")
 
 
 def result(rate: float, cycles: int = 3000, late: int = 0, skipped: int = 0, errors: int = 0) -> dict:

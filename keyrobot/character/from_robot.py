@@ -95,9 +95,8 @@ def _forearm_radius(model: mujoco.MjModel, body: RobotBody) -> float | None:
     return max(radii) if radii else None
 
 
-def _body_coms(config: RobotConfig, body: RobotBody) -> dict[str, np.ndarray]:
+def _body_coms(model: mujoco.MjModel, body: RobotBody) -> dict[str, np.ndarray]:
     """Centre of mass (3,) of every body of the base's subtree, base frame at the zero pose [m]."""
-    model = mujoco.MjModel.from_xml_path(str(config.mjcf_path))
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body.base_body)
@@ -156,9 +155,9 @@ def _segment_of_joint(body: RobotBody) -> dict[str, str]:
     return out
 
 
-def _masses(config: RobotConfig, body: RobotBody, dims: Dimensions) -> tuple[dict[str, float], dict[str, Any]]:
+def _masses(model: mujoco.MjModel, body: RobotBody, dims: Dimensions) -> tuple[dict[str, float], dict[str, Any]]:
     """Segment masses [kg] and centres of mass (segment frame, neutral pose) from the robot's bodies."""
-    coms = _body_coms(config, body)
+    coms = _body_coms(model, body)
     joint_segment = _segment_of_joint(body)
     body_segment: dict[str, str] = {}
     for joint in body.joints.values():
@@ -204,9 +203,10 @@ def _zero_pose_offset(body: RobotBody, joint: str, sign: float) -> float:
     return 0.0
 
 
-def _limits(body: RobotBody, config: RobotConfig) -> tuple[dict[str, tuple[float, float]], tuple[str, ...]]:
-    """Character DOF ranges from the robot joints that drive them, and the DOFs no joint drives."""
-    dofs = dofs_of(_dimensions(body))
+def _limits(
+    body: RobotBody, config: RobotConfig, dofs: list[str]
+) -> tuple[dict[str, tuple[float, float]], tuple[str, ...]]:
+    """Character DOF ranges (of ``dofs``) from the robot joints that drive them, and the DOFs no joint drives."""
     mapping = _joint_map(config)
     unknown = sorted(j for j, _ in mapping.values() if j not in body.joints)
     if unknown:
@@ -231,14 +231,16 @@ def dofs_of(dims: Dimensions) -> list[str]:
 def robot_character_body(config: RobotConfig) -> CharacterBody:
     """The :class:`CharacterBody` of ``config``'s robot (module docstring), bound to the config file."""
     body = robot_body(config)
+    model = mujoco.MjModel.from_xml_path(str(config.mjcf_path))
     dims = _dimensions(body)
-    masses, coms = _masses(config, body, dims)
-    limits, fixed = _limits(body, config)
+    dofs = dofs_of(dims)
+    masses, coms = _masses(model, body, dims)
+    limits, fixed = _limits(body, config, dofs)
     leg_reach = None
     if body.stand_pelvis_height is not None:
         leg = body.legs["l"]
         leg_reach = min(1.0, (body.stand_pelvis_height - leg.ankle_height) / (leg.thigh_length + leg.shank_length))
     seat = (float(body.seat.half_length), float(body.seat.half_width))
-    gap = _forearm_radius(mujoco.MjModel.from_xml_path(str(config.mjcf_path)), body)
+    planning_only = tuple(d for d in FREE_WITHOUT_ROBOT_JOINT if d in dofs)
     return CharacterBody(dims, masses, coms, limits, fixed, config.name, str(config.path), sha256_file(config.path),
-                         leg_reach, seat, gap, tuple(d for d in FREE_WITHOUT_ROBOT_JOINT if d in dofs_of(dims)))  # fmt: skip
+                         leg_reach, seat, _forearm_radius(model, body), planning_only)  # fmt: skip

@@ -117,18 +117,12 @@ def match_widths(
     return out
 
 
-def planned_on_robot(motion: Motion, robot_config: RobotConfig) -> bool:
-    """True when ``motion`` was planned on this robot's own body (``keyrobot synth --robot``)."""
-    character = motion.metadata.get("character", {})
-    return isinstance(character, dict) and character.get("robot") == robot_config.name
-
-
 def own_body_config(config: RetargetConfig) -> RetargetConfig:
     """The retarget settings for a motion planned on the robot's own body: scale 1, and none of the
     corrections a scaled human needs (the stand crouch is already in the plan, the feet, hips and seat
-    point are the robot's own, so no width matching and no forward offsets)."""
+    point are the robot's own, so no width matching, no forward perch and no forward matching)."""
     effectors = tuple(
-        replace(e, match_width=False, forward_offset=0.0,
+        replace(e, match_width=False, forward_offset=0.0, match_forward=False,
                 orientation=e.orientation or e.effector == "pelvis",
                 orientation_weight=e.orientation_weight if e.orientation else 0.3)
         for e in config.effectors
@@ -151,7 +145,7 @@ def retarget(
         if not 0 <= options.joint_margin <= 0.5:
             raise RetargetError(f"joint margin {options.joint_margin} rad is outside [0, 0.5]")
         config = replace(config, joint_margin=float(options.joint_margin))
-    if planned_on_robot(motion, robot_config):
+    if planned_on_this_robot(motion, robot_config):
         config = own_body_config(config)
     started, started_cpu = time.perf_counter(), time.process_time()
     names = [e.effector for e in config.effectors]
@@ -162,13 +156,6 @@ def retarget(
     robot_leg = kin.zero_pose_site_height(*config.leg_sites)
     scale = config.scale if config.scale is not None else leg_length_scale(robot_leg, character_leg)
     frames = {n: (scale_positions(p, scale), R) for n, (p, R) in frames.items()}
-    if planned_on_this_robot(motion, robot_config):
-        # the character has the robot's own proportions (synth --robot): its seat point is the robot's, and a
-        # perch chosen for human-scale characters (forward_offset) would move the robot off the plan
-        config = replace(
-            config,
-            effectors=tuple(replace(e, forward_offset=0.0, match_forward=False) for e in config.effectors),
-        )
     frames = match_widths(kin, config, frames, p_neutral, R_root, scale)
     scene = scale_scene(motion.metadata.get("scene", {"objects": []}), scale)
     if config.scene_collisions or config.floor_collisions:

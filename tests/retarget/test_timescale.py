@@ -3,7 +3,6 @@ than the plan, local slow-downs only, and the same optimum as toppra (when insta
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +10,7 @@ import pytest
 
 from keyrobot.retarget.timescale import configuration_path, finite_differences, path_grid, time_scale
 from keyrobot.retarget.topp import time_optimal_profile
+from tests.scripts import load_script
 
 FPS = 100.0
 V, A = 3.37, 20.0  # the OP3's limits [rad/s], [rad/s^2]
@@ -45,10 +45,7 @@ def _triangle_path(frames: int = 161) -> tuple[np.ndarray, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_retime", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(BENCH, "bench_retime")
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
