@@ -8,6 +8,7 @@ that the measured positions are compared with.
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -16,6 +17,25 @@ from typing import Any
 from keyrobot.errors import InputError
 
 TILT_FALLEN_RAD = 0.8  # torso this far from upright at any time: the twin's robot fell
+SETTLE_MAX_S = 3.0  # after the stream ends, watch the twin this long at most for a fall still under way
+SETTLE_STILL_RAD = 0.005  # tilt changing less than this per poll: the robot has come to rest
+SETTLE_POLL_S = 0.2
+
+
+def settled_pose(plant: Any, max_s: float = SETTLE_MAX_S) -> dict[str, Any]:
+    """The twin's pose once it has come to rest (or fallen) after the stream stopped.
+
+    A stop (tracking, relax) ends the stream while a tipping robot is still on its way down,
+    as a real one would be; reading the pose at that instant calls a fall "upright".
+    """
+    pose = plant("pose")
+    deadline = time.monotonic() + max_s
+    while time.monotonic() < deadline and pose["max_tilt_rad"] <= TILT_FALLEN_RAD:
+        time.sleep(SETTLE_POLL_S)
+        before, pose = pose, plant("pose")
+        if abs(pose["tilt_rad"] - before["tilt_rad"]) < SETTLE_STILL_RAD:
+            break
+    return pose
 
 
 def check_twin_options(args: Any) -> None:
@@ -69,7 +89,7 @@ class TwinSession:
         from keyrobot.safety.options import DryRunOptions
         from keyrobot.twin.gap import add_to_playlog, format_gap, sim_gap
 
-        pose = self.emu.plant("pose")
+        pose = settled_pose(self.emu.plant)
         stats = self.emu.plant("stats")
         times, qpos = self.emu.plant("recording", timeout_s=30.0)
         fallen = pose["max_tilt_rad"] > TILT_FALLEN_RAD

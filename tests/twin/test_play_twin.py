@@ -32,11 +32,6 @@ def leaning_back(config):
     return dataclasses.replace(full, times=full.times[k:] - full.times[k], **sliced)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="after the merge with the gate and fault work, play stops on tracking 1.35 s in, before the twin's "
-    "robot has tipped past 0.8 rad (base 15 mm down): the stop is right, the 'fell' flag is read too early",
-)
 def test_a_motion_that_falls_in_the_dry_run_falls_on_the_twin_and_play_stops(
     op3_no_watchdog, tmp_path, capsys
 ):
