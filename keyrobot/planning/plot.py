@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from keyrobot.character.rotations import quat_to_matrix
+from keyrobot.plotting import pyplot, save_figure
 from keyrobot.scene.base import Geom
 
 _CURVES = ("l_hip_flex", "l_knee", "l_ank_flex", "r_hip_flex", "r_knee", "r_ank_flex", "spine_flex",
@@ -39,11 +38,7 @@ def _draw_geom(ax, g: Geom) -> None:
 
 def plot_synthesis(result, path: str | Path) -> Path:
     """Write the figure of a :class:`~keyrobot.planning.synthesize.Synthesis` to ``path`` (atomic)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     sk, m, kps = result.skeleton, result.motion, result.keyposes
     fig = plt.figure(figsize=(14, 6.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
@@ -79,16 +74,4 @@ def plot_synthesis(result, path: str | Path) -> Path:
     ax2.legend(fontsize=7, ncol=2, loc="best")
     ax2.set_title("joint curves (vertical lines: key-poses)")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(handle)
-    try:
-        fig.savefig(tmp, dpi=110, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    finally:
-        plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
