@@ -24,11 +24,22 @@ def record_video(run: object, path: str | Path) -> Path:
     return Path(path)
 
 
+TWIN_VIDEOS: list[tuple[int, Path]] = []
+
+
+def record_twin_video(model: object, base_body: str, times: np.ndarray, qpos: np.ndarray, path: str | Path) -> Path:
+    """Stands in for ``write_twin_video`` (rendered in tests/twin/test_play_twin.py): records the frame count."""
+    TWIN_VIDEOS.append((len(times), Path(path)))
+    Path(path).write_bytes(b"")
+    return Path(path)
+
+
 @pytest.fixture(scope="module")
 def demo_folder(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
     out = tmp_path_factory.mktemp("demo")
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr("keyrobot.safety.video.write_video", record_video)
+        patch.setattr("keyrobot.twin.video.write_twin_video", record_twin_video)
         code = main(["demo", "--scenario", "chair_stand", "--out", str(out)])
     return out, code
 
@@ -100,3 +111,17 @@ def test_a_demo_that_fails_half_way_leaves_no_folder(tmp_path: Path, monkeypatch
     assert code == 2, capsys.readouterr().err
     assert "cannot map this motion" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_demo_plays_the_motion_again_on_the_twin_and_films_it(demo_folder: tuple[Path, int]) -> None:
+    from keyrobot.playback.telemetry import load_playlog
+    from keyrobot.safety.video import video_available
+
+    out, _ = demo_folder
+    log = load_playlog(out / "twin_playlog.npz")
+    assert log["stop_reason"] == "completed" and not log["meta"]["twin"]["fell"]
+    assert log["meta"]["sim_gap"]["compared_cycles"] > 0
+    if video_available():  # no MP4 writer here: no twin video asked for
+        assert TWIN_VIDEOS == []
+        return
+    assert [path for _, path in TWIN_VIDEOS] == [out / "twin.mp4"] and TWIN_VIDEOS[0][0] > 100

@@ -181,7 +181,7 @@ def test_signal_to_the_command_stops_safely(files, signum, policy, code, reason,
             if process.poll() is None:
                 process.kill()
         enabled = [emulator.register(j.servo_id, "torque_enable") for j in resolve_joints(config)]
-    assert process.returncode == code, err
+    assert process.returncode == code, (out, err)
     assert f"stop: {reason}" in out
     log = load_playlog(motion_path.with_name("robot_motion.playlog.npz"))
     assert log["stop_reason"] == reason and log["meta"]["stop_policy"] == policy

@@ -102,13 +102,11 @@ STATICS_FAILURES = {  # measured (retarget report, equilibrium entry); the robot
 }
 
 
-def _effector_contacts(robot_motion, measured_motion, op3: RobotConfig, t: int, model) -> list:
-    """The statics contacts of frame t: every labelled effector whose site is on its target's surface."""
-    from keyrobot.retarget.config import load_retarget_config
-    from keyrobot.statics import effective_friction, parse_statics_section, point_contact, rectangle_contact
+def _effector_contacts(robot_motion, measured_motion, config, margin: float, t: int, model) -> list:
+    """The statics contacts of frame t: every labelled effector whose site is on its target's surface
+    (``config`` the retarget config, ``margin`` the statics friction margin)."""
+    from keyrobot.statics import effective_friction, point_contact, rectangle_contact
 
-    config = load_retarget_config(op3)
-    margin = parse_statics_section(op3.section("statics")).friction_margin
     scene = robot_motion.metadata["scene"]
     out = []
     for effector in config.effectors:
@@ -151,7 +149,8 @@ def _equilibrium_failures(robot_motion, op3: RobotConfig) -> list[tuple[float, s
     from keyrobot.statics import actuation_terms, parse_statics_section, solve_equilibrium
 
     statics = parse_statics_section(op3.section("statics"))
-    model = load_model(op3, load_retarget_config(op3))
+    config = load_retarget_config(op3)
+    model = load_model(op3, config)
     data = mujoco.MjData(model)
     measured_motion = measure(robot_motion, op3)
     sag = robot_motion.metadata.get("sag_compensation") or {}
@@ -166,7 +165,7 @@ def _equilibrium_failures(robot_motion, op3: RobotConfig) -> list[tuple[float, s
         data.qpos[:3], data.qpos[3:7], data.qpos[7:] = robot_motion.root_position[t], robot_motion.root_orientation[t], pose[t]
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        contacts = _effector_contacts(robot_motion, measured_motion, op3, t, model)
+        contacts = _effector_contacts(robot_motion, measured_motion, config, statics.friction_margin, t, model)
         actuation = actuation_terms(model, data, contacts, dofs, stall, statics.holding_torque_fraction, op3.joint_names)
         result = solve_equilibrium(contacts, mass, data.subtree_com[base], actuation)
         if not result.feasible:

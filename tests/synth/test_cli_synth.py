@@ -120,3 +120,20 @@ def test_motion_arrays_are_consistent(tmp_path, capsys):
     assert np.allclose(np.diff(m.times), 0.01)
     assert set(m.contact_names) == {"l_foot", "r_foot"}
     assert "box.top" in m.target_names
+
+
+def test_handlebars_10_cm_above_the_robots_reach_fail_in_synth_naming_the_hand(tmp_path, capsys):
+    """op3/bicycle_mount with the bars 10 cm above the highest point any OP3 hand can reach (shoulder
+    height with straight legs plus the arm's reach, from the MJCF): exit 2, the hand named, nothing written."""
+    from keyrobot.robot_body import robot_body
+    from keyrobot.robot_config import load_robot_config
+
+    body = robot_body(load_robot_config("op3"))
+    highest = max(arm.shoulder[2] - body.sole_plane_z + arm.reach for arm in body.arms.values())
+    text = scenario_path("op3/bicycle_mount").read_text()
+    assert "handlebar_height = 0.24" in text
+    code, err, files = _run(tmp_path, text.replace("handlebar_height = 0.24", f"handlebar_height = {highest + 0.10:.3f}"),
+                            capsys)  # fmt: skip
+    assert code == 2 and files == [], err
+    assert "bicycle.handlebar_" in err and "mm beyond reach" in err
+    assert err.split("error: ", 1)[1].startswith(("l_hand:", "r_hand:")), err
