@@ -27,7 +27,9 @@ def record_video(run: object, path: str | Path) -> Path:
 TWIN_VIDEOS: list[tuple[int, Path]] = []
 
 
-def record_twin_video(model: object, base_body: str, times: np.ndarray, qpos: np.ndarray, path: str | Path) -> Path:
+def record_twin_video(
+    model: object, base_body: str, times: np.ndarray, qpos: np.ndarray, path: str | Path
+) -> Path:
     """Stands in for ``write_twin_video`` (rendered in tests/twin/test_play_twin.py): records the frame count."""
     TWIN_VIDEOS.append((len(times), Path(path)))
     Path(path).write_bytes(b"")
