@@ -1,0 +1,162 @@
+"""Seeded variations of the robot-scale op3/ scenes, end to end: synth -> retarget -> dry-run (robust sweep).
+
+Each variation moves and turns the object (+/-2 cm, +/-15 deg: the contacts are in its frame, so the whole
+scene moves), scales its size parameter (seat height, box height, handlebar and saddle height, rung spacing)
+and shifts every foot placement given on the ground by up to 1 cm. A variation passes when the dry-run
+verdict is "pass" with op3.toml's default robust sweep, which is what ``play`` requires. A stage that
+refuses (synth exit 2, retarget misses) counts as a failure with its reason.
+
+Usage: ``python benchmarks/bench_variations.py [--quick] [--count N] [--seed S] [--only op3/chair_sit,...]``.
+The goal (issue 13): at least 90 % of the variations pass. Runs one process per core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import sys
+import tempfile
+import time
+import tomllib
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from keyrobot.resources import scenario_path, shipped_scenarios
+
+GOAL_PASS_RATE = 0.9
+SEED = 20261217
+PLACEMENT_M = 0.02
+YAW_DEG = 15.0
+FOOT_SHIFT_M = 0.01
+# the size parameter varied per object kind, and its relative range
+SIZE_PARAMS = {
+    "chair": {"seat_height": 0.10},
+    "box": {"height": 0.20},
+    "bicycle": {"handlebar_height": 0.06, "saddle_height": 0.05},
+    "ladder": {"rung_spacing": 0.08},
+}
+
+
+def scenes() -> list[str]:
+    """The shipped robot-scale scenes (configs/scenarios/op3/)."""
+    return [name for name in shipped_scenarios() if name.startswith("op3/")]
+
+
+def vary(name: str, rng: np.random.Generator) -> tuple[dict[str, Any], str]:
+    """A seeded variation of scene ``name``: the parsed TOML document and a one-line label."""
+    data = copy.deepcopy(tomllib.loads(scenario_path(name).read_text(encoding="utf-8")))
+    notes = []
+    for obj in data.get("objects", []):
+        x, y, z = obj.get("position", [0.0, 0.0, 0.0])
+        dx, dy = rng.uniform(-PLACEMENT_M, PLACEMENT_M, 2)
+        yaw = float(rng.uniform(-YAW_DEG, YAW_DEG))
+        obj["position"] = [x + float(dx), y + float(dy), z]
+        obj["yaw_deg"] = obj.get("yaw_deg", 0.0) + yaw
+        notes.append(f"{obj['name']} {1e3 * dx:+.0f},{1e3 * dy:+.0f} mm {yaw:+.0f} deg")
+        params = obj.setdefault("params", {})
+        for key, spread in SIZE_PARAMS.get(obj["kind"], {}).items():
+            if key in params:
+                params[key] = float(params[key] * (1.0 + rng.uniform(-spread, spread)))
+                notes.append(f"{key} {params[key]:.3f}")
+    for pose in [data["initial"], *data["goals"]]:
+        for contact in pose.get("contacts", []):
+            if (
+                contact.get("target") == "ground"
+                and "at" in contact
+                and contact["effector"].endswith("_foot")
+            ):
+                contact["at"] = [float(v + rng.uniform(-FOOT_SHIFT_M, FOOT_SHIFT_M)) for v in contact["at"]]
+    return data, f"{name}: " + ", ".join(notes)
+
+
+def run_one(name: str, data: dict[str, Any], label: str) -> dict[str, Any]:
+    """synth -> retarget -> dry-run of one variation in a fresh folder; the outcome and its reason."""
+    from keyrobot.errors import KeyrobotError
+    from keyrobot.motion import load_motion, save_motion
+    from keyrobot.planning.scenario import parse_scenario
+    from keyrobot.planning.synthesize import synthesize
+    from keyrobot.retarget import RetargetOptions, retarget
+    from keyrobot.retarget.misses import contact_misses
+    from keyrobot.robot_config import load_robot_config
+    from keyrobot.safety import dry_run
+
+    started = time.perf_counter()
+    outcome: dict[str, Any] = {"scene": name, "label": label}
+    with tempfile.TemporaryDirectory(prefix="keyrobot-variation-") as folder:
+        try:
+            result = synthesize(parse_scenario(data, label, name.replace("/", "_")))
+        except KeyrobotError as error:
+            return {**outcome, "passed": False, "stage": "synth", "reason": str(error)}
+        character = save_motion(result.motion, Path(folder) / "motion.npz")
+        robot = load_robot_config("op3")
+        try:
+            robot_motion, report = retarget(
+                load_motion(character), robot, RetargetOptions(input_path=character)
+            )
+        except KeyrobotError as error:
+            return {**outcome, "passed": False, "stage": "retarget", "reason": str(error)}
+        misses = contact_misses(report)
+        if misses:
+            return {**outcome, "passed": False, "stage": "retarget", "reason": "; ".join(misses)}
+        path = save_motion(robot_motion, Path(folder) / "robot_motion.npz")
+        verdict = dry_run(path, robot)
+    failed = list(verdict["failed"])
+    robust = verdict.get("robust") or {}
+    return {**outcome, "passed": verdict["verdict"] == "pass", "stage": "simulate",
+            "reason": ", ".join(failed), "robust_pass_rate": robust.get("pass_rate"),
+            "seconds": round(time.perf_counter() - started, 1)}  # fmt: skip
+
+
+def run(
+    quick: bool = False, count: int | None = None, seed: int = SEED, only: list[str] | None = None
+) -> dict[str, Any]:
+    """Every variation of every op3/ scene (``count`` each; 2 with ``quick``, else 20)."""
+    count = count or (2 if quick else 20)
+    jobs = []
+    for index, name in enumerate(only or scenes()):
+        rng = np.random.default_rng([seed, index])
+        jobs += [(name, *vary(name, rng)) for _ in range(count)]
+    with ProcessPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
+        results = list(pool.map(run_one, *zip(*jobs, strict=True)))
+    figures, rows = [], {}
+    for name in only or scenes():
+        mine = [r for r in results if r["scene"] == name]
+        rate = sum(r["passed"] for r in mine) / len(mine)
+        rows[name] = {"variations": len(mine), "passed": sum(r["passed"] for r in mine), "pass_rate": rate}
+        figures.append({"name": f"{name} end to end, {len(mine)} seeded variations", "value": round(100 * rate),
+                        "unit": "% pass", "reference": f"goal >= {100 * GOAL_PASS_RATE:.0f} %"})  # fmt: skip
+    total = sum(r["passed"] for r in results) / len(results)
+    figures.append({"name": f"op3/ scenes end to end, {len(results)} variations", "value": round(100 * total),
+                    "unit": "% pass", "reference": f"goal >= {100 * GOAL_PASS_RATE:.0f} %"})  # fmt: skip
+    return {"figures": figures, "scenes": rows, "variations": results, "seed": seed}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="2 variations per scene")
+    parser.add_argument("--count", type=int, help="variations per scene (default 20)")
+    parser.add_argument("--seed", type=int, default=SEED)
+    parser.add_argument("--only", help="comma-separated scene names, e.g. op3/chair_sit")
+    parser.add_argument("--json", type=Path, help="write every variation's outcome here")
+    args = parser.parse_args()
+    only = [s.strip() for s in args.only.split(",")] if args.only else None
+    out = run(args.quick, args.count, args.seed, only)
+    for row in out["variations"]:
+        state = "pass" if row["passed"] else f"FAIL at {row['stage']}: {row['reason'][:150]}"
+        print(f"{row['label'][:110]:110s} {state}")
+    for figure in out["figures"]:
+        print(f"{figure['name']:60s} {figure['value']:>4} {figure['unit']} ({figure['reference']})")
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
