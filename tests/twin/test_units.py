@@ -83,3 +83,41 @@ def test_torque_on_holds_and_the_harness_lets_go_only_when_every_servo_has_torqu
     np.testing.assert_allclose(world.data.qpos[world.qadr], start, atol=0.05)  # held, within its compliance
     knee = world.scene.joint_names.index("l_knee")
     assert abs(channels[knee].current) > 0.05  # the knee carries the body
+
+
+class FakeViewer:
+    """Stands in for MuJoCo's passive viewer window (no display here): counts syncs, can be closed by the user."""
+
+    def __init__(self, model, data) -> None:
+        self.model, self.data, self.syncs, self.closed, self.running = model, data, 0, False, True
+
+    def is_running(self) -> bool:
+        return self.running
+
+    def sync(self) -> None:
+        self.syncs += 1
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_view_syncs_the_window_at_most_60_times_a_second_and_survives_the_user_closing_it(monkeypatch):
+    import mujoco.viewer
+
+    opened: list[FakeViewer] = []
+    monkeypatch.setattr(
+        mujoco.viewer, "launch_passive", lambda m, d: opened.append(FakeViewer(m, d)) or opened[-1]
+    )
+    plant = make_plant("op3", view=True, record=False)
+    world = plant.world
+    assert len(opened) == 1 and opened[0].data is world.data
+    t0 = world.t0
+    for k in range(1, 501):  # one simulated second, stepped in 2 ms calls
+        plant.step_to(t0 + k * 0.002)
+    viewer = opened[0]
+    assert 30 <= viewer.syncs <= 61, viewer.syncs
+    viewer.running = False  # the user closed the window: the bus keeps stepping, the viewer is let go
+    plant.step_to(t0 + 1.1)
+    assert world.viewer is None and world.steps > 500
+    plant.close()
+    assert not viewer.closed  # already gone: nothing to close
