@@ -146,7 +146,8 @@ def _equilibrium_failures(robot_motion, op3: RobotConfig) -> list[tuple[float, s
     """(time, limiting contact or joint, contacts) of every frame that fails the test with torque limits."""
     from keyrobot.retarget.config import load_retarget_config
     from keyrobot.retarget.kinematics import load_model
-    from keyrobot.statics import actuation_terms, parse_statics_section, solve_equilibrium
+    from keyrobot.statics import actuation_terms, parse_statics_section
+    from keyrobot.statics.equilibrium import solve_batch
 
     statics = parse_statics_section(op3.section("statics"))
     config = load_retarget_config(op3)
@@ -160,16 +161,41 @@ def _equilibrium_failures(robot_motion, op3: RobotConfig) -> list[tuple[float, s
     base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, op3.base_body)
     mass = float(model.body_subtreemass[base])
     stall = np.full(len(ids), statics.stall_torque)
+    limit = statics.holding_torque_fraction * stall
     failures = []
+    frames: list[tuple[int, list, object, np.ndarray]] = []  # one run of frames with the same contact layout
+
+    def solve_run() -> None:
+        """Every frame of the current run in one batch (same contacts, normals, friction; points moving)."""
+        if not frames:
+            return
+        contacts = frames[0][1]
+        if not contacts:
+            failures.extend((float(robot_motion.times[t]), "no contact", "") for t, *_ in frames)
+        else:
+            result = solve_batch(
+                contacts, np.stack([np.vstack([c.points for c in cs]) for _, cs, _, _ in frames]), mass,
+                np.stack([com for *_, com in frames]), np.stack([a.gravity for _, _, a, _ in frames]),
+                np.stack([a.jacobians for _, _, a, _ in frames]), limit, stall, op3.joint_names,
+            )  # fmt: skip
+            failures.extend((float(robot_motion.times[t]), result.limiting[k], "+".join(c.name for c in contacts))
+                            for k, (t, *_) in enumerate(frames) if not result.feasible[k])  # fmt: skip
+        frames.clear()
+
+    def layout(contacts: list) -> tuple:
+        return tuple((c.name, len(c.points), *np.round(c.normal, 9), round(c.friction, 9)) for c in contacts)
+
     for t in range(robot_motion.num_frames):  # every frame: none exempt
-        data.qpos[:3], data.qpos[3:7], data.qpos[7:] = robot_motion.root_position[t], robot_motion.root_orientation[t], pose[t]
+        data.qpos[:3], data.qpos[3:7], data.qpos[7:] = (
+            robot_motion.root_position[t], robot_motion.root_orientation[t], pose[t])  # fmt: skip
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         contacts = _effector_contacts(robot_motion, measured_motion, config, statics.friction_margin, t, model)
         actuation = actuation_terms(model, data, contacts, dofs, stall, statics.holding_torque_fraction, op3.joint_names)
-        result = solve_equilibrium(contacts, mass, data.subtree_com[base], actuation)
-        if not result.feasible:
-            failures.append((float(robot_motion.times[t]), result.limiting, "+".join(c.name for c in contacts)))
+        if frames and layout(frames[0][1]) != layout(contacts):
+            solve_run()
+        frames.append((t, contacts, actuation, data.subtree_com[base].copy()))
+    solve_run()
     return failures
 
 
