@@ -228,8 +228,21 @@ def dofs_of(dims: Dimensions) -> list[str]:
     return [dof for s in build_segments(dims) for dof in s.dofs]
 
 
+_CACHE: dict[tuple[str, str, str, int], CharacterBody] = {}
+
+
 def robot_character_body(config: RobotConfig) -> CharacterBody:
-    """The :class:`CharacterBody` of ``config``'s robot (module docstring), bound to the config file."""
+    """The :class:`CharacterBody` of ``config``'s robot (module docstring), bound to the config file.
+
+    Built once per config and MJCF file state (cached like ``robot_body``; treat it as read-only): a
+    robot-scale plan of two seconds costs less than compiling the MJCF."""
+    key = (str(config.path), config.sha256, str(config.mjcf_path), config.mjcf_path.stat().st_mtime_ns)
+    if key not in _CACHE:
+        _CACHE[key] = _build_character_body(config)
+    return _CACHE[key]
+
+
+def _build_character_body(config: RobotConfig) -> CharacterBody:
     body = robot_body(config)
     model = mujoco.MjModel.from_xml_path(str(config.mjcf_path))
     dims = _dimensions(body)

@@ -68,9 +68,24 @@ def character_skeleton(scenario: Scenario, height: float | None = None, robot: s
     if robot is None:
         return Skeleton.from_height(scenario.height if height is None else height)
     from keyrobot.character.from_robot import robot_character_body
+
+    return Skeleton.from_body(robot_character_body(_robot_config(robot)))
+
+
+_CONFIGS: dict[tuple[str, int, int], Any] = {}
+
+
+def _robot_config(spec: str) -> Any:
+    """``load_robot_config(spec)``, parsed once per file state (a robot config is a large TOML file)."""
+    from keyrobot.resources import robot_config_path
     from keyrobot.robot_config import load_robot_config
 
-    return Skeleton.from_body(robot_character_body(load_robot_config(robot)))
+    path = robot_config_path(spec).resolve()
+    stat = path.stat()
+    key = (str(path), stat.st_mtime_ns, stat.st_size)
+    if key not in _CONFIGS:
+        _CONFIGS[key] = load_robot_config(path)
+    return _CONFIGS[key]
 
 
 def synthesize(
