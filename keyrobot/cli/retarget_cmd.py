@@ -50,6 +50,11 @@ def run(args: argparse.Namespace) -> int:
 
     robot = load_robot_config(args.robot)
     motion = load_motion(args.motion)
+    planned_for = (motion.metadata.get("character") or {}).get("robot")
+    if isinstance(planned_for, str) and planned_for != robot.name:
+        print(f"keyrobot retarget: warning: {args.motion} was planned on {planned_for}'s own body; it is mapped onto "
+              f"{robot.name} as a scaled character, so its contacts are only as exact as the two bodies are alike "
+              f"(plan it on {robot.name} with `keyrobot synth SCENARIO --robot {args.robot}`)", file=sys.stderr)  # fmt: skip
     options = RetargetOptions(joint_margin=args.margin, input_path=args.motion)
     robot_motion, report = retarget(motion, robot, options)
     misses = contact_misses(report)

@@ -84,7 +84,9 @@ def _config_with(tmp_path: Path, old: str, new: str) -> Path:
 
 
 def test_mapping_names_missing_site(character_file: Path, tmp_path: Path, capsys) -> None:
-    config = _config_with(tmp_path, "[retarget.effectors.l_hand]", '[retarget.effectors.l_hand]\nsite = "l_gripper"')
+    config = _config_with(
+        tmp_path, "[retarget.effectors.l_hand]", '[retarget.effectors.l_hand]\nsite = "l_gripper"'
+    )
     out = tmp_path / "o.npz"
     _fails(["retarget", str(character_file), "--robot", str(config), "-o", str(out)],
            r"key 'retarget.effectors.l_hand.site': names site 'l_gripper', which the MJCF does not have; sites: .*l_sole",
@@ -140,3 +142,22 @@ def test_not_a_motion_file(tmp_path: Path, capsys) -> None:
     bad.write_bytes(b"not a zip")
     out = tmp_path / "o.npz"
     _fails(["retarget", str(bad), "-o", str(out)], "not a readable motion .npz file", out, capsys)
+
+
+def test_a_motion_planned_on_another_robots_body_is_mapped_with_a_warning_naming_both(
+    tmp_path: Path, capsys
+) -> None:
+    """op3/chair_stand planned on the OP3 and retargeted onto kr2 (tests/robots/kr2): written, with one warning
+    that names both robots and the command that plans on kr2's own body."""
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.planning.synthesize import synthesize
+
+    kr2 = Path(__file__).parents[1] / "robots" / "kr2" / "kr2.toml"
+    character = save_motion(synthesize(load_scenario("op3/chair_stand")).motion, tmp_path / "op3_body.npz")
+    out = tmp_path / "kr2.npz"
+    code = main(["retarget", str(character), "--robot", str(kr2), "-o", str(out), "--allow-misses"])
+    err = capsys.readouterr().err
+    assert code == 0 and out.is_file(), err
+    assert f"{character} was planned on op3's own body; it is mapped onto kr2 as a scaled character" in err
+    assert f"--robot {kr2}" in err
+    assert load_motion(out).metadata["robot"]["name"] == "kr2"
