@@ -86,10 +86,14 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     return Rotation.from_quat(flat, scalar_first=True).as_matrix().reshape(*q.shape[:-1], 3, 3)
 
 
-def matrix_to_quat(R: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4), w-first, w >= 0 (scipy)."""
+def matrix_to_quat(R: np.ndarray, orthonormal: bool = False) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4), w-first, w >= 0 (scipy).
+
+    ``orthonormal``: the matrices are rotations to float precision (our own products), so scipy skips its
+    validity check, which costs ~0.2 ms a call whatever the batch size (scipy 1.17)."""
     R = np.asarray(R, dtype=float)
-    quat = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat(canonical=True, scalar_first=True)
+    rotation = Rotation.from_matrix(R.reshape(-1, 3, 3), assume_valid=orthonormal)
+    quat = rotation.as_quat(canonical=True, scalar_first=True)
     return quat.reshape(*R.shape[:-2], 4)
 
 def quat_multiply(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -125,8 +129,10 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndar
 
 
 def slerp_matrix(R0: np.ndarray, R1: np.ndarray, t: np.ndarray | float) -> np.ndarray:
-    """Slerp between rotation matrices (..., 3, 3) at t (...) -> (..., 3, 3)."""
-    return quat_to_matrix(quat_slerp(matrix_to_quat(R0), matrix_to_quat(R1), t))
+    """Slerp between rotation matrices (..., 3, 3) at t (...) -> (..., 3, 3); the ends broadcast against ``t``,
+    so pass fixed ends as single (3, 3) matrices (each is converted to a quaternion once)."""
+    ends = matrix_to_quat(np.stack(np.broadcast_arrays(R0, R1)), orthonormal=True)
+    return quat_to_matrix(quat_slerp(ends[0], ends[1], t))
 
 
 def yaw_quat(yaw: np.ndarray | float) -> np.ndarray:

@@ -140,7 +140,7 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
     lean = sampled[:, J + 3]
     u = sampled[:, J + 4]
     lift_t = {"l": sampled[:, J + 5], "r": sampled[:, J + 6]}
-    quat_k = matrix_to_quat(np.stack([kp.R_root for kp in keyposes]))
+    quat_k = matrix_to_quat(np.stack([kp.R_root for kp in keyposes]), orthonormal=True)
     for k in range(1, len(quat_k)):
         if np.dot(quat_k[k], quat_k[k - 1]) < 0:
             quat_k[k] = -quat_k[k]
@@ -187,10 +187,7 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             first = fr <= f1
             u = np.where(first, rotation_progress(times[fr], times[f0], times[f1], lag=0.15, lead=0.0),
                          rotation_progress(times[fr], times[f1], times[f2], lag=0.0, lead=0.3))  # fmt: skip
-            R_foot = np.where(first[:, None, None], slerp_matrix(np.broadcast_to(Rk[0], (len(fr), 3, 3)),
-                              np.broadcast_to(Rk[1], (len(fr), 3, 3)), u),
-                              slerp_matrix(np.broadcast_to(Rk[1], (len(fr), 3, 3)),
-                              np.broadcast_to(Rk[2], (len(fr), 3, 3)), u))  # fmt: skip
+            R_foot = np.where(first[:, None, None], slerp_matrix(Rk[0], Rk[1], u), slerp_matrix(Rk[1], Rk[2], u))
             sol = leg_ik_pose(R_root[fr], root[fr] + offs[side][fr], bezier(P, s), R_foot, d.thigh, d.shank)
             q[fr, a : a + 6] = sol.angles
             # In the air the ankle angles do not move the ankle: keep them within the joint limits

@@ -154,7 +154,7 @@ class Planner:
             local = np.concatenate([rot_y(a) @ local.T for a in (-0.3, 0.0, 0.3)], axis=1).T
         lift, shrink = 0.0, 1.0
         ss = np.linspace(0.1, 0.97, 30)
-        R = slerp_matrix(np.broadcast_to(Ra, (len(ss), 3, 3)), np.broadcast_to(Rb, (len(ss), 3, 3)), ss)
+        R = slerp_matrix(Ra, Rb, ss)
         for _ in range(12):
             v0, v1 = swing_tangents(pa, base_a, pb, base_b, alpha * shrink, beta * shrink)
             # Obstacle extension (ours): raise both inner control points straight up.
