@@ -121,14 +121,17 @@ def highest_sustained(measure_at: Callable[[float], dict[str, Any]], ceiling_hz:
 
 
 @contextmanager
-def bench_emulator(baud: int, servos: int = SERVOS, wire_timing: bool = True) -> Iterator[tuple[str, Any]]:
-    """An emulated bus of ``servos`` XM430-W350 (wire timing on by default): its port and the config."""
+def bench_emulator(
+    baud: int, servos: int = SERVOS, wire_timing: bool = True, realtime: bool = False
+) -> Iterator[tuple[str, Any]]:
+    """An emulated bus of ``servos`` XM430-W350 (wire timing on by default; SCHED_FIFO with ``realtime``):
+    its port and the config."""
     from keyrobot.dynamixel.emulator import emulated_bus
     from keyrobot.robot_config import load_robot_config
 
     with tempfile.TemporaryDirectory() as folder:
         config = load_robot_config(write_config(Path(folder), servos, baud))
-        with emulated_bus(config, wire_timing=wire_timing) as emulator:
+        with emulated_bus(config, wire_timing=wire_timing, realtime=realtime) as emulator:
             yield emulator.port, config
 
 
@@ -373,6 +376,38 @@ def rates_on_bus(port: str, config: Any, baud: int, seconds: float, hardware: bo
     return out
 
 
+def realtime_rates(baud: int, seconds: float) -> dict[str, Any] | None:
+    """The playback loop's back-to-back and strictly sustained rates with host and emulator at SCHED_FIFO
+    (``play --realtime``, ``keyrobot.realtime``), beside the normal-priority ones; None where not permitted."""
+    from keyrobot.realtime import realtime_scheduling
+
+    # the setup before (the SDK's register writes busy-wait for their replies) stays at normal priority, as
+    # in play: a spinning SCHED_FIFO thread would keep the kernel's tty worker from delivering them
+    with bench_emulator(baud, realtime=True) as (port, config), open_stream_bus(port, config, baud) as bus:
+        with realtime_scheduling(True) as why_not:
+            if why_not is not None:
+                return None
+            b2b = back_to_back_rate(bus, seconds / 2)
+            top = highest_sustained(lambda rate: stream(bus, config, rate, seconds), b2b)
+    return {"baud": baud, "back_to_back_hz": b2b, "highest": top,
+            "wire_limit_hz": wire_limit_hz(len(config.joint_names), baud)}  # fmt: skip
+
+
+def realtime_figures(label: str, r: dict[str, Any], normal: dict[str, Any]) -> list[dict[str, Any]]:
+    """Table row of one :func:`realtime_rates` result, beside the normal-priority search of the same baud."""
+    top, b2b, limit = r["highest"], r["back_to_back_hz"], r["wire_limit_hz"]
+    rate = top["rate_hz"] if top["sustained"] else 0.0
+    before = normal["highest"]["rate_hz"] if normal["highest"]["sustained"] else 0.0
+    return [
+        {"name": f"{label}: highest sustained rate, playback loop at SCHED_FIFO (play --realtime)",
+         "value": _sustained_text(top), "unit": "Hz",
+         "reference": f"{100 * rate / b2b:.0f} % of its {b2b:,.0f} Hz back-to-back (goal >= 95 %), "
+         f"{100 * rate / limit:.0f} % of the wire limit; normal priority in the same run: "
+         f"{_sustained_text(normal['highest'])} Hz" + (f" ({rate / before:.2f}x)" if rate and before else "")
+         + f"; at {top['rate_hz']:,.0f} Hz {top['overruns']} of {top['cycles']} cycles late"},
+    ]  # fmt: skip
+
+
 def _sustained_text(top: dict[str, Any]) -> str:
     """What a search found: the rate, or 'none' with the lowest rate it tried."""
     if top["sustained"]:
@@ -438,6 +473,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     for baud in (1_000_000, 4_000_000):
         with bench_emulator(baud) as (port, config):
             rates[baud] = rates_on_bus(port, config, baud, point_seconds)
+    realtime = {baud: realtime_rates(baud, point_seconds) for baud in (1_000_000, 4_000_000)}
     hardware = hardware_rates(point_seconds)
     loop_only = measure(TARGET_HZ, 1_000_000, seconds, null_bus=True)
     no_wire = measure(TARGET_HZ, 1_000_000, seconds, wire_timing=False)
@@ -456,6 +492,8 @@ def run(quick: bool = False) -> dict[str, Any]:
         ]  # fmt: skip
     for baud, r in rates.items():
         figures += rate_figures(f"{baud // 1_000_000} Mbps, emulated bus", r)
+        if realtime[baud] is not None:
+            figures += realtime_figures(f"{baud // 1_000_000} Mbps, emulated bus", realtime[baud], r)
     if hardware is not None:
         figures += rate_figures(f"{hardware['baud'] / 1e6:g} Mbps, real bus {hardware['port']}", hardware)
     figures.append(
@@ -475,7 +513,8 @@ def run(quick: bool = False) -> dict[str, Any]:
                     "reference": "the figures above assume an otherwise idle machine"})  # fmt: skip
     return {
         "load": load, "rule": {"max_late_fraction": MAX_LATE_FRACTION, "max_skipped_fraction": MAX_SKIPPED_FRACTION},
-        "figures": figures, "at_125_hz": at_125, "rates": rates, "hardware": hardware, "loop_only": loop_only,
+        "figures": figures, "at_125_hz": at_125, "rates": rates, "realtime_rates": realtime, "hardware": hardware,
+        "loop_only": loop_only,
         "no_wire_timing": no_wire,
     }  # fmt: skip
 

@@ -62,3 +62,12 @@ def test_wire_limit_matches_the_facts_sheet_packet_sizes(bench):
     assert bench.wire_limit_hz(20, 1_000_000) == pytest.approx(1e6 / 3160)
     assert bench.wire_limit_hz(20, 1_000_000, fast_read=False) == pytest.approx(1e6 / 4480)
     assert bench.wire_limit_hz(20, 1_000_000, return_delay_us=2) == pytest.approx(1 / (3160e-6 + 40e-6))
+
+
+def test_the_realtime_row_stands_beside_the_normal_priority_search_of_the_same_baud(bench):
+    fifo = {"highest": {**result(240.0), "sustained": True, "tried": []}, "back_to_back_hz": 250.0,
+            "wire_limit_hz": 316.0}  # fmt: skip
+    normal = {"highest": {**result(120.0), "sustained": True, "tried": []}}
+    (row,) = bench.realtime_figures("1 Mbps", fifo, normal)
+    assert row["value"] == "240" and "96 % of its 250 Hz back-to-back" in row["reference"]
+    assert "normal priority in the same run: 120 Hz (2.00x)" in row["reference"]

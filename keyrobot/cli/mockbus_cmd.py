@@ -27,6 +27,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--wire-timing", action="store_true", help="pace replies at the wire time of the baud"
     )
     parser.add_argument("--baud", type=int, help="servo baud rate [bit/s] (default: the config's [bus] baud)")
+    parser.add_argument(
+        "--realtime", action="store_true",
+        help="answer at real-time priority (Linux SCHED_FIFO, above a `play --realtime` host; needs root or "
+        "CAP_SYS_NICE, else a warning)",
+    )  # fmt: skip
     twin = parser.add_argument_group("digital twin (docs/twin.md)")
     twin.add_argument(
         "--physics",
@@ -71,6 +76,9 @@ def run(args: argparse.Namespace) -> int:
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         with bus as emu:
+            if emu.realtime and emu.realtime_problem:
+                print(f"keyrobot mockbus: warning: answering at normal priority: {emu.realtime_problem}",
+                      file=sys.stderr)  # fmt: skip
             baud = args.baud or int(robot.bus.baud)
             print(emu.port, flush=True)
             ids = ", ".join(str(i) for i in sorted(j.servo_id for j in robot.joints))
@@ -99,7 +107,7 @@ def _bus(args: argparse.Namespace, robot: Any, emulated_bus: Any) -> AbstractCon
                             ("--no-harness", not args.harness)):  # fmt: skip
             if value:
                 raise InputError(f"mockbus {flag} belongs to the twin: add --physics")
-        return emulated_bus(robot, wire_timing=args.wire_timing, baud=args.baud)
+        return emulated_bus(robot, wire_timing=args.wire_timing, baud=args.baud, realtime=args.realtime)
     if args.scene is not None and not args.scene.is_file():
         raise InputError(f"--scene {args.scene}: no such motion file")
     if args.view:
@@ -110,4 +118,4 @@ def _bus(args: argparse.Namespace, robot: Any, emulated_bus: Any) -> AbstractCon
     from keyrobot.twin import twin_bus
 
     return twin_bus(robot, args.scene, args.start or "stand", view=args.view, harness=args.harness,
-                    baud=args.baud, wire_timing=args.wire_timing)  # fmt: skip
+                    baud=args.baud, wire_timing=args.wire_timing, realtime=args.realtime)  # fmt: skip

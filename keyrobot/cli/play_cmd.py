@@ -88,6 +88,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--hold-last", type=float, default=0.25, metavar="S", help="hold the last frame S s")
     parser.add_argument("--log", type=Path, help="telemetry log (default <motion stem>.playlog.npz)")
     parser.add_argument("--quiet", "-q", action="store_true", help="no live progress line")
+    parser.add_argument(
+        "--realtime", action="store_true",
+        help="stream at real-time priority (Linux SCHED_FIFO; needs root or CAP_SYS_NICE, else a warning), and "
+        "run a fresh emulated bus at it too: far fewer late cycles on a loaded machine (docs/hardware.md)",
+    )  # fmt: skip
     twin = parser.add_argument_group("digital twin (docs/twin.md)")
     twin.add_argument(
         "--twin", action="store_true",
@@ -199,10 +204,11 @@ def emulated_setups(robot_config: Any, baud: int | None, pose: dict[str, float] 
 
 @contextmanager
 def open_port(
-    port: str | None, robot_config: Any, baud: int | None = None, start_pose: dict[str, float] | None = None
-) -> Iterator[str]:
+    port: str | None, robot_config: Any, baud: int | None = None, start_pose: dict[str, float] | None = None,
+    realtime: bool = False,
+) -> Iterator[str]:  # fmt: skip
     """The given port, or the pty of a fresh emulated bus for ``robot_config`` (stopped afterwards), its
-    servos at ``start_pose`` when given."""
+    servos at ``start_pose`` when given, its process at SCHED_FIFO with ``realtime``."""
     if port:
         yield port
         return
@@ -213,7 +219,10 @@ def open_port(
             f"no --port given and the bus emulator is not available ({error}); pass --port"
         ) from None
     print("keyrobot play: no --port: playing on a fresh emulated bus", file=sys.stderr)
-    with emulated_bus(emulated_setups(robot_config, baud, start_pose)) as emulator:
+    with emulated_bus(emulated_setups(robot_config, baud, start_pose), realtime=realtime) as emulator:
+        from keyrobot.cli.twin_run import warn_if_not_realtime
+
+        warn_if_not_realtime(emulator)
         yield emulator.port
 
 
@@ -267,17 +276,18 @@ def run(args: argparse.Namespace) -> int:
         confirm=confirm,
         gate=gate,
         quiet=args.quiet,
+        realtime=args.realtime,
     )
     twin_lines: list[str] = []
     if args.twin:
         from keyrobot.cli.twin_run import twin_session
 
-        with twin_session(robot_config, args.motion, args.twin_start, args.view, args.baud) as twin:
+        with twin_session(robot_config, args.motion, args.twin_start, args.view, args.baud, args.realtime) as twin:
             bus = _make_bus(twin.port, robot_config, args.baud)
             result = play(motion, robot_config, bus, options)  # the bytes the gate hashed
             twin_lines = twin.finish(result.log_path, args.video, result.summary.target_rate_hz)
     else:
-        with open_port(args.port, robot_config, args.baud, gate.start_pose) as port:
+        with open_port(args.port, robot_config, args.baud, gate.start_pose, args.realtime) as port:
             bus = _make_bus(port, robot_config, args.baud)
             result = play(motion, robot_config, bus, options)  # the bytes the gate hashed
     print(result.summary.format())

@@ -38,6 +38,7 @@ from keyrobot.playback.signals import StopFlag, stop_on_signals
 from keyrobot.playback.streamer import LoopSettings, Streamer, signal_verdict
 from keyrobot.playback.telemetry import Telemetry, TelemetrySummary
 from keyrobot.playback.trajectory import build_command_stream
+from keyrobot.realtime import realtime_scheduling
 
 DEFAULT_RATE_HZ = 125.0
 
@@ -62,6 +63,8 @@ class PlaybackOptions:
         quiet: no progress line; progress_stream: where it goes (stderr).
         install_signal_handlers: route SIGINT/SIGTERM to a clean stop (main thread only).
         spin_ns: busy-wait window before each deadline [ns].
+        realtime: stream (soft start, motion, stop policy) at SCHED_FIFO priority (``keyrobot.realtime``);
+            when the system does not allow it, a warning and normal priority. The playlog's meta says which.
         out: where messages go (a function of one string).
     """
 
@@ -83,6 +86,7 @@ class PlaybackOptions:
     progress_stream: TextIO | None = None
     install_signal_handlers: bool = True
     spin_ns: int = DEFAULT_SPIN_NS
+    realtime: bool = False
     out: Callable[[str], None] = field(default=lambda message: print(message, file=sys.stderr))
 
 
@@ -290,7 +294,10 @@ def play(
         if options.confirm is not None and not options.confirm(ramp.duration_s):
             raise InputError("playback cancelled at the confirmation prompt; nothing moved")
         flag = StopFlag()
-        with stop_on_signals(flag, options.install_signal_handlers):
+        with stop_on_signals(flag, options.install_signal_handlers), realtime_scheduling(options.realtime) as why_not:
+            telemetry.extra["realtime"] = why_not is None
+            if options.realtime and why_not is not None:
+                say(f"warning: --realtime: {why_not}; streaming at normal priority")
             bus.write_goal_positions(np.clip(present, robot_config.lower, robot_config.upper))
             bus.set_torque(True)
             torque_was_on = True

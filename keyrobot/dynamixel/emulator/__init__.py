@@ -63,6 +63,7 @@ class EmulatedBus:
         physics: PhysicsOptions | None = None,
         plant: PlantSpec | None = None,
         start_timeout_s: float = 20.0,
+        realtime: bool = False,
     ) -> None:
         ids = [s.servo_id for s in setups]
         if len(set(ids)) != len(ids):
@@ -74,6 +75,8 @@ class EmulatedBus:
         self.physics = physics
         self.plant_spec = plant
         self.start_timeout_s = start_timeout_s
+        self.realtime = realtime  # asked for SCHED_FIFO (keyrobot.realtime)
+        self.realtime_problem: str | None = None  # why the emulator could not run SCHED_FIFO (None: it does)
         self.port = ""
         self._process: Any = None
         self._conn: Any = None
@@ -94,7 +97,7 @@ class EmulatedBus:
         )  # fmt: skip
         child_sock.close()
         self._conn = Connection(parent_sock.detach())
-        self._conn.send((self.setups, self.wire_timing, self.physics, self.plant_spec))
+        self._conn.send((self.setups, self.wire_timing, self.physics, self.plant_spec, self.realtime))
         if not self._conn.poll(self.start_timeout_s):
             self.stop()
             raise CommError(f"the servo emulator did not start within {self.start_timeout_s:g} s")
@@ -106,7 +109,7 @@ class EmulatedBus:
         if status != "ready":
             self.stop()
             raise InputError(f"the servo emulator could not start: {path}")
-        self.port = path
+        self.port, self.realtime_problem = path if isinstance(path, tuple) else (path, None)
         return self
 
     def _call(self, *message: Any, timeout_s: float = 10.0) -> Any:
@@ -227,13 +230,14 @@ class EmulatedBus:
 @contextmanager
 def emulated_bus(
     servos: Any, *, wire_timing: bool = False, baud: int | None = None, physics: PhysicsOptions | None = None,
-    return_delay_us: int | None = None, plant: PlantSpec | None = None,
+    return_delay_us: int | None = None, plant: PlantSpec | None = None, realtime: bool = False,
 ) -> Iterator[EmulatedBus]:  # fmt: skip
     """Run an emulated bus for a robot config, a joint list, or a list of :class:`ServoSetup`;
-    ``plant`` names what drives the servos (default: ideal servos)."""
+    ``plant`` names what drives the servos (default: ideal servos); ``realtime``: its process runs
+    SCHED_FIFO (``keyrobot.realtime``; ``realtime_problem`` says why not, when it could not)."""
     emu = EmulatedBus(
         setups_from(servos, baud, return_delay_us), wire_timing=wire_timing, physics=physics, plant=plant,
-        start_timeout_s=60.0 if plant is not None else 20.0,
+        start_timeout_s=60.0 if plant is not None else 20.0, realtime=realtime,
     )  # fmt: skip
     emu.start()
     try:

@@ -273,14 +273,23 @@ def _sleep_until(t: float) -> None:
 
 
 def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: PhysicsOptions | None,
-          plant_spec: PlantSpec | None = None) -> None:  # fmt: skip
+          plant_spec: PlantSpec | None = None, realtime: bool = False) -> None:  # fmt: skip
     """Process entry point: open a pty, report its path on ``conn``, serve until told to stop.
+
+    ``realtime``: the process (its threads too: they start later) runs SCHED_FIFO above the host's
+    playback loop, as servo firmware answers whatever the host does; the pty path is then reported as
+    (path, why not) so the caller can say why it could not.
 
     Ctrl-C in a terminal reaches the whole process group; the parent stops this process, so SIGINT
     is ignored here. A plant that steps on its own clock (``plant_spec``) is stepped between
     packets when due; a plant that cannot be built is reported as ``("error", message)``.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    problem = None
+    if realtime:
+        from keyrobot.realtime import EMULATOR_PRIORITY, enter_realtime
+
+        problem, _ = enter_realtime(EMULATOR_PRIORITY)
     try:
         plant = load_plant(plant_spec, physics)
     except Exception as error:
@@ -296,7 +305,7 @@ def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: Physi
         conn.send(("error", f"{type(error).__name__}: {error}"))
         return
     server.host_baud = None
-    conn.send(("ready", os.ttyname(slave)))
+    conn.send(("ready", (os.ttyname(slave), problem) if realtime else os.ttyname(slave)))
     try:
         _serve_loop(conn, server, master, slave)
     finally:
