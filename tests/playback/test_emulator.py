@@ -95,10 +95,13 @@ def test_full_play_reaches_every_frame_inside_the_limits(files):
 
 @pytest.mark.slow(seconds=11)
 def test_timing_over_10_s_at_125_hz(tmp_path):
+    """At real-time priority where the system allows it (``play --realtime``; normal priority elsewhere), so
+    the other worker of a loaded CI machine does not decide the figures."""
     motion_path, config_path = make_played_files(tmp_path, duration=10.0)
     config = load_robot_config(config_path)
-    with emulated_bus(config) as emulator:
-        result = play(motion_path, config, DynamixelBus(emulator.port, config), options(hold_last_s=0.0))
+    with emulated_bus(config, realtime=True) as emulator:
+        result = play(motion_path, config, DynamixelBus(emulator.port, config),
+                      options(hold_last_s=0.0, realtime=True))  # fmt: skip
     s = result.summary
     assert result.completed, result.detail
     assert abs(s.achieved_rate_hz / 125.0 - 1.0) < 0.01, s
