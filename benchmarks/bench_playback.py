@@ -383,12 +383,15 @@ def realtime_rates(baud: int, seconds: float) -> dict[str, Any] | None:
 
     # the setup before (the SDK's register writes busy-wait for their replies) stays at normal priority, as
     # in play: a spinning SCHED_FIFO thread would keep the kernel's tty worker from delivering them
-    with bench_emulator(baud, realtime=True) as (port, config), open_stream_bus(port, config, baud) as bus:
-        with realtime_scheduling(True) as why_not:
-            if why_not is not None:
-                return None
-            b2b = back_to_back_rate(bus, seconds / 2)
-            top = highest_sustained(lambda rate: stream(bus, config, rate, seconds), b2b)
+    with (
+        bench_emulator(baud, realtime=True) as (port, config),
+        open_stream_bus(port, config, baud) as bus,
+        realtime_scheduling(True) as why_not,
+    ):
+        if why_not is not None:
+            return None
+        b2b = back_to_back_rate(bus, seconds / 2)
+        top = highest_sustained(lambda rate: stream(bus, config, rate, seconds), b2b)
     return {"baud": baud, "back_to_back_hz": b2b, "highest": top,
             "wire_limit_hz": wire_limit_hz(len(config.joint_names), baud)}  # fmt: skip
 

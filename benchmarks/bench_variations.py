@@ -65,6 +65,9 @@ def vary(name: str, rng: np.random.Generator) -> tuple[dict[str, Any], str]:
             if key in params:
                 params[key] = float(params[key] * (1.0 + rng.uniform(-spread, spread)))
                 notes.append(f"{key} {params[key]:.3f}")
+    # one shift per foot placement: a foot that stays put in the scene (the same "at" in several poses) stays
+    # put in the variation too, rather than being asked for a 1 cm step
+    shifts: dict[tuple[float, ...], list[float]] = {}
     for pose in [data["initial"], *data["goals"]]:
         for contact in pose.get("contacts", []):
             if (
@@ -72,7 +75,11 @@ def vary(name: str, rng: np.random.Generator) -> tuple[dict[str, Any], str]:
                 and "at" in contact
                 and contact["effector"].endswith("_foot")
             ):
-                contact["at"] = [float(v + rng.uniform(-FOOT_SHIFT_M, FOOT_SHIFT_M)) for v in contact["at"]]
+                key = (hash(contact["effector"]), *map(float, contact["at"]))
+                shift = shifts.setdefault(
+                    key, [float(v) for v in rng.uniform(-FOOT_SHIFT_M, FOOT_SHIFT_M, 2)]
+                )
+                contact["at"] = [float(v + d) for v, d in zip(contact["at"], shift, strict=True)]
     return data, f"{name}: " + ", ".join(notes)
 
 
