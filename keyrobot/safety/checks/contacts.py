@@ -163,12 +163,27 @@ def loaded_runs(loaded: np.ndarray, max_gap: int) -> list[tuple[int, int]]:
     return runs
 
 
+def _drift_of_material_point(
+    pos: np.ndarray, rot: np.ndarray, cop: np.ndarray, loaded: np.ndarray
+) -> np.ndarray:
+    """(n,) horizontal displacement [m] of a body's material point under its centre of pressure, summed step
+    by step over consecutive steps: ``pos`` (n, 3) and ``rot`` (n, 3, 3) the body frame, ``cop`` (n, 3) the
+    contact's centre of pressure (world). A body rolling on its contact (a sole about its toe, a thigh over
+    a seat edge) does not move that point, a sliding one does. Unloaded steps keep the last loaded point."""
+    local = np.einsum("nji,nj->ni", rot, cop - pos)  # R^T (p - x): the point in the body frame
+    index = np.maximum.accumulate(np.where(loaded, np.arange(len(pos)), 0))
+    local = local[index]
+    world_now = pos[1:] + np.einsum("nij,nj->ni", rot[1:], local[:-1])
+    world_before = pos[:-1] + np.einsum("nij,nj->ni", rot[:-1], local[:-1])
+    steps = (world_now - world_before)[:, :2]
+    return np.concatenate([[0.0], np.linalg.norm(np.cumsum(steps, axis=0), axis=1)])
+
+
 def _material_drift(
     ctx: Context, effector: str, bodies: list[int], k: int, run: np.ndarray, loaded: np.ndarray
 ) -> np.ndarray:
-    """(n,) horizontal displacement [m] of the sole's material point under the centre of pressure, summed
-    step by step over the consecutive steps ``run``: a foot rolling about its toe (a planned heel lift)
-    does not move that point, a sliding foot does. Unloaded steps keep the last loaded point."""
+    """(n,) drift [m] of the sole's material point under the foot's centre of pressure over the steps ``run``
+    (``_drift_of_material_point`` on the sole body's frame sensors)."""
     from keyrobot.character.rotations import quat_to_matrix
 
     pos = ctx.sensor(f"foot_pos/{effector}")[run]
@@ -178,19 +193,51 @@ def _material_drift(
         np.einsum("nb,nbd->nd", fz, ctx.contact_point[run][:, bodies, k])
         / np.maximum(fz.sum(axis=1), 1e-12)[:, None]
     )
-    local = np.einsum("nji,nj->ni", rot, cop - pos)  # R^T (p - x): the point in the sole frame
-    index = np.maximum.accumulate(np.where(loaded, np.arange(len(run)), 0))
-    local = local[index]
-    world_now = pos[1:] + np.einsum("nij,nj->ni", rot[1:], local[:-1])
-    world_before = pos[:-1] + np.einsum("nij,nj->ni", rot[:-1], local[:-1])
-    steps = (world_now - world_before)[:, :2]
-    return np.concatenate([[0.0], np.linalg.norm(np.cumsum(steps, axis=0), axis=1)])
+    return _drift_of_material_point(pos, rot, cop, loaded)
+
+
+def _body_frames(ctx: Context, body: int, run: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 3) position and (n, 3, 3) rotation of robot body ``body`` (index into ``ctx.scene.bodies``) at the
+    steps ``run``, by forward kinematics of the recorded states."""
+    model = ctx.scene.model
+    data = mujoco.MjData(model)
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ctx.scene.bodies[body])
+    pos, rot = np.empty((len(run), 3)), np.empty((len(run), 3, 3))
+    for i, row in enumerate(run):
+        data.qpos[:] = ctx.trace.qpos[row]
+        mujoco.mj_kinematics(model, data)
+        pos[i], rot[i] = data.xpos[bid], data.xmat[bid].reshape(3, 3)
+    return pos, rot
+
+
+def _bodies_drift(
+    ctx: Context, bodies: list[int], k: int, run: np.ndarray, min_load: float, max_gap: int
+) -> tuple[float, int]:
+    """(drift [m], step) of the worst of ``bodies`` over the steps ``run``: each body's material point under
+    its own centre of pressure on target ``k``, within each stretch in which that body carries load (a seat
+    holds two thighs and the hip blocks; the torso turning above them moves no contact)."""
+    best = (0.0, -1)
+    force = ctx.contact_force[run]
+    for body in bodies:
+        body_loaded = force[:, body, k] > min_load
+        for a, b in loaded_runs(body_loaded, max_gap):
+            if b - a < 2:
+                continue
+            part = run[a:b]
+            pos, rot = _body_frames(ctx, body, part)
+            drift = _drift_of_material_point(pos, rot, ctx.contact_point[part][:, body, k], body_loaded[a:b])
+            i = int(np.argmax(drift))
+            if drift[i] > best[0]:
+                best = (float(drift[i]), int(part[i]))
+    return best
 
 
 class Slip(Check):
     """Horizontal drift of a planned contact while it carries load (ends trimmed by the contact time tolerance
-    so touchdown and lift-off are not counted): for a foot, of the sole's material point under its centre
-    of pressure (rolling about the toe is not slip); for other effectors, of the contact site. An effector above its target
+    so touchdown and lift-off are not counted), as sliding at the contact: for a foot, of the sole's material
+    point under its centre of pressure (rolling about the toe is not slip); for other effectors (seat, hands),
+    of each contact body's material point under its own centre of pressure, the worst body counting (a torso
+    that straightens above thighs resting on a seat moves no contact). An effector above its target
     (planned on a seat, held by the feet) cannot slip: drift is measured within each loaded stretch, from
     its start; unloaded gaps shorter than the contact time tolerance do not split a stretch."""
 
@@ -204,7 +251,6 @@ class Slip(Check):
         for c, effector in enumerate(motion.contact_names):
             if effector not in ctx.scene.effector_sites:
                 continue
-            site = ctx.sensor(f"site/{effector}")[:, :2]
             bodies = ctx.scene.effector_bodies.get(effector, [])
             column = np.asarray(motion.contact_targets)[:, c]
             active = column >= 0
@@ -228,11 +274,12 @@ class Slip(Check):
                         continue
                     if effector in ctx.scene.foot_polygons:
                         drift = _material_drift(ctx, effector, bodies, k, run, load[a:b] > min_load)
+                        i = int(np.argmax(drift))
+                        value, row = float(drift[i]), int(run[i])
                     else:
-                        drift = np.linalg.norm(site[run] - site[run[0]], axis=1)
-                    i = int(np.argmax(drift))
-                    if drift[i] > best[0]:
-                        best = (float(drift[i]), int(run[i]), f"{effector}/{target}")
+                        value, row = _bodies_drift(ctx, bodies, k, run, min_load, max_gap)
+                    if value > best[0]:
+                        best = (value, row, f"{effector}/{target}")
         return self.result(
             ctx,
             best[0],
