@@ -1,7 +1,7 @@
 """The dry-run scene: the robot MJCF, a floor with friction, the motion's scene objects and the sensors.
 
 Built programmatically with ``mujoco.MjSpec``: the robot's MJCF is loaded as a
-spec, a floor plane and one static body per scene object are added to its world
+spec, its friction cone made elliptic with ``impratio`` 10 (``FRICTION_CONE``, ``IMPRATIO``), a floor plane and one static body per scene object are added to its world
 body, and the sensors the checks read are appended (actuator forces, the
 whole-body centre of mass, effector sites, foot frames and one set of contact
 sensors per robot body). Every check then reads sensor data recorded by
@@ -41,6 +41,13 @@ _FOUND_FORCE_POS = (
 _FOUND_FORCE = (1 << int(_C.mjCONDATA_FOUND)) | (1 << int(_C.mjCONDATA_FORCE))
 _FOUND_DIST = (1 << int(_C.mjCONDATA_FOUND)) | (1 << int(_C.mjCONDATA_DIST))
 _REDUCE_MINDIST, _REDUCE_MAXFORCE, _REDUCE_NETFORCE = 1, 2, 3
+# Friction model of the dry-run: with MuJoCo's default pyramidal cone and impratio 1 a soft contact creeps
+# below its friction limit (the OP3 standing with its feet 0.18 m apart pushes them outwards at 0.3 of their
+# friction and they crept 5.7 mm in 4 s; seated, a foot at 0.4 of its friction crept 6 mm in 1.5 s). An
+# elliptic cone with impratio 10 makes friction "harder" than the normal force, the setting MuJoCo's
+# documentation gives for preventing slip without raising the friction coefficient.
+FRICTION_CONE = mujoco.mjtCone.mjCONE_ELLIPTIC
+IMPRATIO = 10.0
 
 
 @dataclass
@@ -175,6 +182,7 @@ def build_scene(config: RobotConfig, scene: dict[str, Any] | None, floor_frictio
     except ConfigError as error:
         raise InputError(str(error)) from None
     spec = mujoco.MjSpec.from_file(str(config.mjcf_path))
+    spec.option.cone, spec.option.impratio = FRICTION_CONE, IMPRATIO
     for site in body.sites.values():
         if not site.in_mjcf:  # derived: the MJCF lacks it (or has one of that name elsewhere)
             spec.body(site.body).add_site(name=site.name, pos=list(site.pos), quat=list(site.quat))

@@ -29,13 +29,6 @@ def test_squat_from_stand_start_passes(saved):
     assert report["settings"]["start"] == "stand"
 
 
-def dragged_foot(config, roll: float = 0.3):
-    """Swing the right leg out (hip roll, the ankle keeping the sole flat) while the plan keeps the right foot
-    on the ground and the left sole fixed: the planned right-foot contact is dragged sideways."""
-    _, start, goal = M._posed(config, r_hip_roll=-roll, r_ank_roll=roll)
-    return M.feet_fixed_motion(config, M._blend(start, goal, 1.5, hold=0.5))
-
-
 FIRING = [
     # the clamped head also hits its range stop: 3.56 N m, above the 3.3 N m max_torque
     ("beyond_limit", M.beyond_limit, (), "joint_limits", "head_pan", False),
@@ -47,7 +40,6 @@ FIRING = [
     ("fall_back", M.ankle_lean, (-0.3,), "fall_tilt", "body_link", False),
     ("topple", M.topple_forward, (), "ground_contact", "head_tilt_link", False),
     ("topple", M.topple_forward, (), "impact", "head_tilt_link/floor", False),  # the face hits the floor
-    ("dragged_foot", dragged_foot, (), "slip", "r_foot/ground", True),
 ]
 # checks shown firing by dedicated tests: below (a threshold, a first frame, a config of their own), or
 # "other_file.py::test_name" in this folder
@@ -59,6 +51,7 @@ ELSEWHERE = {
     "joint_limits_sim": "test_a_joint_held_at_a_narrowed_limit_sags_beyond_it_in_the_simulation",
     "contact_load": "test_balance_phases.py::test_the_multi_contact_criterion_fires_on_a_fall",
     "planned_support": "test_planned_support.py::test_a_planned_hand_contact_that_never_touches_fails_naming_it",
+    "slip": "test_slip.py::test_a_foot_dragged_on_a_slippery_floor_fires_slip",
 }
 
 

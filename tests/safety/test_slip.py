@@ -4,9 +4,21 @@ does, and a torso turning above a seated body moves no contact."""
 
 from __future__ import annotations
 
+import motions as M  # noqa: N812
 import numpy as np
 
-from keyrobot.safety.checks.contacts import _drift_of_material_point
+from keyrobot.safety.checks.contacts import Slip, _drift_of_material_point
+from keyrobot.safety.context import Context
+from keyrobot.safety.runner import simulate
+from keyrobot.safety.scene import build_scene
+from keyrobot.safety.thresholds import load_thresholds
+
+
+def dragged_foot(config, roll: float = 0.3):
+    """Swing the right leg out (hip roll, the ankle keeping the sole flat) while the plan keeps the right foot
+    on the ground and the left sole fixed: the planned right-foot contact is dragged sideways."""
+    _, start, goal = M._posed(config, r_hip_roll=-roll, r_ank_roll=roll)
+    return M.feet_fixed_motion(config, M._blend(start, goal, 1.5, hold=0.5))
 
 
 def _about_y(angles: np.ndarray) -> np.ndarray:
@@ -45,3 +57,20 @@ def test_a_body_turning_about_its_contact_point_does_not_slip_while_a_far_point_
     assert np.linalg.norm(far[-1, :2] - far[0, :2]) > 0.01
     drift = _drift_of_material_point(pos, rot, np.tile(contact, (len(angles), 1)), np.ones(len(angles), bool))
     assert drift.max() < 1e-6
+
+
+def test_a_foot_dragged_on_a_slippery_floor_fires_slip(op3):
+    """The slip check firing on a real slide: the right leg swung out while the plan keeps its foot on the
+    floor, on a floor (and soles) of friction 0.15. With the soles' friction 1.0 the same drag tips the robot
+    over its left foot instead (balance fails, the sole holds): the dry-run's contacts do not creep."""
+    motion = dragged_foot(op3)
+    thresholds = load_thresholds(op3.section("safety"), None, str(op3.path))
+    results = {}
+    for friction in (1.0, 0.15):
+        scene = build_scene(op3, motion.metadata.get("scene"))
+        scene.model.geom_friction[:, 0] = friction
+        trace = simulate(scene, motion, op3, settle=thresholds.settle_time, tail=thresholds.tail_time)
+        results[friction] = Slip().evaluate(Context(trace, scene, motion, op3, thresholds))
+    slippery, normal = results[0.15], results[1.0]
+    assert not slippery.passed and slippery.where == "r_foot/ground" and slippery.worst > 0.005
+    assert normal.worst < 0.005
