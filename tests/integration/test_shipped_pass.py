@@ -16,22 +16,11 @@ from keyrobot.safety import dry_run
 
 # scenarios that do not pass yet, with the measured reason (strict: a pass fails the xfail)
 NOT_YET: dict[str, str] = {
-    "chair_sit": "slip 8.6 mm of the pelvis bodies on the seat at 4.38 s (5 mm allowed; each body's material "
-    "point under its centre of pressure) and contact_load 0.84 at 4.41 s: the sit site is pressed 4 mm into the "
-    "seat so the seat carries load, the right hip block lands on the seat's front edge (31 N), leaves it and the "
-    "thighs land again; robust 0/6 (slip in all 6, planned_support in 3, contact_load in 2). With the sit site "
-    "4 mm higher the seat never touches and planned_support fails (the robot hovers, the feet carry all)",
-    "op3/chair_sit": "slip 9.4 mm of the right sole on the floor at 3.83 s (5 mm allowed): seated, the thighs "
-    "rest on the seat's front edge by their hip ends at 21 degrees down to the knees, so the seat's reaction is "
-    "normal to them, tilted 9 degrees forward (3.5 N); the feet, carrying 8.6 N, hold it by friction at 0.4 of "
-    "their friction coefficient and creep forward 6 mm in 1.5 s (MuJoCo's soft friction, pyramidal cone, "
-    "impratio 1; an elliptic cone with impratio 10 gives 2.7 mm). Robust 0/6: slip in all 6, and in 3 tilted "
-    "variants a sole touches the stool's legs during the settle (5-14 N unplanned contact)",
-    "op3/chair_stand": "slip 5.5 mm of the pelvis bodies on the seat at 0.85 s (5 mm allowed): the stand-up "
-    "pushes the robot forward over the seat's front edge while the seat still carries about half the weight "
-    "(the floor pushes the soles forward with up to 11.5 N, the seat's friction holds the thighs back at ~0.9 "
-    "of the normal force); the planned seat force steps from 10.4 N to 0 at the lift-off (1.20-1.24 s). Robust "
-    "0/6 (slip 5.4-6.5 mm in all 6)",
+    "chair_sit": "slip 8.8 mm of the pelvis bodies on the seat at 4.62 s (5 mm allowed; each body's material "
+    "point under its centre of pressure) and contact_load 0.80 at 4.41 s: the sit site is pressed 4 mm into the "
+    "seat so the seat carries load, the right thigh lands on the seat's front edge (impact 38 N at 4.40 s), "
+    "bounces and lands again; robust 0/6 (slip in all 6, contact_load in 5, planned_support in 1). With the sit "
+    "site 4 mm higher the seat never touches and planned_support fails (the robot hovers, the feet carry all)",
     "box_step_up": "robust sweep 0/6 (5 of 6 must pass): the variants' CoP margin on the box foot falls to 1-3 mm "
     "at 20.6 s (single support), variant 1 falls at 21.3 s; the nominal run's trailing floor foot, carrying 12 % "
     "of the weight, is dragged 6.5 mm at 15.9 s (slip 5 mm). com_speed 0.2 fixes the nominal slip (3.3 mm), "
