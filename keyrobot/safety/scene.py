@@ -3,7 +3,8 @@
 Built programmatically with ``mujoco.MjSpec``: the robot's MJCF is loaded as a
 spec, its friction cone made elliptic with ``impratio`` 10 (``FRICTION_CONE``, ``IMPRATIO``), a floor plane and one static body per scene object are added to its world
 body, and the sensors the checks read are appended (actuator forces, the
-whole-body centre of mass, effector sites, foot frames and one set of contact
+whole-body centre of mass, effector sites, the frames of the feet and of the other effectors' contact
+bodies, and one set of contact
 sensors per robot body). Every check then reads sensor data recorded by
 ``mujoco.rollout`` at each physics step, with no Python work per step.
 
@@ -241,6 +242,15 @@ def build_scene(config: RobotConfig, scene: dict[str, Any] | None, floor_frictio
                 type=sensor_type,
                 objtype=mujoco.mjtObj.mjOBJ_XBODY,
                 objname=sole.body,
+            )
+    # frames of the other effectors' contact bodies (seat, hands): the slip check follows their material points
+    for name in sorted({names[b] for e, found in eff_bodies.items() if e not in FEET for b in found}):
+        for kind, sensor_type in (
+            ("pos", mujoco.mjtSensor.mjSENS_FRAMEPOS),
+            ("quat", mujoco.mjtSensor.mjSENS_FRAMEQUAT),
+        ):
+            spec.add_sensor(
+                name=f"body_{kind}/{name}", type=sensor_type, objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=name
             )
     targets = (FLOOR, *objects)
     # One contiguous block, body-major: sensordata[:, block] reshapes to (N, B, K, 7).

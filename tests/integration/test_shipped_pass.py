@@ -16,7 +16,7 @@ from keyrobot.safety import dry_run
 
 # scenarios that do not pass yet, with the measured reason (strict: a pass fails the xfail)
 NOT_YET: dict[str, str] = {
-    "chair_sit": "slip 8.8 mm of the pelvis bodies on the seat at 4.62 s (5 mm allowed; each body's material "
+    "chair_sit": "slip 8.9 mm of the pelvis bodies on the seat at 4.62 s (5 mm allowed; each body's material "
     "point under its centre of pressure) and contact_load 0.80 at 4.41 s: the sit site is pressed 4 mm into the "
     "seat so the seat carries load, the right thigh lands on the seat's front edge (impact 38 N at 4.40 s), "
     "bounces and lands again; robust 0/6 (slip in all 6, contact_load in 5, planned_support in 1). With the sit "

@@ -196,18 +196,15 @@ def _material_drift(
     return _drift_of_material_point(pos, rot, cop, loaded)
 
 
-def _body_frames(ctx: Context, body: int, run: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(n, 3) position and (n, 3, 3) rotation of robot body ``body`` (index into ``ctx.scene.bodies``) at the
-    steps ``run``, by forward kinematics of the recorded states."""
-    model = ctx.scene.model
-    data = mujoco.MjData(model)
-    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ctx.scene.bodies[body])
-    pos, rot = np.empty((len(run), 3)), np.empty((len(run), 3, 3))
-    for i, row in enumerate(run):
-        data.qpos[:] = ctx.trace.qpos[row]
-        mujoco.mj_kinematics(model, data)
-        pos[i], rot[i] = data.xpos[bid], data.xmat[bid].reshape(3, 3)
-    return pos, rot
+def _body_frames(ctx: Context, bodies: list[int], run: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, b, 3) positions and (n, b, 3, 3) rotations of robot ``bodies`` (indices into ``ctx.scene.bodies``)
+    at the steps ``run``, from the scene's ``body_pos``/``body_quat`` frame sensors."""
+    from keyrobot.character.rotations import quat_to_matrix
+
+    names = [ctx.scene.bodies[b] for b in bodies]
+    pos = np.stack([ctx.sensor(f"body_pos/{n}")[run] for n in names], axis=1)
+    quat = np.stack([ctx.sensor(f"body_quat/{n}")[run] for n in names], axis=1)
+    return pos, quat_to_matrix(quat)
 
 
 def _bodies_drift(
@@ -218,14 +215,18 @@ def _bodies_drift(
     holds two thighs and the hip blocks; the torso turning above them moves no contact)."""
     best = (0.0, -1)
     force = ctx.contact_force[run]
-    for body in bodies:
-        body_loaded = force[:, body, k] > min_load
+    loaded = [(j, force[:, body, k] > min_load) for j, body in enumerate(bodies)]
+    loaded = [(j, mask) for j, mask in loaded if mask.any()]
+    if not loaded:
+        return best
+    pos, rot = _body_frames(ctx, [bodies[j] for j, _ in loaded], run)
+    for column, (j, body_loaded) in enumerate(loaded):
         for a, b in loaded_runs(body_loaded, max_gap):
             if b - a < 2:
                 continue
             part = run[a:b]
-            pos, rot = _body_frames(ctx, body, part)
-            drift = _drift_of_material_point(pos, rot, ctx.contact_point[part][:, body, k], body_loaded[a:b])
+            cop = ctx.contact_point[part][:, bodies[j], k]
+            drift = _drift_of_material_point(pos[a:b, column], rot[a:b, column], cop, body_loaded[a:b])
             i = int(np.argmax(drift))
             if drift[i] > best[0]:
                 best = (float(drift[i]), int(part[i]))
