@@ -1,5 +1,5 @@
-"""Acceptance: the shipped ground scenarios, synthesised, retargeted onto the OP3 and dry-run in
-MuJoCo with every check at the op3.toml thresholds and the default robust sweep (6 variants, 5 must pass), get
+"""Acceptance: the shipped ground scenarios and the robot-scale chair scenes (op3/chair_sit, op3/chair_stand),
+synthesised, retargeted onto the OP3 and dry-run in MuJoCo with every check at the op3.toml thresholds and the default robust sweep (6 variants, 5 must pass), get
 the verdict "pass".
 
 Each test runs the whole pipeline from the scenario file: synth -> retarget -> simulate, through the
@@ -16,8 +16,10 @@ from keyrobot.safety import dry_run
 
 # scenarios that do not pass yet, with the measured reason (strict: a pass fails the xfail)
 NOT_YET: dict[str, str] = {
-    "chair_sit": "slip 13.6 mm of the thighs on the seat at 4.62 s (5 mm allowed): once the seat carries load (the "
-    "sit site pressed 4 mm into it, so planned_support holds) the seated OP3 slides back as it settles; with the sit "
+    "chair_sit": "slip 8.9 mm of the pelvis bodies on the seat at 4.62 s (5 mm allowed; each body's material "
+    "point under its centre of pressure) and contact_load 0.80 at 4.41 s: the sit site is pressed 4 mm into the "
+    "seat so the seat carries load, the right thigh lands on the seat's front edge (impact 38 N at 4.40 s), "
+    "bounces and lands again; robust 0/6 (slip in all 6, contact_load in 5, planned_support in 1). With the sit "
     "site 4 mm higher the seat never touches and planned_support fails (the robot hovers, the feet carry all)",
     "box_step_up": "robust sweep 0/6 (5 of 6 must pass): the variants' CoP margin on the box foot falls to 1-3 mm "
     "at 20.6 s (single support), variant 1 falls at 21.3 s; the nominal run's trailing floor foot, carrying 12 % "
@@ -37,7 +39,9 @@ def _params(names: list[str]) -> list:
 pytestmark = pytest.mark.slow(seconds=6)
 
 
-@pytest.mark.parametrize("name", _params(["chair_sit", "chair_stand", "box_step_up"]))
+@pytest.mark.parametrize(
+    "name", _params(["chair_sit", "chair_stand", "box_step_up", "op3/chair_sit", "op3/chair_stand"])
+)
 def test_shipped_scenario_passes_the_dry_run(name: str, shipped_pipeline) -> None:
     _, robot_path, _ = shipped_pipeline(name)
     report = dry_run(robot_path)
