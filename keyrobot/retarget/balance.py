@@ -225,13 +225,59 @@ def balance_region(contacts: list, mass: float) -> SupportPolygon | None:
     return None if region is None else SupportPolygon(region.A, region.b, region.vertices)
 
 
-def support_surfaces(model: Any, effectors: list, target_names: tuple[str, ...], scene: dict, robot: Any) -> ContactSurfaces:
+BAR_NORMAL_MIN = 1e-3
+"""[m] a contact point this far or further from a bar's axis gets the bar's radial normal (closer: the target's)."""
+
+
+def bar_normals(
+    surfaces: ContactSurfaces,
+    p_target_world: np.ndarray,
+    targets: np.ndarray,
+    target_names: tuple[str, ...],
+    bars: dict[str, tuple[np.ndarray, np.ndarray]],
+) -> ContactSurfaces:
+    """The surfaces with every contact on a round bar (handlebar, rung) pushing along the bar's radius
+    through the effector's target point, as MuJoCo's contact between a capsule and the forearm does: a
+    forearm tip resting on a handlebar behind and above its axis is pushed back and up, not straight up.
+
+    ``p_target_world`` (T, E, 3) [m], ``targets`` (T, E) target indices (-1 free); ``bars``: target name ->
+    (a point on the axis (3,), unit axis (3,)). A point on the axis itself keeps the target's normal."""
+    normals = surfaces.normals.copy()
+    for name, (point, axis) in bars.items():
+        if name not in target_names:
+            continue
+        rows = targets == target_names.index(name)
+        if not rows.any():
+            continue
+        offset = p_target_world[rows] - point
+        radial = offset - np.outer(offset @ axis, axis)
+        length = np.sqrt(np.einsum("ki,ki->k", radial, radial))
+        use = length >= BAR_NORMAL_MIN
+        chosen = normals[rows]
+        chosen[use] = radial[use] / length[use, None]
+        normals[rows] = chosen
+    return ContactSurfaces(normals, surfaces.friction)
+
+
+def support_surfaces(
+    model: Any,
+    effectors: list,
+    target_names: tuple[str, ...],
+    scene: dict,
+    robot: Any,
+    bars: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+) -> ContactSurfaces:
     """The contact surfaces of the mapped ``effectors`` (``EffectorTargets``) over their contact frames,
-    with the robot config's ``[statics] friction_margin`` and ``[safety] floor_friction``."""
+    with the robot config's ``[statics] friction_margin`` and ``[safety] floor_friction``; with ``bars``
+    (target name -> axis point, unit axis), contacts on round bars push radially (:func:`bar_normals`)."""
     from keyrobot.statics import parse_statics_section
 
     statics = parse_statics_section(robot.section("statics"), str(robot.path))
     floor = robot.section("safety").get("floor_friction", FLOOR_FRICTION)
     targets = np.stack([np.where(e.contact, e.target_index, -1) for e in effectors], axis=1)
     friction = np.array([body_friction(model, int(model.site_bodyid[e.site])) for e in effectors])
-    return contact_surfaces(targets, target_names, scene, friction, statics.friction_margin, float(floor))
+    surfaces = contact_surfaces(targets, target_names, scene, friction, statics.friction_margin, float(floor))
+    if not bars:
+        return surfaces
+    p_target = np.stack([e.p_target_world for e in effectors], axis=1)
+    return bar_normals(surfaces, p_target, targets, target_names, bars)

@@ -165,7 +165,8 @@ def retarget(
         )  # fmt: skip
     p_root = scale_positions(motion.root_position, scale)
     inputs = _sequence_inputs(kin, config, motion, frames, scene, p_root, R_root)
-    surfaces = support_surfaces(kin.model, inputs.effectors, motion.target_names, scene, robot_config)
+    bars = bar_targets(motion.metadata.get("scene", {"objects": []}), float(scene.get("scale", 1.0)))
+    surfaces = support_surfaces(kin.model, inputs.effectors, motion.target_names, scene, robot_config, bars)
     inputs = replace(inputs, surfaces=surfaces, mass=float(kin.model.body_subtreemass[kin.base_body]))
 
     velocity_limit = config.ik_velocity_factor * robot_config.max_velocity if options.time_scaling else None

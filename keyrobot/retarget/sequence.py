@@ -106,6 +106,16 @@ def _polygon(
     return cache[key]
 
 
+def held_exactly(effector: EffectorTargets, config: RetargetConfig) -> bool:
+    """True when the effector's contacts are equality rows of the IK (a stance): a foot's or the seat's
+    (a support patch) always; on a motion planned on this robot's body (``own_body``) every contact, the
+    hands pushing on bars too. A supporting hand that only had a task weight gave way to the CoM pull: with
+    the legs and the base held by their stances, swinging an arm was the cheapest way to move the CoM
+    (op3/bicycle_mount: the right forearm left the handlebar by 57 mm right after sitting down), and a
+    support that moves invalidates the very region the CoM is held in."""
+    return bool(effector.mapping.support_patch) or config.own_body
+
+
 def initial_qpos(kin: RobotKinematics, config: RetargetConfig, p_root: np.ndarray) -> np.ndarray:
     """The neutral configuration, moved so the root site is at ``p_root`` (3,) [m]."""
     q = kin.neutral_qpos.copy()
@@ -167,8 +177,10 @@ def solve_sequence(
     limbs = [limb_of(kin, e.mapping.site) for e in inputs.effectors]
     protected_cache: dict[tuple[int, ...], tuple[set[int], np.ndarray]] = {}
 
+    exact = [held_exactly(e, config) for e in inputs.effectors]
+
     def protected_of(t: int) -> tuple[set[int], np.ndarray]:
-        key = tuple(k for k, e in enumerate(inputs.effectors) if e.contact[t] and e.mapping.support_patch)
+        key = tuple(k for k, e in enumerate(inputs.effectors) if e.contact[t] and exact[k])
         if key not in protected_cache:
             bodies = set().union(*[limbs[k][0] for k in key]) if key else set()
             dofs = np.unique(np.concatenate([limbs[k][1] for k in key])) if key else np.zeros(0, dtype=int)
@@ -193,8 +205,8 @@ def solve_sequence(
                 config.root_orientation_weight,
             )
         ]
-        for e in inputs.effectors:
-            stance = bool(e.contact[t]) and bool(e.mapping.support_patch) and t > 0
+        for k, e in enumerate(inputs.effectors):
+            stance = bool(e.contact[t]) and exact[k] and t > 0
             tasks.append(
                 FrameTask(
                     e.site,
