@@ -6,8 +6,9 @@ robot's body"). Everything comes from :func:`keyrobot.robot_body.robot_body` (th
 and the robot config's ``[retarget.joints]`` (which robot joint moves which character DOF):
 
 * lengths: hips, thigh, shank, ankle height, sole rectangle and its offset from the ankle,
-  shoulders, upper arm, elbow to the hand point, the seat point under the hips, the neck at the
-  top of the torso;
+  shoulders, upper arm, elbow to the hand point, the seat point under the hips and its support patch
+  (those the retargeting holds on a seat: the config's, where ``[retarget]`` overrides the measured
+  ones), the neck at the top of the torso;
 * masses: every robot body is lumped into the character segment its joint moves (hip joints ->
   thigh, knee -> shank, ankle -> foot, shoulder -> upper arm, elbow and beyond -> forearm, the
   torso and anything else on it -> pelvis, the head's bodies -> head), its centre of mass carried
@@ -105,8 +106,42 @@ def _body_coms(model: mujoco.MjModel, body: RobotBody) -> dict[str, np.ndarray]:
             for name in body.body_masses}  # fmt: skip
 
 
-def _dimensions(body: RobotBody) -> Dimensions:
-    """The character's segment dimensions from the robot's measured geometry."""
+def _numbers(value: Any, count: int) -> tuple[float, ...] | None:
+    """``value`` as ``count`` finite numbers, or None when it is not that."""
+    if not isinstance(value, list | tuple) or len(value) != count:
+        return None
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value):
+        return None
+    return tuple(float(v) for v in value)
+
+
+def configured_seat(config: RobotConfig, body: RobotBody) -> tuple[np.ndarray, tuple[float, float]]:
+    """The seat the retargeting puts on a seat target: its point relative to the hip centres (3,) [m] and
+    the half sizes (along, across) [m] of its support patch.
+
+    The measured seat point and patch (``body.seat``) unless the config's ``[retarget]`` moves the pelvis
+    effector's site (``[retarget.sites.<site>]`` on the base body) or sets its ``support_patch``: the plan
+    must seat the robot on the point, and balance it over the patch, that the retargeting then holds on the
+    seat, or the robot sits where its plan does not (the OP3's hand-tuned ``sit`` is 28.5 mm behind the
+    measured point: the robot sat 28.5 mm forward of its plan and its balance region was a 12 mm strip
+    where the plan assumed a 63 mm patch; op3/bicycle_mount's saddle then missed by 25 mm)."""
+    table = config.sections.get("retarget", {})
+    pelvis = table.get("effectors", {}).get("pelvis", {})
+    pelvis = pelvis if isinstance(pelvis, dict) else {}
+    point = body.seat.from_pelvis
+    site = table.get("sites", {}).get(str(pelvis.get("site", "sit")))
+    if isinstance(site, dict) and site.get("body") == body.base_body:
+        pos = _numbers(site.get("pos"), 3)
+        if pos is not None:
+            point = np.asarray(pos) - body.pelvis
+    patch = _numbers(pelvis.get("support_patch"), 2)
+    half = (float(body.seat.half_length), float(body.seat.half_width)) if patch is None else (patch[0], patch[1])
+    return np.asarray(point, float), half
+
+
+def _dimensions(body: RobotBody, seat: np.ndarray) -> Dimensions:
+    """The character's segment dimensions from the robot's measured geometry; ``seat`` (3,) [m]: the
+    seat point relative to the hip centres (:func:`configured_seat`)."""
     leg, arm = body.legs["l"], body.arms["l"]
     sole = leg.sole
     forward = float(sole.offset_from_ankle[0])
@@ -115,7 +150,6 @@ def _dimensions(body: RobotBody) -> Dimensions:
     torso_top = body.torso_top - (body.pelvis[2] - body.sole_plane_z)  # neck above the hip centres
     neck = max(torso_top, float(shoulder[2]) + 0.01)
     lower, middle = 0.3 * float(shoulder[2]), 0.4 * float(shoulder[2])
-    seat = body.seat.from_pelvis
     return Dimensions(
         height=float(body.height),
         ankle_height=float(leg.ankle_height),
@@ -232,7 +266,8 @@ def robot_character_body(config: RobotConfig) -> CharacterBody:
     """The :class:`CharacterBody` of ``config``'s robot (module docstring), bound to the config file."""
     body = robot_body(config)
     model = mujoco.MjModel.from_xml_path(str(config.mjcf_path))
-    dims = _dimensions(body)
+    seat_point, seat = configured_seat(config, body)
+    dims = _dimensions(body, seat_point)
     dofs = dofs_of(dims)
     masses, coms = _masses(model, body, dims)
     limits, fixed = _limits(body, config, dofs)
@@ -240,7 +275,6 @@ def robot_character_body(config: RobotConfig) -> CharacterBody:
     if body.stand_pelvis_height is not None:
         leg = body.legs["l"]
         leg_reach = min(1.0, (body.stand_pelvis_height - leg.ankle_height) / (leg.thigh_length + leg.shank_length))
-    seat = (float(body.seat.half_length), float(body.seat.half_width))
     planning_only = tuple(d for d in FREE_WITHOUT_ROBOT_JOINT if d in dofs)
     return CharacterBody(dims, masses, coms, limits, fixed, config.name, str(config.path), sha256_file(config.path),
                          leg_reach, seat, _forearm_radius(model, body), planning_only)  # fmt: skip

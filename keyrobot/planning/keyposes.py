@@ -315,6 +315,34 @@ class PoseBuilder:
             message = self._hinge_shortfall(ev.q[i], contacts, what)
             if message is not None:
                 raise PlanningError(message)
+        message = self._flat_ankle_shortfall(ev.q[i], contacts, what)
+        if message is not None:
+            raise PlanningError(message)
+
+    def _flat_ankle_shortfall(self, q: np.ndarray, contacts: dict[str, Contact], what: str) -> str | None:
+        """For a robot's body: one line naming a foot kept flat on a pedal or a rung (``Contact.flat``) whose
+        ankle would leave its flexion range there, with the excess; None when every such ankle is in range.
+
+        Such a sole cannot lift its heel to spare the ankle (it would roll off the bar), so the retargeting
+        could only miss the contact or shift the seat (op3/bicycle_mount's rear pedal once asked for
+        l_ank_flex -1.00 rad against a range ending at -0.69: the saddle then missed by 50 mm)."""
+        sk = self.sk
+        if sk.body is None or sk.body.robot is None:
+            return None
+        worst: tuple[float, str] | None = None
+        for eff, c in contacts.items():
+            if not (c.kind == "foot" and c.flat):
+                continue
+            j = sk.joint_index(f"{eff[0]}_ank_flex")
+            excess = max(float(sk.lower[j] - q[j]), float(q[j] - sk.upper[j]))
+            if excess <= LIMIT_TOL:
+                continue
+            line = (f"{eff}: {c.target} needs {sk.joint_names[j]} = {q[j]:.2f} rad at the {what} key-pose, past its "
+                    f"range [{sk.lower[j]:.2f}, {sk.upper[j]:.2f}] rad by {excess:.2f} rad (a flat sole on a bar cannot "
+                    f"lift its heel); move the target or the seat")  # fmt: skip
+            if worst is None or excess > worst[0]:
+                worst = (excess, line)
+        return None if worst is None else worst[1]
 
     def _hinge_shortfall(self, q: np.ndarray, contacts: dict[str, Contact], what: str) -> str | None:
         """For a robot's body: one line naming the contact whose limb's hinge (elbow, knee) would leave its
