@@ -395,6 +395,35 @@ class PoseBuilder:
         total = sum(v for k, v in ev.limb_excess.items() if k.endswith("arm"))
         return ev, int(np.argmin(total))
 
+    def _flat_ok(self, ev: Evaluation, flat: list[str]) -> np.ndarray:
+        """(N,) True where every foot kept flat on a bar (``flat``: effectors) has its ankle flexion in range."""
+        sk = self.sk
+        cols = [sk.joint_index(f"{e[0]}_ank_flex") for e in flat]
+        q = ev.q[:, cols]
+        return np.all((q >= sk.lower[cols] - LIMIT_TOL) & (q <= sk.upper[cols] + LIMIT_TOL), axis=1)
+
+    def _flat_ankle_placement(self, ev: Evaluation, ok: np.ndarray, flat: list[str], xy0: np.ndarray, yaw: float,
+                              lean: float, contacts, support, height_fn, swing, hand_air) -> tuple[Evaluation, int] | None:  # fmt: skip
+        """A balanced placement whose flat-soled feet (on a rung or a pedal, ``flat``) keep their ankles in range:
+        the least shift along the balance line if one does, else the least shift from ``xy0`` (1, 2) toward
+        the point over those feet's ankles (bringing the hips over a higher foot straightens its shank). None
+        when neither finds one (the caller keeps its choice; check_reach then names the ankle)."""
+        good = ok & self._flat_ok(ev, flat)
+        if good.any():
+            return ev, int(np.argmax(good))
+        over = np.mean([self.ankle(contacts[e], 0.0)[:2] for e in flat], axis=0)
+        ts = np.linspace(0.0, 1.5, 16)
+        xy = xy0 + ts[:, None] * (over - xy0[0])
+        z = height_fn(xy)
+        finite = np.isfinite(z)
+        ev2 = self.evaluate(np.column_stack([xy, np.where(finite, z, 0.0)]), yaw, np.full(len(ts), lean), contacts,
+                            support, swing, hand_air)  # fmt: skip
+        good = finite & (ev2.margin >= self.s.balance_margin) & (ev2.excess <= 1e-3) & ev2.within_limits()
+        for strain in ev2.arm_strain.values():
+            good &= strain <= REACH_TOL
+        good &= self._flat_ok(ev2, flat)
+        return (ev2, int(np.argmax(good))) if good.any() else None
+
     def place_pelvis(self, xy0: np.ndarray, yaw: float, lean: float, contacts, support, height_fn,
                      swing=None, hand_air=None) -> tuple[Evaluation, int]:  # fmt: skip
         """Shift the free pelvis horizontally from ``xy0`` until the CoM is ``balance_margin`` inside the
@@ -408,7 +437,8 @@ class PoseBuilder:
             lean = float(ev.leans[j])
         else:
             ev, j = self.evaluate(root0[None], yaw, np.array([lean]), contacts, support, swing, hand_air), 0
-        if ev.margin[j] >= self.s.balance_margin and np.isfinite(z0[0]):
+        flat = [e for e, c in contacts.items() if c.kind == "foot" and c.flat] if self._limited.size else []
+        if ev.margin[j] >= self.s.balance_margin and np.isfinite(z0[0]) and (not flat or self._flat_ok(ev, flat)[j]):
             return ev, j
         hull = self.hull(contacts, support, {e: float(v[j]) for e, v in ev.lifts.items()})
         if len(hull) == 0:
@@ -425,6 +455,11 @@ class PoseBuilder:
         relaxed = ok.copy()
         for strain in ev.arm_strain.values():
             ok &= strain <= REACH_TOL
+        if flat:
+            found = self._flat_ankle_placement(ev, ok, flat, xy0, yaw, lean, contacts, support, height_fn, swing,
+                                               hand_air)  # fmt: skip
+            if found is not None:
+                return found
         if ok.any():
             return ev, int(np.argmax(ok))
         if relaxed.any():

@@ -212,8 +212,8 @@ class Planner:
             ev, i = builder.fit_lean(cur.root, yaw0, cur.lean, before, prep_support, need_balance=True)
         else:
             feet = self._feet(stays)
-            if e in FEET and e in before:
-                feet[e] = (before[e], "toe")
+            if e in FEET and e in before:  # the swing foot may rise on its toes (not a flat sole on a bar)
+                feet[e] = (before[e], "heel" if before[e].flat else "toe")
 
             def h_prep(xy, feet=feet):
                 return builder.appendix_a(xy, yaw0, cur.height, y_goal, feet)
@@ -241,7 +241,7 @@ class Planner:
         else:
             feet = self._feet(stays)
             if e in FEET and ch.new is not None:
-                feet[e] = (ch.new, "toe")
+                feet[e] = (ch.new, "heel" if ch.new.flat else "toe")
             y_ref = prep.height
 
             def h_td(xy, feet=feet, y_ref=y_ref):
