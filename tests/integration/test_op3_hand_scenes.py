@@ -27,10 +27,10 @@ from keyrobot.safety import dry_run
 pytestmark = pytest.mark.slow(seconds=25)
 
 BICYCLE_DRY_RUN = (
-    "dry-run (nominal, robust 0) fails: the standing OP3's knee and ankle links touch the frame it straddles "
-    "(unplanned_contact 108 N at 4.2 s, l_ank_roll_link/bicycle), the left knee saturates (5 N m at 3.8 s), the "
-    "torso tilts 0.38 rad at 5.1 s, the thighs slip 38 mm on the saddle and the forearms' planned support is not "
-    "met (no sag compensation while a hand or the seat shares the load)"
+    "dry-run (nominal, robust 0) fails: the left ankle link hits the bicycle as the foot swings to its pedal "
+    "(unplanned_contact 108 N at 4.2 s, l_ank_roll_link/bicycle), the left knee saturates (5 N m at 3.8 s) and lags "
+    "0.67 rad, the torso tilts 0.38 rad at 5.1 s, the thighs slip 38 mm on the saddle (no sag compensation while a "
+    "hand or the seat shares the load: the whole motion)"
 )
 
 
