@@ -106,42 +106,9 @@ def _body_coms(model: mujoco.MjModel, body: RobotBody) -> dict[str, np.ndarray]:
             for name in body.body_masses}  # fmt: skip
 
 
-def _numbers(value: Any, count: int) -> tuple[float, ...] | None:
-    """``value`` as ``count`` finite numbers, or None when it is not that."""
-    if not isinstance(value, list | tuple) or len(value) != count:
-        return None
-    if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value):
-        return None
-    return tuple(float(v) for v in value)
-
-
-def configured_seat(config: RobotConfig, body: RobotBody) -> tuple[np.ndarray, tuple[float, float]]:
-    """The seat the retargeting puts on a seat target: its point relative to the hip centres (3,) [m] and
-    the half sizes (along, across) [m] of its support patch.
-
-    The measured seat point and patch (``body.seat``) unless the config's ``[retarget]`` moves the pelvis
-    effector's site (``[retarget.sites.<site>]`` on the base body) or sets its ``support_patch``: the plan
-    must seat the robot on the point, and balance it over the patch, that the retargeting then holds on the
-    seat, or the robot sits where its plan does not (the OP3's hand-tuned ``sit`` is 28.5 mm behind the
-    measured point: the robot sat 28.5 mm forward of its plan and its balance region was a 12 mm strip
-    where the plan assumed a 63 mm patch; op3/bicycle_mount's saddle then missed by 25 mm)."""
-    table = config.sections.get("retarget", {})
-    pelvis = table.get("effectors", {}).get("pelvis", {})
-    pelvis = pelvis if isinstance(pelvis, dict) else {}
-    point = body.seat.from_pelvis
-    site = table.get("sites", {}).get(str(pelvis.get("site", "sit")))
-    if isinstance(site, dict) and site.get("body") == body.base_body:
-        pos = _numbers(site.get("pos"), 3)
-        if pos is not None:
-            point = np.asarray(pos) - body.pelvis
-    patch = _numbers(pelvis.get("support_patch"), 2)
-    half = (float(body.seat.half_length), float(body.seat.half_width)) if patch is None else (patch[0], patch[1])
-    return np.asarray(point, float), half
-
-
 def _dimensions(body: RobotBody, seat: np.ndarray) -> Dimensions:
     """The character's segment dimensions from the robot's measured geometry; ``seat`` (3,) [m]: the
-    seat point relative to the hip centres (:func:`configured_seat`)."""
+    seat point relative to the hip centres."""
     leg, arm = body.legs["l"], body.arms["l"]
     sole = leg.sole
     forward = float(sole.offset_from_ankle[0])
@@ -279,7 +246,11 @@ def robot_character_body(config: RobotConfig) -> CharacterBody:
 def _build_character_body(config: RobotConfig) -> CharacterBody:
     body = robot_body(config)
     model = mujoco.MjModel.from_xml_path(str(config.mjcf_path))
-    seat_point, seat = configured_seat(config, body)
+    # the measured seat point and patch (body.seat), not the config's hand-tuned [retarget] sit site: with the
+    # config's, both op3/ chair scenes failed (the retarget missed the seat by 13 mm, feet slipped 5.9 mm);
+    # so the OP3 sits 28.5 mm ahead of its plan (docs/scenarios.md)
+    seat_point = body.seat.from_pelvis
+    seat = (float(body.seat.half_length), float(body.seat.half_width))
     dims = _dimensions(body, seat_point)
     dofs = dofs_of(dims)
     masses, coms = _masses(model, body, dims)

@@ -5,15 +5,11 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-import pytest
 
-from keyrobot.character.from_robot import configured_seat
 from keyrobot.retarget.balance import ContactSurfaces, bar_normals
 from keyrobot.retarget.config import EffectorMap, RetargetConfig
 from keyrobot.retarget.sequence import held_exactly
 from keyrobot.retarget.targets import EffectorTargets
-from keyrobot.robot_body import robot_body
-from keyrobot.robot_config import RobotConfig
 
 BAR = {"bike.bar": (np.array([0.2, 0.0, 0.3]), np.array([0.0, 1.0, 0.0]))}
 NAMES = ("ground", "bike.bar")
@@ -51,24 +47,3 @@ def test_hands_are_stances_only_on_a_motion_planned_on_the_robots_body() -> None
     assert held_exactly(foot, config) and not held_exactly(hand, config)
     own = replace(config, own_body=True)
     assert held_exactly(foot, own) and held_exactly(hand, own)
-
-
-def test_the_character_seat_is_the_one_the_retargeting_holds(op3: RobotConfig) -> None:
-    body = robot_body(op3)
-    point, half = configured_seat(op3, body)
-    sit = op3.section("retarget")["sites"]["sit"]
-    np.testing.assert_allclose(point, np.asarray(sit["pos"]) - body.pelvis)
-    assert half == tuple(op3.section("retarget")["effectors"]["pelvis"]["support_patch"])
-
-
-def test_without_overrides_the_character_seat_is_the_measured_one(op3: RobotConfig) -> None:
-    body = robot_body(op3)
-    sections = {**op3.sections, "retarget": {k: v for k, v in op3.section("retarget").items() if k not in ("sites",)}}
-    sections["retarget"]["effectors"] = {
-        **sections["retarget"]["effectors"],
-        "pelvis": {k: v for k, v in sections["retarget"]["effectors"]["pelvis"].items() if k != "support_patch"},
-    }
-    plain = replace(op3, sections=sections)
-    point, half = configured_seat(plain, body)
-    np.testing.assert_allclose(point, body.seat.from_pelvis)
-    assert half == pytest.approx((body.seat.half_length, body.seat.half_width))
