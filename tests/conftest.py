@@ -66,9 +66,10 @@ def shipped_pipeline(tmp_path_factory: pytest.TempPathFactory):
 
     def get(name: str) -> tuple[Path, Path, dict]:
         if name not in cache:
-            character, robot_path = folder / f"{name}.npz", folder / f"{name}.robot.npz"
-            report_path = folder / f"{name}.report.json"  # written last: its presence means complete
-            with (folder / f"{name}.lock").open("w") as lock:
+            stem = name.replace("/", "__")  # robot-scale scenes: "op3/box_step_up"
+            character, robot_path = folder / f"{stem}.npz", folder / f"{stem}.robot.npz"
+            report_path = folder / f"{stem}.report.json"  # written last: its presence means complete
+            with (folder / f"{stem}.lock").open("w") as lock:
                 fcntl.flock(lock, fcntl.LOCK_EX)
                 if not report_path.is_file():
                     save_motion(synthesize(load_scenario(name)).motion, character)

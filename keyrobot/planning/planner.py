@@ -44,6 +44,10 @@ FEET = ("l_foot", "r_foot")
 HANDS = ("l_hand", "r_hand")
 NEUTRAL_TOLERANCE = np.radians(45.0)
 """Largest gap [rad] between the neutral-ankle swing foot and its Slerp rotation at transit."""
+SHIFT_LIFT = 0.1
+"""[rad] a preparation that lifts the swing foot's heel more than this gets a weight-shift key-pose first."""
+PITCH_COVER = 0.3
+"""[rad] how far a swinging foot's pitch may stray mid-air from the slerp of its key rotations."""
 STAND_RATIO = 0.995
 """Nominal standing pelvis height as a fraction of the straight-leg height (knees barely bent)."""
 
@@ -150,11 +154,11 @@ class Planner:
         beta = beta_for_step(float(np.linalg.norm(pa - pb)), s.beta_gain, s.beta_min, s.beta_max)
         local = self._check_points(seg)
         d = self.skeleton.dims
-        if seg == "foot":  # the foot pitch along the swing varies: cover +/-0.3 rad
-            local = np.concatenate([rot_y(a) @ local.T for a in (-0.3, 0.0, 0.3)], axis=1).T
         lift, shrink = 0.0, 1.0
         ss = np.linspace(0.1, 0.97, 30)
         R = slerp_matrix(np.broadcast_to(Ra, (len(ss), 3, 3)), np.broadcast_to(Rb, (len(ss), 3, 3)), ss)
+        if seg == "foot":
+            local = self._pitch_cover(local, ss)
         for _ in range(12):
             v0, v1 = swing_tangents(pa, base_a, pb, base_b, alpha * shrink, beta * shrink)
             # Obstacle extension (ours): raise both inner control points straight up.
@@ -163,7 +167,8 @@ class Planner:
             v1 = v1 + lift * up
             P = bezier_control(pa, pb, v0, v1)
             pts = bezier(P, ss)
-            world = pts[:, None, :] + np.einsum("nij,kj->nki", R, local)
+            world = pts[:, None, :] + (np.einsum("nij,nkj->nki", R, local) if local.ndim == 3
+                                       else np.einsum("nij,kj->nki", R, local))
             if seg == "foot":  # the toes stay roughly level: the toe tip ahead of the ball, horizontally
                 ball = pts + R @ np.array([d.ball_front, 0.0, -d.ankle_height])
                 fwd = R[:, :, 0] * np.array([1.0, 1.0, 0.0])
@@ -179,6 +184,19 @@ class Planner:
                 break
             lift += 0.25
         return P, bezier_extreme(P)
+
+    @staticmethod
+    def _pitch_cover(local: np.ndarray, ss: np.ndarray) -> np.ndarray:
+        """Check points (N, 3k, 3) of a swinging foot pitched by 0 and +/- PITCH_COVER [rad] about its
+        ankle, the amplitude tapering to zero at both ends of the swing (sin(pi s)): mid-air the foot's
+        pitch may stray from the slerp between its key rotations, but at lift-off and touchdown it is
+        the key-pose's own (the interpolation slerps the rotation in after 15 % of the swing and
+        completes it 30 % before touchdown). A constant +/-0.3 rad let the pitched-down toe (or heel)
+        of a foot landing on a box top reach into the top, so the obstacle lift grew to its cap: the
+        OP3's foot rose 0.19 m to step onto a 0.04 m box."""
+        amp = PITCH_COVER * np.sin(np.pi * np.clip(ss, 0.0, 1.0))
+        variants = [np.einsum("nij,kj->nki", rot_y(sign * amp), local) for sign in (-1.0, 0.0, 1.0)]
+        return np.concatenate(variants, axis=1)
 
     def _check_points(self, seg: str) -> np.ndarray:
         """Points (k,3) of the segment frame that must clear obstacles while swinging."""
@@ -222,6 +240,7 @@ class Planner:
             ev, i = builder.place_pelvis(cur.root[:2], yaw0, lean, before, prep_support, h_prep)
         builder.check_reach(ev, i, before, "preparation")
         prep = builder.keypose(ev, i, "preparation", k, e, target, before, prep_support, yaw0)
+        shift = self._weight_shift(cur, prep, e, k, target)
 
         # Touchdown -----------------------------------------------------------------
         td_support = support
@@ -308,7 +327,41 @@ class Planner:
         transit.curve = curve
         if curve is not None:
             transit.s_ext = float(bezier_extreme(curve))
-        return [prep, transit, td]
+        return [prep, transit, td] if shift is None else [shift, prep, transit, td]
+
+    def _weight_shift(self, cur: KeyPose, prep: KeyPose, e: str, k: int, target: str | None) -> KeyPose | None:
+        """A key-pose before a foot's preparation that rises on its toes: the CoM brought over the
+        polygon of the other contacts and that foot's ball (its support once the heel is up), with every
+        sole still flat; None when not needed (no heel lift, or the CoM is already there) or not found.
+
+        Our rule. Without it the heel lift and the CoM shift are interpolated together from the
+        previous key-pose, so the heel rises while the CoM is still behind the ball: a real robot then
+        tips back about its heel instead (the OP3 stepping onto a box fell backwards once its trailing
+        heel began to rise with the CoM 44 mm behind that foot's ball)."""
+        lift = prep.lifts.get(e, 0.0)
+        if e not in FEET or "pelvis" in cur.contacts or lift < SHIFT_LIFT:
+            return None
+        builder, need = self.builder, self.scenario.settings.balance_margin
+        contacts, support = dict(cur.contacts), tuple(cur.contacts)
+        lifts = {**{n: 0.0 for n in contacts}, e: lift}
+        toe_hull = support_polygon([contacts[n] for n in support], self.skeleton, lifts)
+        if len(toe_hull) < 3 or margin(toe_hull, cur.com[:2]) >= need:
+            return None
+        ts = np.linspace(0.0, 1.0, 41)[1:]
+        roots = cur.root + ts[:, None] * (prep.root - cur.root)
+        feet = self._feet(contacts)
+        y_f = np.min([builder.foot_limit(c, roots[:, :2], cur.yaw, "heel") for c, _ in feet.values()], axis=0)
+        reach = np.isfinite(y_f)
+        roots[:, 2] = np.where(reach, np.minimum(roots[:, 2], np.where(reach, y_f, 0.0)), roots[:, 2])
+        leans = cur.lean + ts * (prep.lean - cur.lean)
+        ev = builder.evaluate(roots, cur.yaw, leans, contacts, support)
+        flat = np.all([ev.lifts[n] <= 1e-3 for n in feet], axis=0)
+        ok = (reach & flat & (ev.excess <= 1e-3) & ev.within_limits()
+              & (margin(toe_hull, ev.com[:, :2]) >= need) & (ev.margin >= need))  # fmt: skip
+        if not ok.any():
+            return None
+        i = int(np.argmax(ok))
+        return builder.keypose(ev, i, "shift", k, e, target, contacts, support, cur.yaw)
 
     # ---------------------------------------------------------------- whole scenario
     def plan(self) -> list[KeyPose]:
