@@ -46,6 +46,11 @@ NEUTRAL_TOLERANCE = np.radians(45.0)
 """Largest gap [rad] between the neutral-ankle swing foot and its Slerp rotation at transit."""
 SHIFT_LIFT = 0.1
 """[rad] a preparation that lifts the swing foot's heel more than this gets a weight-shift key-pose first."""
+SHIFT_HEIGHTS = np.linspace(-0.15, 0.15, 13)
+"""Pelvis heights [x leg length] around the straight line to the preparation that the weight shift tries."""
+SHIFT_LEANS = np.linspace(0.0, 0.8, 5)
+"""Trunk leans [rad] beyond the straight line's that the weight shift tries (the torso's mass ahead of hips
+that a flat trailing foot's ankle keeps back)."""
 PITCH_COVER = 0.3
 """[rad] how far a swinging foot's pitch may stray mid-air from the slerp of its key rotations."""
 STAND_RATIO = 0.995
@@ -347,20 +352,31 @@ class Planner:
         toe_hull = support_polygon([contacts[n] for n in support], self.skeleton, lifts)
         if len(toe_hull) < 3 or margin(toe_hull, cur.com[:2]) >= need:
             return None
-        ts = np.linspace(0.0, 1.0, 41)[1:]
+        # candidates: along the line to the preparation's pelvis (lean likewise), each at heights around the
+        # line's, capped by the flat feet's reach (Appendix A)
+        grid = np.stack(np.meshgrid(np.linspace(0.0, 1.0, 41)[1:], SHIFT_HEIGHTS, SHIFT_LEANS, indexing="ij"))
+        ts, dz, dlean = (g.ravel() for g in grid)
+        dz = dz * self.skeleton.dims.leg
         roots = cur.root + ts[:, None] * (prep.root - cur.root)
         feet = self._feet(contacts)
         y_f = np.min([builder.foot_limit(c, roots[:, :2], cur.yaw, "heel") for c, _ in feet.values()], axis=0)
-        reach = np.isfinite(y_f)
-        roots[:, 2] = np.where(reach, np.minimum(roots[:, 2], np.where(reach, y_f, 0.0)), roots[:, 2])
-        leans = cur.lean + ts * (prep.lean - cur.lean)
+        reach = np.isfinite(y_f) & (roots[:, 2] + dz <= np.where(np.isfinite(y_f), y_f, -np.inf) + 1e-9)
+        roots[:, 2] += dz
+        leans = cur.lean + ts * (prep.lean - cur.lean) + dlean
         ev = builder.evaluate(roots, cur.yaw, leans, contacts, support)
         flat = np.all([ev.lifts[n] <= 1e-3 for n in feet], axis=0)
         ok = (reach & flat & (ev.excess <= 1e-3) & ev.within_limits()
               & (margin(toe_hull, ev.com[:, :2]) >= need) & (ev.margin >= need))  # fmt: skip
+        # a flat sole's ankle within its dorsiflexion range (a robot's ankle servo stops there; a pose past it
+        # is one the robot cannot take with the sole flat), where any candidate allows it
+        ankles = [self.skeleton.joint_index(f"{n[0]}_ank_flex") for n in feet]
+        in_range = np.all([ev.q[:, j] >= self.skeleton.lower[j] for j in ankles], axis=0)
+        if (ok & in_range).any():
+            ok &= in_range
         if not ok.any():
             return None
-        i = int(np.argmax(ok))
+        first = ts == ts[int(np.argmax(ok))]
+        i = int(np.argmin(np.where(ok & first, dlean + np.abs(dz), np.inf)))
         return builder.keypose(ev, i, "shift", k, e, target, contacts, support, cur.yaw)
 
     # ---------------------------------------------------------------- whole scenario

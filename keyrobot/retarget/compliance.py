@@ -39,6 +39,36 @@ def actuator_gains(model: mujoco.MjModel, joint_dof: np.ndarray) -> np.ndarray:
 TANGENTIAL_PENALTY = 10.0  # weight of a contact force's horizontal components against its vertical one
 
 
+def liftoff_shares(supporting: np.ndarray, times: np.ndarray, ramp: float) -> np.ndarray:
+    """(T, E) share in (0, 1] of the load an effector may take: it falls smoothly to MIN_SHARE over the
+    ``ramp`` [s] before each lift-off (not at the motion's end), 1 elsewhere.
+
+    Our rule. The least-norm split of the weight over two feet loads a foot about to lift off until its
+    last frame, so the commanded (sag-compensated) pose presses it down and the load leaves it in one
+    step at lift-off: on op3/box_step_up the trailing toe carried 10 N (a third of the weight) to the
+    frame it rose, and slid 5-9 mm. The IK has the CoM over the remaining supports by then (the
+    look-ahead), so they can take the load; a lower share moves it there before the foot rises."""
+    share = np.ones(supporting.shape, float)
+    if ramp <= 0:
+        return share
+    for e in range(supporting.shape[1]):
+        on = supporting[:, e]
+        ends = np.flatnonzero(on[:-1] & ~on[1:])  # last supporting frame of each stretch
+        for end in ends:
+            first = end
+            while first > 0 and on[first - 1]:
+                first -= 1
+            left = times[end] - times[first : end + 1]
+            # at most over the stretch's second half: a short stance keeps its share of the load at first
+            x = np.clip(left / min(ramp, 0.5 * float(left[0])) if left[0] > 0 else 1.0, 0.0, 1.0)
+            share[first : end + 1, e] = np.minimum(share[first : end + 1, e],
+                                                   MIN_SHARE + (1 - MIN_SHARE) * x * x * (3 - 2 * x))  # fmt: skip
+    return share
+
+
+MIN_SHARE = 1e-3
+
+
 def holding_torques(
     model: mujoco.MjModel,
     data: mujoco.MjData,
@@ -46,12 +76,14 @@ def holding_torques(
     joint_dof: np.ndarray,
     supports: list[tuple[int, tuple[float, ...]]],
     supporting: np.ndarray,
+    shares: np.ndarray | None = None,
 ) -> np.ndarray:
     """(T, J) joint torques [N m] that hold each frame of ``qpos`` (T, nq) still on its supports.
 
     ``supports``: (site id, support patch half sizes (x, y) or ()) per effector; ``supporting`` (T, E)
     bool. A patch bears on its four corners, an effector without one on its site: 3D point forces, the
-    least-norm set (horizontal components weighted ``TANGENTIAL_PENALTY``) that balances the base."""
+    least-norm set (horizontal components weighted ``TANGENTIAL_PENALTY``, an effector's forces weighted
+    by 1 / its ``shares`` (T, E), default 1) that balances the base."""
     T = qpos.shape[0]
     tau = np.zeros((T, len(joint_dof)))
     jac = np.zeros((3, model.nv))
@@ -76,9 +108,10 @@ def holding_torques(
             else:
                 points = p[None]
             body = int(model.site_bodyid[site])
+            weight = 1.0 if shares is None else float(np.sqrt(shares[t, e]))
             for point in points:
                 mujoco.mj_jac(model, data, jac, None, point, body)
-                rows.append(jac / scale[:, None])
+                rows.append(jac * weight / scale[:, None])
         J = np.vstack(rows)  # (3n, nv), rows of the scaled forces f' = scale * f
         f = np.linalg.lstsq(J[:, :6].T, gravity[:6], rcond=None)[0]
         tau[t] = (gravity - J.T @ f)[joint_dof]
@@ -111,11 +144,14 @@ def compensate_sag(
     lower: np.ndarray,
     upper: np.ndarray,
     window: float,
+    unload: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Commanded joints (T, J) for the planned path ``qpos`` (T, nq) and the holding torques (T, J) [N m].
+    """Commanded joints (T, J) for the planned path ``qpos`` (T, nq) and the holding torques (T, J) [N m];
+    a support is unloaded over the ``unload`` [s] before its lift-off (:func:`liftoff_shares`).
 
     The command is clipped into ``[lower, upper]`` (the limits minus the margin), never beyond the plan."""
-    tau = smooth(holding_torques(model, data, qpos, joint_dof, supports, supporting), times, window)
+    shares = liftoff_shares(supporting, times, unload)
+    tau = smooth(holding_torques(model, data, qpos, joint_dof, supports, supporting, shares), times, window)
     kp = actuator_gains(model, joint_dof)
     correction = np.divide(tau, kp, out=np.zeros_like(tau), where=kp > 0)
     q_plan = qpos[:, joint_qpos]

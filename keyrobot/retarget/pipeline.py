@@ -18,6 +18,7 @@ import numpy as np
 from keyrobot.errors import RetargetError
 from keyrobot.motion import Motion, new_provenance, sha256_file
 from keyrobot.retarget.balance import quasi_static_frames, steady_support, support_schedule, support_surfaces
+from keyrobot.retarget.com_timing import com_acceleration_limit, com_path
 from keyrobot.retarget.config import RetargetConfig, load_retarget_config
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.retarget.report import build_report, joint_rows
@@ -28,6 +29,7 @@ from keyrobot.retarget.timescale import time_scale
 from keyrobot.robot_config import RobotConfig
 
 QUASI_STATIC_ACCELERATION_FRACTION = 0.5  # of the joints' acceleration limits, in quasi-static frames
+COM_SMOOTHING = 0.1  # s: Hann window over the CoM path the retiming bounds (IK jitter is no weight shift)
 
 
 @dataclass(frozen=True)
@@ -192,7 +194,16 @@ def retarget(
         # quasi-static stretches (weight shifts) move slower: at the full limits the dry-run's CoP
         # leaves the support polygon's 5 mm margin on box_step_up
         a_max[inputs.quasi_static] *= QUASI_STATIC_ACCELERATION_FRACTION
+        # the CoM's horizontal position rides along as two columns whose acceleration keeps the ZMP near it
+        com = com_path(kin, solved.qpos, motion.times, COM_SMOOTHING)
+        a_com = com_acceleration_limit(com[:, 2], config.com_margin)
+        joint_columns = np.concatenate([joint_columns, path.shape[1] + np.arange(2)])
+        path = np.hstack([path, com[:, :2]])
+        v_max = np.hstack([v_max, np.full((T, 2), np.inf)])
+        a_max = np.hstack([a_max, np.column_stack([a_com, a_com])])
     timed = time_scale(motion.times, path, joint_columns, v_max, a_max, fps)
+    if options.time_scaling:
+        timed = timed._replace(qpos=timed.qpos[:, :-2])
     commanded = None
     if sag is not None:
         commanded = timed.qpos[:, kin.nq :]
@@ -264,7 +275,7 @@ def _sag_compensation(
     margin = config.joint_margin
     return compensate_sag(
         kin.model, kin.data, times, qpos, kin.joint_qpos, kin.joint_dof, sites, supporting,
-        kin.lower + margin, kin.upper - margin, config.sag_smoothing,
+        kin.lower + margin, kin.upper - margin, config.sag_smoothing, config.support_lookahead,
     )  # fmt: skip
 
 

@@ -15,12 +15,12 @@ from keyrobot.safety import dry_run
 
 # scenes that do not pass yet, with the measured reason (strict: a pass fails the xfail)
 NOT_YET: dict[str, str] = {
-    "op3/box_step_up": "no fall any more (the trailing heel rises once the CoM is over its ball and the box foot; "
-    "the step is 0.155 m), but the nominal run fails torque_saturation 3.31 N m (3.3) on l_knee at 2.32 s (the "
-    "lead knee folds to 2.1 rad at 2.3 rad/s in the swing and lags 0.14 rad), slip 7.0 mm of l_foot on the "
-    "ground at 0.63 s and planned_support (l_foot touches 59 % of its labelled 0-1.71 s span: the swing foot "
-    "hovers within 1 mm of the floor for ~0.5 s after lift-off and drags on it as the stance side sags); "
-    "robust 0/6, every variant on slip and planned_support",
+    "op3/box_step_up": "the nominal run fails planned_support only: after the first lift-off the left sole "
+    "hovers within the 5 mm contact lead for ~1 s (the IK's left ankle pitch zig-zags by 0.003-0.01 rad from "
+    "frame to frame after the stance ends, so the retiming crawls), and the dry-run's unloaded foot touches "
+    "64 % of its labelled 0-2.29 s span (75 % needed); robust 0/6: the same in 4 variants, the trailing toe "
+    "catches the box's front edge at lift-off (1.3-2.2 N, slip 5.8-6.8 mm) in 2, l_knee tracking 0.185 rad "
+    "(0.18) in 1, slip 6.5 mm of r_foot on the box top at the end in 1",
 }
 
 

@@ -19,11 +19,11 @@ NOT_YET: dict[str, str] = {
     "chair_sit": "slip 13.6 mm of the thighs on the seat at 4.62 s (5 mm allowed): once the seat carries load (the "
     "sit site pressed 4 mm into it, so planned_support holds) the seated OP3 slides back as it settles; with the sit "
     "site 4 mm higher the seat never touches and planned_support fails (the robot hovers, the feet carry all)",
-    "box_step_up": "robust sweep 0/6 (5 of 6 must pass): the variants' CoP margin on the box foot falls to 1-3 mm "
-    "at 20.6 s (single support), variant 1 falls at 21.3 s; the nominal run's trailing floor foot, carrying 12 % "
-    "of the weight, is dragged 6.5 mm at 15.9 s (slip 5 mm). com_speed 0.2 fixes the nominal slip (3.3 mm), "
-    "not the sweep; single_support_margin 0.034-0.036, sag_smoothing 0.3, contact_ramp 0.4, support_lookahead "
-    "0.6-2.0 do not fix either",
+    "box_step_up": "the nominal run passes every check; robust 0/6 (5 of 6 must pass): the trailing toe catches "
+    "the box's front edge as it lifts off (1.2-4.4 N at 21-22 s, slip 5.9-7.9 mm of r_foot on the ground) in 3 "
+    "variants, the CoP margin on the box foot falls to 0.2-2.3 mm at 25.9 s (single support) in 3, variant 1 "
+    "falls at 26.8 s. Tried before: com_speed 0.2, single_support_margin 0.034-0.036, sag_smoothing 0.3, "
+    "contact_ramp 0.4, support_lookahead 0.6-2.0",
 }
 
 
