@@ -22,16 +22,13 @@ the CoM 20 mm inside, the dry-run wants the centre of pressure 5 mm inside, 15 m
 GRAVITY = 9.81
 
 
-def com_path(kin: RobotKinematics, qpos: np.ndarray, times: np.ndarray, window: float) -> np.ndarray:
-    """(T, 3) [m] whole-body CoM of each configuration (T, nq) at ``times`` (T,) [s], Hann-smoothed over
-    ``window`` [s]."""
-    from keyrobot.retarget.compliance import smooth
-
+def com_path(kin: RobotKinematics, qpos: np.ndarray) -> np.ndarray:
+    """(T, 3) [m] whole-body CoM of each configuration (T, nq)."""
     out = np.empty((qpos.shape[0], 3))
     for t in range(qpos.shape[0]):
         kin.set_qpos(qpos[t])
         out[t] = kin.com()
-    return smooth(out, times, window)
+    return out
 
 
 def com_acceleration_limit(com_height: np.ndarray, com_margin: float) -> np.ndarray:

@@ -29,7 +29,6 @@ from keyrobot.retarget.timescale import time_scale
 from keyrobot.robot_config import RobotConfig
 
 QUASI_STATIC_ACCELERATION_FRACTION = 0.5  # of the joints' acceleration limits, in quasi-static frames
-COM_SMOOTHING = 0.1  # s: Hann window over the CoM path the retiming bounds (IK jitter is no weight shift)
 
 
 @dataclass(frozen=True)
@@ -195,7 +194,7 @@ def retarget(
         # leaves the support polygon's 5 mm margin on box_step_up
         a_max[inputs.quasi_static] *= QUASI_STATIC_ACCELERATION_FRACTION
         # the CoM's horizontal position rides along as two columns whose acceleration keeps the ZMP near it
-        com = com_path(kin, solved.qpos, motion.times, COM_SMOOTHING)
+        com = com_path(kin, solved.qpos)
         a_com = com_acceleration_limit(com[:, 2], config.com_margin)
         joint_columns = np.concatenate([joint_columns, path.shape[1] + np.arange(2)])
         path = np.hstack([path, com[:, :2]])

@@ -16,11 +16,11 @@ from keyrobot.safety import dry_run
 # scenes that do not pass yet, with the measured reason (strict: a pass fails the xfail)
 NOT_YET: dict[str, str] = {
     "op3/box_step_up": "the nominal run fails planned_support only: after the first lift-off the left sole "
-    "hovers within the 5 mm contact lead for ~1 s (the IK's left ankle pitch zig-zags by 0.003-0.01 rad from "
+    "hovers within the 5 mm contact lead for ~1.5 s (the IK's left ankle pitch zig-zags by 0.003-0.01 rad from "
     "frame to frame after the stance ends, so the retiming crawls), and the dry-run's unloaded foot touches "
-    "64 % of its labelled 0-2.29 s span (75 % needed); robust 0/6: the same in 4 variants, the trailing toe "
-    "catches the box's front edge at lift-off (1.3-2.2 N, slip 5.8-6.8 mm) in 2, l_knee tracking 0.185 rad "
-    "(0.18) in 1, slip 6.5 mm of r_foot on the box top at the end in 1",
+    "57 % of its labelled 0-2.81 s span (75 % needed); robust 0/6: the same in 5 variants, the trailing toe "
+    "catches the box's front edge at lift-off (2.3 N, slip 5.9-6.6 mm) in 2, l_knee tracking 0.186 rad (0.18) "
+    "in 1, slip 6.3 mm of r_foot on the box top at the end in 1",
 }
 
 

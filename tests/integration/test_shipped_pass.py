@@ -19,10 +19,10 @@ NOT_YET: dict[str, str] = {
     "chair_sit": "slip 13.6 mm of the thighs on the seat at 4.62 s (5 mm allowed): once the seat carries load (the "
     "sit site pressed 4 mm into it, so planned_support holds) the seated OP3 slides back as it settles; with the sit "
     "site 4 mm higher the seat never touches and planned_support fails (the robot hovers, the feet carry all)",
-    "box_step_up": "the nominal run passes every check; robust 0/6 (5 of 6 must pass): the trailing toe catches "
-    "the box's front edge as it lifts off (1.2-4.4 N at 21-22 s, slip 5.9-7.9 mm of r_foot on the ground) in 3 "
-    "variants, the CoP margin on the box foot falls to 0.2-2.3 mm at 25.9 s (single support) in 3, variant 1 "
-    "falls at 26.8 s. Tried before: com_speed 0.2, single_support_margin 0.034-0.036, sag_smoothing 0.3, "
+    "box_step_up": "the nominal run passes every check; robust 1/6 (5 of 6 must pass): the trailing toe catches "
+    "the box's front edge as it lifts off (2.1-4.0 N at 22.4-23.9 s, slip 6.6-7.9 mm of r_foot on the ground) in "
+    "2 variants, the CoP margin on the box foot falls to 0.2-2.3 mm at 27.4 s (single support) in 3, variant 1 "
+    "falls at 28.2 s. Tried before: com_speed 0.2, single_support_margin 0.034-0.036, sag_smoothing 0.3, "
     "contact_ramp 0.4, support_lookahead 0.6-2.0",
 }
 
