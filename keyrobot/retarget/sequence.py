@@ -78,26 +78,39 @@ def frame_polygon(inputs: SequenceInputs, support: np.ndarray, t: int) -> Suppor
     return balance_region(frame_contacts(inputs, support, t), inputs.mass)
 
 
+def polygon_features(inputs: SequenceInputs) -> np.ndarray:
+    """(T, E, 10) per frame and effector what its contact region depends on, rounded to 1e-9: target
+    position, site x axis (zero for an effector without a patch: its one point does not turn), surface
+    normal and friction; the key of the region cache, built once for all frames."""
+    T, E = inputs.support.shape
+    features = np.zeros((T, E, 10))
+    for k, e in enumerate(inputs.effectors):
+        features[:, k, :3] = e.p_target_world
+        if e.mapping.support_patch:
+            features[:, k, 3:6] = e.R_target_world[:, :, 0]
+    if inputs.surfaces is not None:
+        features[:, :, 6:9] = inputs.surfaces.normals
+        features[:, :, 9] = inputs.surfaces.friction
+    return np.round(features, 9) + 0.0  # + 0.0: -0.0 and 0.0 give one key
+
+
 def _polygon(
-    inputs: SequenceInputs, support: np.ndarray, t: int, cache: dict, single_extra: float = 0.0
+    inputs: SequenceInputs,
+    support: np.ndarray,
+    t: int,
+    cache: dict,
+    single_extra: float = 0.0,
+    features: np.ndarray | None = None,
 ) -> SupportPolygon | None:
-    """The region of the effectors ``support`` (E,) at frame t, cached by their frozen targets and surfaces.
+    """The region of the effectors ``support`` (E,) at frame t, cached by their frozen targets and surfaces
+    (``features``: :func:`polygon_features`, computed here when None).
 
     On a single support (one foot) it is shrunk by ``single_extra`` [m]: the servos' compliance
     (ankle and hip roll) lets the robot lean off a lone foot towards its swing side, and more
     so the further its CoM is from the foot's centre."""
-    surfaces = inputs.surfaces
-    key = tuple(
-        (
-            k,
-            *np.round(e.p_target_world[t], 9),
-            *np.round(e.R_target_world[t, :, 0], 9),
-            *(np.round(surfaces.normals[t, k], 9) if surfaces is not None else ()),
-            round(float(surfaces.friction[t, k]), 9) if surfaces is not None else 0.0,
-        )
-        for k, e in enumerate(inputs.effectors)
-        if support[k]
-    )
+    support = np.asarray(support, bool)
+    frame = (polygon_features(inputs) if features is None else features)[t]
+    key = support.tobytes() + frame[support].tobytes()
     if key not in cache:
         polygon = frame_polygon(inputs, support, t)
         if polygon is not None and single_extra > 0 and int(np.count_nonzero(support)) == 1:
@@ -161,7 +174,8 @@ def solve_sequence(
     qs[:-1] |= inputs.quasi_static[1:]
     out = np.empty((T, kin.nq))
     q = initial_qpos(kin, config, inputs.p_root_world[0])
-    cache: dict[tuple, SupportPolygon | None] = {}
+    cache: dict[bytes, SupportPolygon | None] = {}
+    features = polygon_features(inputs)
     dt = np.diff(times, prepend=times[0] - (times[1] - times[0] if T > 1 else 0.01))
     grasped = grasp_exclusions(kin, inputs, target_names)
     limbs = [limb_of(kin, e.mapping.site) for e in inputs.effectors]
@@ -206,8 +220,8 @@ def solve_sequence(
                 )
             )
         extra = max(0.0, config.single_support_margin - config.com_margin)
-        anticipated = _polygon(inputs, inputs.support[t], t, cache, extra)
-        current = _polygon(inputs, inputs.support_now[t], t, cache, extra)
+        anticipated = _polygon(inputs, inputs.support[t], t, cache, extra, features)
+        current = _polygon(inputs, inputs.support_now[t], t, cache, extra, features)
         polygons: list[tuple[SupportPolygon, np.ndarray | None]] = []
         box = None
         if t > 0:
