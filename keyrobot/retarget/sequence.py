@@ -19,7 +19,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from keyrobot.retarget.balance import ContactSurfaces, SupportPolygon, balance_region, statics_contacts
+from keyrobot.retarget.balance import (
+    ContactSurfaces,
+    SupportPolygon,
+    balance_region,
+    statics_contacts,
+    surface_frames,
+)
 from keyrobot.retarget.config import RetargetConfig
 from keyrobot.retarget.ik import FrameSolver, FrameTask
 from keyrobot.retarget.kinematics import RobotKinematics
@@ -80,17 +86,21 @@ def frame_polygon(inputs: SequenceInputs, support: np.ndarray, t: int) -> Suppor
 
 def polygon_features(inputs: SequenceInputs) -> np.ndarray:
     """(T, E, 10) per frame and effector what its contact region depends on, rounded to 1e-9: target
-    position, site x axis (zero for an effector without a patch: its one point does not turn), surface
-    normal and friction; the key of the region cache, built once for all frames."""
+    position, patch direction (the site's x axis in the surface plane, as ``statics_contacts`` turns
+    the patch; zero for an effector without a patch, whose one point does not turn), surface normal
+    and friction. The key of the region cache, built once for all frames: a seat that tilts about
+    its own y axis keeps its patch."""
     T, E = inputs.support.shape
     features = np.zeros((T, E, 10))
-    for k, e in enumerate(inputs.effectors):
-        features[:, k, :3] = e.p_target_world
-        if e.mapping.support_patch:
-            features[:, k, 3:6] = e.R_target_world[:, :, 0]
     if inputs.surfaces is not None:
         features[:, :, 6:9] = inputs.surfaces.normals
         features[:, :, 9] = inputs.surfaces.friction
+    else:
+        features[:, :, 8] = 1.0  # vertical, as frame_contacts assumes
+    for k, e in enumerate(inputs.effectors):
+        features[:, k, :3] = e.p_target_world
+        if e.mapping.support_patch:
+            features[:, k, 3:6] = surface_frames(e.R_target_world, features[:, k, 6:9])[:, :, 0]
     return np.round(features, 9) + 0.0  # + 0.0: -0.0 and 0.0 give one key
 
 
