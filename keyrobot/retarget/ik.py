@@ -134,6 +134,7 @@ class FrameSolver:
         self._pair_key = np.array([kin.model.ngeom, 1])
         self._pair_tables: dict[tuple[frozenset[int], bytes], tuple[np.ndarray, np.ndarray]] = {}
         self._intended_tables: dict[tuple[tuple[int, int], ...], np.ndarray] = {}
+        self._geom_tables: dict[tuple, tuple[object, tuple[np.ndarray, ...]]] = {}
         self.collision_rows = 0
         self.iterations_used = 0
         self.qp_fallbacks = 0
@@ -276,55 +277,71 @@ class FrameSolver:
             self._intended_tables[key] = table
         return table
 
+    def _geom_pair_tables(
+        self, ignore: list[tuple[int, int]], protected: tuple[set[int], np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per ordered geom pair, indexed g1 * ngeom + g2 (flat, ngeom^2): whether the pair gets a
+        collision row (not an intended contact, not both on supporting limbs), the distance its
+        row keeps (the collision distance between robot geoms, 0 to a scene object), whether it
+        is a robot-scene pair, and the dofs its row acts on (ngeom^2, nv) (:meth:`_pair_rows`).
+        Cached per set of intended contacts and per ``protected`` (held, so its id stays its own)."""
+        key = (tuple(ignore), id(protected))
+        cached = self._geom_tables.get(key)
+        if cached is not None and cached[0] is protected:
+            return cached[1]
+        m, kin = self.kin.model, self.kin
+        g1, g2 = np.divmod(np.arange(m.ngeom * m.ngeom), m.ngeom)
+        b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
+        scene_object = np.maximum(kin.geom_object[g1], kin.geom_object[g2])
+        table, both_supporting = self._pair_rows(protected)
+        keep = ~both_supporting[b1, b2]
+        if ignore:
+            intended = self._intended_contacts(ignore)
+            keep &= ~(intended[b1, scene_object] | intended[b2, scene_object])
+        scene = scene_object >= 0
+        distance = np.where(scene, 0.0, self.config.collision_distance)
+        tables = (keep, distance, scene, table[b1, b2])
+        self._geom_tables[key] = (protected, tables)
+        return tables
+
     def _collision_constraints(
         self, ignore: list[tuple[int, int]], protected: tuple[set[int], np.ndarray]
     ) -> tuple[np.ndarray, np.ndarray]:
         """Velocity-damper rows ``rows dq <= rhs`` (k, nv), (k,) of the geom pairs nearer than the
         activation distance (one per pair, its closest point), from one mj_collision."""
-        m, d, kin = self.kin.model, self.kin.data, self.kin
+        m, d = self.kin.model, self.kin.data
         mujoco.mj_collision(m, d)
-        n = d.ncon
-        if n == 0:
+        if d.ncon == 0:
             self.last_scene_rows = np.zeros(0, dtype=bool)
-            return np.zeros((0, kin.nv)), np.zeros(0)
+            return np.zeros((0, self.kin.nv)), np.zeros(0)
         contact = d.contact
-        dist = contact.dist[:n]
-        geoms = contact.geom[:n]
-        # one row per geom pair: its closest contact point
-        key = geoms @ self._pair_key
-        order = np.lexsort((dist, key))
-        sorted_key = key[order]
-        first = order[np.concatenate((_FIRST, sorted_key[1:] != sorted_key[:-1]))]
-        pair_geoms = geoms[first]
-        bodies = m.geom_bodyid[pair_geoms]
-        scene_object = np.maximum.reduce(kin.geom_object[pair_geoms], axis=1)
-        if ignore:
-            keep = ~np.logical_or.reduce(
-                self._intended_contacts(ignore)[bodies, scene_object[:, None]], axis=1
-            )
-            first, bodies, scene_object = first[keep], bodies[keep], scene_object[keep]
-        frame = contact.frame[first]
-        normal = frame[:, :3]
+        pair = contact.geom @ self._pair_key
+        keep, distance, scene, dof_table = self._geom_pair_tables(ignore, protected)
+        index = np.flatnonzero(keep[pair])
+        dist = contact.dist[index]
+        pair = pair[index]
+        if index.shape[0] > 1:  # one row per geom pair: its closest contact point (ascending pairs)
+            order = np.lexsort((dist, pair))
+            sorted_pair = pair[order]
+            order = order[np.concatenate((_FIRST, sorted_pair[1:] != sorted_pair[:-1]))]
+            index, dist, pair = index[order], dist[order], pair[order]
+        normal = contact.frame[index, :3]
         # distance grows when geom 2 moves along the normal (geom 1 -> geom 2) relative to geom 1:
         # row = -n' (J_2(p) - J_1(p)). As mj_jac builds J(p) from the com-based motion dofs (cdof:
         # angular a_i, linear l_i) of a body's chain, n' J(p)_i = ((p - c) x n)' a_i + n' l_i with
         # c the robot's subtree com: one 6-vector per pair, all pairs in one product
-        arm = ((contact.pos[first] - d.subtree_com[self._root]) @ _LEVI_CIVITA).reshape(-1, 3, 3) @ normal[
-            :, :, None
-        ]
-        line = np.concatenate((arm[:, :, 0], normal), axis=1)  # (k, 6)
-        table, both_supporting = self._pair_rows(protected)
-        rows = (line @ d.cdof.T) * table[bodies[:, 0], bodies[:, 1]]
+        line = np.empty((index.shape[0], 6))
+        line[:, 3:] = normal
+        line[:, :3] = (
+            ((contact.pos[index] - d.subtree_com[self._root]) @ _LEVI_CIVITA).reshape(-1, 3, 3)
+            @ normal[:, :, None]
+        )[:, :, 0]
+        rows = (line @ d.cdof.T) * dof_table[pair]
         # robot-robot pairs keep the collision distance; robot-scene pairs may touch, not penetrate.
         # Velocity damper: a step closes at most half of the remaining gap (and a pair already
         # too close recovers half of its shortfall), so the arms approach the body smoothly.
-        rhs = _COLLISION_GAIN * (
-            dist[first] - np.where(scene_object >= 0, 0.0, self.config.collision_distance)
-        )
-        drop = both_supporting[bodies[:, 0], bodies[:, 1]]
-        if drop.any():
-            rows, rhs, scene_object = rows[~drop], rhs[~drop], scene_object[~drop]
-        self.last_scene_rows = scene_object >= 0
+        rhs = _COLLISION_GAIN * (dist - distance[pair])
+        self.last_scene_rows = scene[pair]
         self.collision_rows += rows.shape[0]
         return rows, rhs
 
