@@ -30,7 +30,7 @@ import numpy as np
 from keyrobot.retarget.balance import SupportPolygon
 from keyrobot.retarget.config import RetargetConfig
 from keyrobot.retarget.kinematics import RobotKinematics
-from keyrobot.retarget.qp import QPResult, solve_qp, solve_soft_qp
+from keyrobot.retarget.qp import NO_BOUND, QPResult, solve_assembled, solve_qp, solve_soft_qp
 
 _COM_GUARD = 0.002  # m added to the CoM margin inside the IK, so re-linearisation error never crosses it
 _CONVERGED_STEP = 1e-6
@@ -139,6 +139,11 @@ class FrameSolver:
         self.iterations_used = 0
         self.qp_fallbacks = 0
         self.last_scene_rows = np.zeros(0, dtype=bool)
+        self._jacobians: dict[int, tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]] = {}
+        self._last_posture: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._jac_com = np.zeros((3, nv))
+        self._q_site, self._q_error = np.empty(4), np.empty(4)
+        self._no_lower = np.full(64, -NO_BOUND)
 
     def _staged_qp(
         self,
@@ -378,63 +383,66 @@ class FrameSolver:
         kin, cfg = self.kin, self.config
         m, d = kin.model, kin.data
         q = qpos.copy()
-        nv = kin.nv
         jd, jq = self._jd_index, self._jq_index
         # posture prior on the joints: w_p^2 |dq_j - (q_posture - q_j)|^2; a posture target beyond
         # a limit (minus margin) would keep that bound active in every step
-        w_post2 = (cfg.posture_weight * posture_weights) ** 2
+        w_post2, H_prior = self._posture_prior(posture_weights)
         q_posture = np.minimum(np.maximum(q_posture, self.lower_q), self.upper_q)
-        H_prior = self._prior(w_post2)
         # the tasks as arrays: S sites, 6 rows each (position, then orientation; weight 0 = unused)
         S = len(tasks)
-        sites = [t.site for t in tasks]
+        jac, jac_views = self._jacobian_buffers(S)
+        jac_rows = jac.reshape(6 * S, -1)
+        sites = np.array([t.site for t in tasks])
         p_target = np.array([t.p_target_world for t in tasks])
         w_rows = np.empty((S, 6))
-        hard_rows = np.zeros((S, 6), dtype=bool)
+        w_rows[:, 3] = [t.orientation_weight for t in tasks]
+        w_rows[:, 4:] = w_rows[:, 3:4]
+        hard = [t.hard for t in tasks]
+        any_hard = any(hard)
         for k, t in enumerate(tasks):
             w_rows[k, :3] = t.weight  # a number or (3,) per world axis
-            w_rows[k, 3:] = t.orientation_weight
-            if t.hard:
-                hard_rows[k, :3] = True
-                hard_rows[k, 3:] = t.orientation_weight > 0
-        hard_rows = hard_rows.ravel()
-        any_hard = any(t.hard for t in tasks)
-        jac = np.empty((S, 6, nv))
-        jac_rows = jac.reshape(6 * S, nv)
+        if any_hard:
+            hard_rows = np.zeros((S, 6), dtype=bool)
+            hard_rows[hard, :3] = True
+            hard_rows[hard, 3:] = w_rows[hard, 3:] > 0
+            hard_rows = hard_rows.ravel()
         error = np.zeros((S, 6))
         # oriented tasks: target quaternions, and per iteration the world-frame rotation vector of
         # q_target * q_site^-1 (MuJoCo's quaternion routines: a few C calls instead of numpy on 3x3s)
         oriented = [
-            (k, t.site, _quaternion(t.R_target_world))
+            (error[k, 3:], d.site_xmat[t.site], _quaternion(t.R_target_world))
             for k, t in enumerate(tasks)
             if t.orientation_weight > 0
         ]
-        q_site, q_error = np.empty(4), np.empty(4)
+        q_site, q_error = self._q_site, self._q_error
         error_rows = error.reshape(6 * S)
         w_flat = w_rows.reshape(6 * S, 1)
         w_error = w_rows.reshape(6 * S)
         need_com = bool(polygons) or com_box is not None
+        jac_com = self._jac_com
         base_moved = np.zeros(6)  # base displacement in this frame so far (tangent space, approx.)
         for iteration in range(iterations):
             if iteration or not kinematics_current:
                 kin.set_qpos(q)
-            for k, site in enumerate(sites):
-                mujoco.mj_jacSite(m, d, jac[k, :3], jac[k, 3:], site)
+            for site, (jac_p, jac_r) in zip(sites.tolist(), jac_views, strict=False):
+                mujoco.mj_jacSite(m, d, jac_p, jac_r, site)
             error[:, :3] = p_target - d.site_xpos[sites]
-            for k, site, q_target in oriented:
-                mujoco.mju_mat2Quat(q_site, d.site_xmat[site])
+            for out, R_site, q_target in oriented:
+                mujoco.mju_mat2Quat(q_site, R_site)
                 mujoco.mju_negQuat(q_site, q_site)
                 mujoco.mju_mulQuat(q_error, q_target, q_site)
-                mujoco.mju_quat2Vel(error[k, 3:], q_error, 1.0)
+                mujoco.mju_quat2Vel(out, q_error, 1.0)
             J = w_flat * jac_rows
             H = J.T @ J + H_prior
             g = -(J.T @ (w_error * error_rows))
             q_joints = q[jq]
             g[jd] -= w_post2 * (q_posture - q_joints)
-            balance_A, balance_b = [], []
+            blocks_A, blocks_b = [], []  # inequality rows: balance, CoM speed box, collision
+            groups: dict[str, tuple[np.ndarray, np.ndarray]] = {}
             if need_com:
                 c = d.subtree_com[kin.base_body][:2]
-                jac_com = kin.com_jacobian()[:2]
+                mujoco.mj_jacSubtreeCom(m, d, jac_com, kin.base_body)
+                jac_com_xy = jac_com[:2]
                 for polygon, floor in polygons:
                     rhs = polygon.b - (cfg.com_margin + _COM_GUARD)
                     if floor is not None:
@@ -442,18 +450,33 @@ class FrameSolver:
                         violation = polygon.A @ c - rhs
                         worst = int(np.argmax(violation))
                         if violation[worst] > 0:
-                            J_pull = cfg.com_weight * jac_com
+                            J_pull = cfg.com_weight * jac_com_xy
                             H += J_pull.T @ J_pull
                             g += J_pull.T @ (cfg.com_weight * violation[worst] * polygon.A[worst])
                         rhs = np.maximum(rhs, floor)
-                    balance_A.append(polygon.A @ jac_com)
-                    balance_b.append(rhs - polygon.A @ c)
+                    blocks_A.append(polygon.A @ jac_com_xy)
+                    blocks_b.append(rhs - polygon.A @ c)
+                if blocks_A:
+                    groups["balance"] = (
+                        (blocks_A[0], blocks_b[0])
+                        if len(blocks_A) == 1
+                        else (np.concatenate(blocks_A), np.concatenate(blocks_b))
+                    )
+                if com_box is not None:
+                    centre, radius = com_box
+                    box = (
+                        np.concatenate((jac_com_xy, -jac_com_xy)),
+                        np.concatenate((centre + radius - c, c - (centre - radius))),
+                    )
+                    groups["box"] = box
+                    blocks_A.append(box[0])
+                    blocks_b.append(box[1])
             # joint limits and trust region, then the velocity limit where the limits allow it
             upper = self.max_step.copy()
             lower = -self.max_step
-            upper[jd] = np.minimum(self.max_step[jd], self.upper_q - q_joints)
-            lower[jd] = np.maximum(lower[jd], self.lower_q - q_joints)
-            lower = np.minimum(lower, upper)
+            np.minimum(self.max_step[jd], self.upper_q - q_joints, out=upper[jd])
+            np.maximum(lower[jd], self.lower_q - q_joints, out=lower[jd])
+            np.minimum(lower, upper, out=lower)
             plain = (upper.copy(), lower.copy())
             if q_step is not None:
                 q_lo, q_hi, base = q_step
@@ -461,22 +484,18 @@ class FrameSolver:
                 lower[jd] = np.minimum(np.maximum(lower[jd], q_lo - q_joints), upper[jd])
                 upper[:6] = np.minimum(upper[:6], base - base_moved)
                 lower[:6] = np.minimum(np.maximum(lower[:6], -base - base_moved), upper[:6])
-            groups: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-            if balance_A:
-                groups["balance"] = (np.concatenate(balance_A), np.concatenate(balance_b))
-            if com_box is not None:
-                centre, radius = com_box
-                groups["box"] = (
-                    np.concatenate((jac_com, -jac_com)),
-                    np.concatenate((centre + radius - c, c - (centre - radius))),
-                )
             if cfg.collision_distance >= 0:
                 rows_c, rhs_c = self._collision_constraints(ignore, protected)
                 if rows_c.shape[0]:
                     groups["collision"] = (rows_c, rhs_c)
+                    blocks_A.append(rows_c)
+                    blocks_b.append(rhs_c)
             equality = (jac_rows[hard_rows], error_rows[hard_rows]) if any_hard else None
-            result, lower, upper = self._staged_qp(H, g, groups, (upper, lower), plain, equality)
-            dq = result.x
+            # every row group at once first (most steps end here); on a conflict the staged relaxation
+            dq = self._first_stage(H, g, equality, blocks_A, blocks_b, lower, upper)
+            if dq is None:
+                result, lower, upper = self._staged_qp(H, g, groups, (upper, lower), plain, equality)
+                dq = result.x
             # Joint limits are linear in q: clip the round-off so they hold exactly.
             dq[jd] = np.minimum(np.maximum(dq[jd], lower[jd]), upper[jd])
             mujoco.mj_integratePos(m, q, dq, 1.0)
@@ -486,3 +505,51 @@ class FrameSolver:
                 break
         q[jq] = np.minimum(np.maximum(q[jq], self.lower_q), self.upper_q)
         return q
+
+    def _first_stage(
+        self,
+        H: np.ndarray,
+        g: np.ndarray,
+        equality: tuple[np.ndarray, np.ndarray] | None,
+        blocks_A: list[np.ndarray],
+        blocks_b: list[np.ndarray],
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> np.ndarray | None:
+        """The step with the equalities, every inequality block and the bounds (the first stage of
+        :meth:`_staged_qp`, assembled in one go for daqp), or None when daqp finds no solution."""
+        n_eq = 0 if equality is None else equality[0].shape[0]
+        if equality is not None:
+            blocks_A = [equality[0], *blocks_A]
+            blocks_b = [equality[1], *blocks_b]
+        if not blocks_A:
+            result = solve_qp(H, g, np.zeros((0, H.shape[0])), np.zeros(0), 0, lower, upper)
+            return result.x if result.converged else None
+        A = np.concatenate(blocks_A) if len(blocks_A) > 1 else blocks_A[0]
+        n_ineq = A.shape[0] - n_eq
+        if n_ineq > self._no_lower.shape[0]:
+            self._no_lower = np.full(2 * n_ineq, -NO_BOUND)
+        b_upper = np.concatenate((upper, *blocks_b))
+        if n_eq:
+            b_lower = np.concatenate((lower, equality[1], self._no_lower[:n_ineq]))  # type: ignore[index]
+        else:
+            b_lower = np.concatenate((lower, self._no_lower[:n_ineq]))
+        return solve_assembled(H, g, A, b_upper, b_lower, n_eq)
+
+    def _posture_prior(self, posture_weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(w_post2 (J,), the prior Hessian (nv, nv)) of the posture weights, cached for the last weights."""
+        last = self._last_posture
+        if last is not None and last[0] is posture_weights:
+            return last[1], last[2]
+        w_post2 = (self.config.posture_weight * posture_weights) ** 2
+        prior = self._prior(w_post2)
+        self._last_posture = (posture_weights, w_post2, prior)
+        return w_post2, prior
+
+    def _jacobian_buffers(self, S: int) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+        """(S, 6, nv) Jacobian buffer for S site tasks, and its (position, rotation) row views per site."""
+        buffers = self._jacobians.get(S)
+        if buffers is None:
+            jac = np.empty((S, 6, self.kin.nv))
+            buffers = self._jacobians[S] = (jac, [(jac[k, :3], jac[k, 3:]) for k in range(S)])
+        return buffers

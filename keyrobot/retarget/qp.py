@@ -17,7 +17,8 @@ from typing import NamedTuple
 import daqp
 import numpy as np
 
-_INFINITY = 1e30  # daqp's "no bound"
+NO_BOUND = 1e30  # daqp's "no bound"
+_INFINITY = NO_BOUND
 _EQUALITY = 5  # daqp's sense flag of an equality row
 _STATUS = {
     1: "optimal",
@@ -71,6 +72,17 @@ def solve_qp(
             np.zeros(n), np.zeros(0, dtype=int), False, _STATUS.get(flag, f"daqp exit flag {flag}")
         )
     return QPResult(np.asarray(x), info["lam"][k:].nonzero()[0], True, _STATUS[flag])
+
+
+def solve_assembled(
+    H: np.ndarray, g: np.ndarray, A: np.ndarray, b_upper: np.ndarray, b_lower: np.ndarray, n_eq: int
+) -> np.ndarray | None:
+    """x (n,) of the QP as daqp takes it, or None when daqp finds no solution: ``b_upper``/``b_lower``
+    (n + m,) hold the n simple bounds first, then the m rows of A (m, n), whose first ``n_eq`` rows are
+    equalities (equal bounds there) and the rest ``A x <= b_upper`` (``b_lower`` -NO_BOUND). The
+    per-step path of the IK, which builds these arrays itself; :func:`solve_qp` is the general form."""
+    x, _, flag, _ = daqp.solve(H, g, A, b_upper, b_lower, _sense(g.shape[0], A.shape[0], n_eq))
+    return np.asarray(x) if flag > 0 else None
 
 
 _SENSES: dict[tuple[int, int, int], np.ndarray] = {}
