@@ -322,7 +322,7 @@ class FrameSolver:
         contact = d.contact
         pair = contact.geom @ self._pair_key
         keep, distance, scene, dof_table = self._geom_pair_tables(ignore, protected)
-        index = np.flatnonzero(keep[pair])
+        index = keep[pair].nonzero()[0]
         dist = contact.dist[index]
         pair = pair[index]
         if index.shape[0] > 1:  # one row per geom pair: its closest contact point (ascending pairs)
@@ -433,8 +433,8 @@ class FrameSolver:
                 mujoco.mju_mulQuat(q_error, q_target, q_site)
                 mujoco.mju_quat2Vel(out, q_error, 1.0)
             J = w_flat * jac_rows
-            H = J.T @ J + H_prior
-            g = -(J.T @ (w_error * error_rows))
+            H = J.T.dot(J) + H_prior
+            g = -J.T.dot(w_error * error_rows)
             q_joints = q[jq]
             g[jd] -= w_post2 * (q_posture - q_joints)
             blocks_A, blocks_b = [], []  # inequality rows: balance, CoM speed box, collision
@@ -501,7 +501,7 @@ class FrameSolver:
             mujoco.mj_integratePos(m, q, dq, 1.0)
             base_moved += dq[:6]
             self.iterations_used += 1
-            if float(dq @ dq) < _CONVERGED_STEP**2:
+            if float(dq.dot(dq)) < _CONVERGED_STEP**2:
                 break
         q[jq] = np.minimum(np.maximum(q[jq], self.lower_q), self.upper_q)
         return q
