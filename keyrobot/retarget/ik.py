@@ -142,7 +142,10 @@ class FrameSolver:
         self._jacobians: dict[int, tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]] = {}
         self._last_posture: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._jac_com = np.zeros((3, nv))
+        self._box_rows = np.empty((4, nv))  # the CoM speed box's rows, rewritten every step
+        self._hard_masks: dict[tuple[tuple[bool, ...], bytes], np.ndarray | None] = {}
         self._q_site, self._q_error = np.empty(4), np.empty(4)
+        self._q_targets = np.empty((0, 4))
         self._no_lower = np.full(64, -NO_BOUND)
 
     def _staged_qp(
@@ -397,29 +400,26 @@ class FrameSolver:
         w_rows = np.empty((S, 6))
         w_rows[:, 3] = [t.orientation_weight for t in tasks]
         w_rows[:, 4:] = w_rows[:, 3:4]
-        hard = [t.hard for t in tasks]
-        any_hard = any(hard)
-        for k, t in enumerate(tasks):
-            w_rows[k, :3] = t.weight  # a number or (3,) per world axis
-        if any_hard:
-            hard_rows = np.zeros((S, 6), dtype=bool)
-            hard_rows[hard, :3] = True
-            hard_rows[hard, 3:] = w_rows[hard, 3:] > 0
-            hard_rows = hard_rows.ravel()
         error = np.zeros((S, 6))
         # oriented tasks: target quaternions, and per iteration the world-frame rotation vector of
         # q_target * q_site^-1 (MuJoCo's quaternion routines: a few C calls instead of numpy on 3x3s)
-        oriented = [
-            (error[k, 3:], d.site_xmat[t.site], _quaternion(t.R_target_world))
-            for k, t in enumerate(tasks)
-            if t.orientation_weight > 0
-        ]
+        site_xmat, q_targets = d.site_xmat, self._quaternion_buffer(S)
+        oriented = []
+        for k, t in enumerate(tasks):
+            w_rows[k, :3] = t.weight  # a number or (3,) per world axis
+            if t.orientation_weight > 0:
+                mujoco.mju_mat2Quat(q_targets[k], t.R_target_world.reshape(9))
+                oriented.append((error[k, 3:], site_xmat[t.site], q_targets[k]))
+        hard_rows = self._hard_rows(tuple(t.hard for t in tasks), w_rows)
+        any_hard = hard_rows is not None
         q_site, q_error = self._q_site, self._q_error
         error_rows = error.reshape(6 * S)
         w_flat = w_rows.reshape(6 * S, 1)
         w_error = w_rows.reshape(6 * S)
         need_com = bool(polygons) or com_box is not None
-        jac_com = self._jac_com
+        jac_com, box_A = self._jac_com, self._box_rows
+        if com_box is not None:
+            box_high, box_low = com_box[0] + com_box[1], com_box[0] - com_box[1]
         base_moved = np.zeros(6)  # base displacement in this frame so far (tangent space, approx.)
         for iteration in range(iterations):
             if iteration or not kinematics_current:
@@ -463,11 +463,9 @@ class FrameSolver:
                         else (np.concatenate(blocks_A), np.concatenate(blocks_b))
                     )
                 if com_box is not None:
-                    centre, radius = com_box
-                    box = (
-                        np.concatenate((jac_com_xy, -jac_com_xy)),
-                        np.concatenate((centre + radius - c, c - (centre - radius))),
-                    )
+                    box_A[:2] = jac_com_xy
+                    np.negative(jac_com_xy, out=box_A[2:])
+                    box = (box_A, np.concatenate((box_high - c, c - box_low)))
                     groups["box"] = box
                     blocks_A.append(box[0])
                     blocks_b.append(box[1])
@@ -545,6 +543,26 @@ class FrameSolver:
         prior = self._prior(w_post2)
         self._last_posture = (posture_weights, w_post2, prior)
         return w_post2, prior
+
+    def _quaternion_buffer(self, S: int) -> np.ndarray:
+        """(S, 4) work array for the tasks' target quaternions (one solve's)."""
+        if self._q_targets.shape[0] < S:
+            self._q_targets = np.empty((S, 4))
+        return self._q_targets
+
+    def _hard_rows(self, hard: tuple[bool, ...], w_rows: np.ndarray) -> np.ndarray | None:
+        """(6 S,) bool: the task rows that are equalities (a supporting task's position rows, and its
+        orientation rows where weighted), or None without a supporting task; cached per pattern."""
+        key = (hard, (w_rows[:, 3:] > 0).tobytes())
+        if key not in self._hard_masks:
+            rows = None
+            if any(hard):
+                mask = np.zeros((len(hard), 6), dtype=bool)
+                mask[list(hard), :3] = True
+                mask[list(hard), 3:] = w_rows[list(hard), 3:] > 0
+                rows = mask.ravel()
+            self._hard_masks[key] = rows
+        return self._hard_masks[key]
 
     def _jacobian_buffers(self, S: int) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
         """(S, 6, nv) Jacobian buffer for S site tasks, and its (position, rotation) row views per site."""
