@@ -143,7 +143,7 @@ class FrameSolver:
         self._last_posture: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._jac_com = np.zeros((3, nv))
         self._box_rows = np.empty((4, nv))  # the CoM speed box's rows, rewritten every step
-        self._hard_masks: dict[tuple[tuple[bool, ...], bytes], np.ndarray | None] = {}
+        self._hard_masks: dict[tuple[tuple[bool, bool], ...], np.ndarray | None] = {}
         self._q_site, self._q_error = np.empty(4), np.empty(4)
         self._q_targets = np.empty((0, 4))
         self._no_lower = np.full(64, -NO_BOUND)
@@ -405,12 +405,15 @@ class FrameSolver:
         # q_target * q_site^-1 (MuJoCo's quaternion routines: a few C calls instead of numpy on 3x3s)
         site_xmat, q_targets = d.site_xmat, self._quaternion_buffer(S)
         oriented = []
+        pattern = []  # per task: supporting, oriented (which rows are equalities)
         for k, t in enumerate(tasks):
             w_rows[k, :3] = t.weight  # a number or (3,) per world axis
-            if t.orientation_weight > 0:
+            is_oriented = t.orientation_weight > 0
+            if is_oriented:
                 mujoco.mju_mat2Quat(q_targets[k], t.R_target_world.reshape(9))
                 oriented.append((error[k, 3:], site_xmat[t.site], q_targets[k]))
-        hard_rows = self._hard_rows(tuple(t.hard for t in tasks), w_rows)
+            pattern.append((bool(t.hard), bool(is_oriented)))
+        hard_rows = self._hard_rows(tuple(pattern))
         any_hard = hard_rows is not None
         q_site, q_error = self._q_site, self._q_error
         error_rows = error.reshape(6 * S)
@@ -550,19 +553,20 @@ class FrameSolver:
             self._q_targets = np.empty((S, 4))
         return self._q_targets
 
-    def _hard_rows(self, hard: tuple[bool, ...], w_rows: np.ndarray) -> np.ndarray | None:
+    def _hard_rows(self, pattern: tuple[tuple[bool, bool], ...]) -> np.ndarray | None:
         """(6 S,) bool: the task rows that are equalities (a supporting task's position rows, and its
-        orientation rows where weighted), or None without a supporting task; cached per pattern."""
-        key = (hard, (w_rows[:, 3:] > 0).tobytes())
-        if key not in self._hard_masks:
+        orientation rows if it is oriented) for ``pattern`` (supporting, oriented) per task, or None
+        without a supporting task; cached per pattern."""
+        if pattern not in self._hard_masks:
             rows = None
-            if any(hard):
-                mask = np.zeros((len(hard), 6), dtype=bool)
-                mask[list(hard), :3] = True
-                mask[list(hard), 3:] = w_rows[list(hard), 3:] > 0
+            if any(hard for hard, _ in pattern):
+                mask = np.zeros((len(pattern), 6), dtype=bool)
+                for k, (hard, oriented) in enumerate(pattern):
+                    mask[k, :3] = hard
+                    mask[k, 3:] = hard and oriented
                 rows = mask.ravel()
-            self._hard_masks[key] = rows
-        return self._hard_masks[key]
+            self._hard_masks[pattern] = rows
+        return self._hard_masks[pattern]
 
     def _jacobian_buffers(self, S: int) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
         """(S, 6, nv) Jacobian buffer for S site tasks, and its (position, rotation) row views per site."""
