@@ -9,7 +9,7 @@ from scipy.optimize import minimize
 from keyrobot.retarget.config import load_retarget_config
 from keyrobot.retarget.ik import FrameSolver
 from keyrobot.retarget.kinematics import RobotKinematics
-from keyrobot.retarget.qp import solve_qp, solve_soft_qp
+from keyrobot.retarget.qp import NO_BOUND, solve_assembled, solve_qp, solve_soft_qp
 from keyrobot.robot_config import RobotConfig
 
 
@@ -105,3 +105,24 @@ def test_ik_falls_back_when_the_stance_equalities_contradict(op3: RobotConfig) -
     result, _, _ = solver._staged_qp(H, g, {}, bounds, bounds, equality)
     assert solver.qp_fallbacks == 1  # reported, not solved silently
     assert result.converged and np.all(np.isfinite(result.x))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_ik_step_path_solves_the_same_qp_as_solve_qp(seed: int) -> None:
+    """solve_assembled (the IK's per-step call, bounds and rows already stacked) gives solve_qp's x."""
+    H, g, A_eq, b_eq, A, b, lower, upper, _ = _ik_sized_problem(seed)
+    rows = np.vstack([A_eq, A])
+    b_upper = np.concatenate([upper, b_eq, b])
+    b_lower = np.concatenate([lower, b_eq, np.full(A.shape[0], -NO_BOUND)])
+    x = solve_assembled(H, g, rows, b_upper, b_lower, A_eq.shape[0])
+    assert x is not None
+    reference = solve_qp(H, g, rows, np.concatenate([b_eq, b]), A_eq.shape[0], lower, upper)
+    assert np.array_equal(x, reference.x)
+
+
+def test_the_ik_step_path_reports_contradicting_equalities_as_no_step() -> None:
+    A = np.array([[1.0, 0.0], [1.0, 0.0]])
+    bounds = np.full(2, 10.0)
+    b = np.array([1.0, 2.0])  # x0 = 1 and x0 = 2
+    x = solve_assembled(np.eye(2), np.zeros(2), A, np.concatenate([bounds, b]), np.concatenate([-bounds, b]), 2)
+    assert x is None
