@@ -554,9 +554,9 @@ class FrameSolver:
         return self._q_targets
 
     def _hard_rows(self, pattern: tuple[tuple[bool, bool], ...]) -> np.ndarray | None:
-        """(6 S,) bool: the task rows that are equalities (a supporting task's position rows, and its
-        orientation rows if it is oriented) for ``pattern`` (supporting, oriented) per task, or None
-        without a supporting task; cached per pattern."""
+        """Indices into the 6 S task rows of those that are equalities (a supporting task's position
+        rows, and its orientation rows if it is oriented) for ``pattern`` (supporting, oriented) per
+        task, or None without a supporting task; cached per pattern."""
         if pattern not in self._hard_masks:
             rows = None
             if any(hard for hard, _ in pattern):
@@ -564,7 +564,7 @@ class FrameSolver:
                 for k, (hard, oriented) in enumerate(pattern):
                     mask[k, :3] = hard
                     mask[k, 3:] = hard and oriented
-                rows = mask.ravel()
+                rows = mask.ravel().nonzero()[0]
             self._hard_masks[pattern] = rows
         return self._hard_masks[pattern]
 
