@@ -30,7 +30,7 @@ import numpy as np
 from keyrobot.retarget.balance import SupportPolygon
 from keyrobot.retarget.config import RetargetConfig
 from keyrobot.retarget.kinematics import RobotKinematics
-from keyrobot.retarget.qp import QPResult, solve_qp, solve_soft_qp
+from keyrobot.retarget.qp import NO_BOUND, QPResult, solve_assembled, solve_qp, solve_soft_qp
 
 _COM_GUARD = 0.002  # m added to the CoM margin inside the IK, so re-linearisation error never crosses it
 _CONVERGED_STEP = 1e-6
@@ -134,10 +134,19 @@ class FrameSolver:
         self._pair_key = np.array([kin.model.ngeom, 1])
         self._pair_tables: dict[tuple[frozenset[int], bytes], tuple[np.ndarray, np.ndarray]] = {}
         self._intended_tables: dict[tuple[tuple[int, int], ...], np.ndarray] = {}
+        self._geom_tables: dict[tuple, tuple[object, tuple[np.ndarray, ...]]] = {}
         self.collision_rows = 0
         self.iterations_used = 0
         self.qp_fallbacks = 0
         self.last_scene_rows = np.zeros(0, dtype=bool)
+        self._jacobians: dict[int, tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]] = {}
+        self._last_posture: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._jac_com = np.zeros((3, nv))
+        self._box_rows = np.empty((4, nv))  # the CoM speed box's rows, rewritten every step
+        self._hard_masks: dict[tuple[tuple[bool, bool], ...], np.ndarray | None] = {}
+        self._q_site, self._q_error = np.empty(4), np.empty(4)
+        self._q_targets = np.empty((0, 4))
+        self._no_lower = np.full(64, -NO_BOUND)
 
     def _staged_qp(
         self,
@@ -276,55 +285,71 @@ class FrameSolver:
             self._intended_tables[key] = table
         return table
 
+    def _geom_pair_tables(
+        self, ignore: list[tuple[int, int]], protected: tuple[set[int], np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per ordered geom pair, indexed g1 * ngeom + g2 (flat, ngeom^2): whether the pair gets a
+        collision row (not an intended contact, not both on supporting limbs), the distance its
+        row keeps (the collision distance between robot geoms, 0 to a scene object), whether it
+        is a robot-scene pair, and the dofs its row acts on (ngeom^2, nv) (:meth:`_pair_rows`).
+        Cached per set of intended contacts and per ``protected`` (held, so its id stays its own)."""
+        key = (tuple(ignore), id(protected))
+        cached = self._geom_tables.get(key)
+        if cached is not None and cached[0] is protected:
+            return cached[1]
+        m, kin = self.kin.model, self.kin
+        g1, g2 = np.divmod(np.arange(m.ngeom * m.ngeom), m.ngeom)
+        b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
+        scene_object = np.maximum(kin.geom_object[g1], kin.geom_object[g2])
+        table, both_supporting = self._pair_rows(protected)
+        keep = ~both_supporting[b1, b2]
+        if ignore:
+            intended = self._intended_contacts(ignore)
+            keep &= ~(intended[b1, scene_object] | intended[b2, scene_object])
+        scene = scene_object >= 0
+        distance = np.where(scene, 0.0, self.config.collision_distance)
+        tables = (keep, distance, scene, table[b1, b2])
+        self._geom_tables[key] = (protected, tables)
+        return tables
+
     def _collision_constraints(
         self, ignore: list[tuple[int, int]], protected: tuple[set[int], np.ndarray]
     ) -> tuple[np.ndarray, np.ndarray]:
         """Velocity-damper rows ``rows dq <= rhs`` (k, nv), (k,) of the geom pairs nearer than the
         activation distance (one per pair, its closest point), from one mj_collision."""
-        m, d, kin = self.kin.model, self.kin.data, self.kin
+        m, d = self.kin.model, self.kin.data
         mujoco.mj_collision(m, d)
-        n = d.ncon
-        if n == 0:
+        if d.ncon == 0:
             self.last_scene_rows = np.zeros(0, dtype=bool)
-            return np.zeros((0, kin.nv)), np.zeros(0)
+            return np.zeros((0, self.kin.nv)), np.zeros(0)
         contact = d.contact
-        dist = contact.dist[:n]
-        geoms = contact.geom[:n]
-        # one row per geom pair: its closest contact point
-        key = geoms @ self._pair_key
-        order = np.lexsort((dist, key))
-        sorted_key = key[order]
-        first = order[np.concatenate((_FIRST, sorted_key[1:] != sorted_key[:-1]))]
-        pair_geoms = geoms[first]
-        bodies = m.geom_bodyid[pair_geoms]
-        scene_object = np.maximum.reduce(kin.geom_object[pair_geoms], axis=1)
-        if ignore:
-            keep = ~np.logical_or.reduce(
-                self._intended_contacts(ignore)[bodies, scene_object[:, None]], axis=1
-            )
-            first, bodies, scene_object = first[keep], bodies[keep], scene_object[keep]
-        frame = contact.frame[first]
-        normal = frame[:, :3]
+        pair = contact.geom @ self._pair_key
+        keep, distance, scene, dof_table = self._geom_pair_tables(ignore, protected)
+        index = keep[pair].nonzero()[0]
+        dist = contact.dist[index]
+        pair = pair[index]
+        if index.shape[0] > 1:  # one row per geom pair: its closest contact point (ascending pairs)
+            order = np.lexsort((dist, pair))
+            sorted_pair = pair[order]
+            order = order[np.concatenate((_FIRST, sorted_pair[1:] != sorted_pair[:-1]))]
+            index, dist, pair = index[order], dist[order], pair[order]
+        normal = contact.frame[index, :3]
         # distance grows when geom 2 moves along the normal (geom 1 -> geom 2) relative to geom 1:
         # row = -n' (J_2(p) - J_1(p)). As mj_jac builds J(p) from the com-based motion dofs (cdof:
         # angular a_i, linear l_i) of a body's chain, n' J(p)_i = ((p - c) x n)' a_i + n' l_i with
         # c the robot's subtree com: one 6-vector per pair, all pairs in one product
-        arm = ((contact.pos[first] - d.subtree_com[self._root]) @ _LEVI_CIVITA).reshape(-1, 3, 3) @ normal[
-            :, :, None
-        ]
-        line = np.concatenate((arm[:, :, 0], normal), axis=1)  # (k, 6)
-        table, both_supporting = self._pair_rows(protected)
-        rows = (line @ d.cdof.T) * table[bodies[:, 0], bodies[:, 1]]
+        line = np.empty((index.shape[0], 6))
+        line[:, 3:] = normal
+        line[:, :3] = (
+            ((contact.pos[index] - d.subtree_com[self._root]) @ _LEVI_CIVITA).reshape(-1, 3, 3)
+            @ normal[:, :, None]
+        )[:, :, 0]
+        rows = (line @ d.cdof.T) * dof_table[pair]
         # robot-robot pairs keep the collision distance; robot-scene pairs may touch, not penetrate.
         # Velocity damper: a step closes at most half of the remaining gap (and a pair already
         # too close recovers half of its shortfall), so the arms approach the body smoothly.
-        rhs = _COLLISION_GAIN * (
-            dist[first] - np.where(scene_object >= 0, 0.0, self.config.collision_distance)
-        )
-        drop = both_supporting[bodies[:, 0], bodies[:, 1]]
-        if drop.any():
-            rows, rhs, scene_object = rows[~drop], rhs[~drop], scene_object[~drop]
-        self.last_scene_rows = scene_object >= 0
+        rhs = _COLLISION_GAIN * (dist - distance[pair])
+        self.last_scene_rows = scene[pair]
         self.collision_rows += rows.shape[0]
         return rows, rhs
 
@@ -361,63 +386,66 @@ class FrameSolver:
         kin, cfg = self.kin, self.config
         m, d = kin.model, kin.data
         q = qpos.copy()
-        nv = kin.nv
         jd, jq = self._jd_index, self._jq_index
         # posture prior on the joints: w_p^2 |dq_j - (q_posture - q_j)|^2; a posture target beyond
         # a limit (minus margin) would keep that bound active in every step
-        w_post2 = (cfg.posture_weight * posture_weights) ** 2
+        w_post2, H_prior = self._posture_prior(posture_weights)
         q_posture = np.minimum(np.maximum(q_posture, self.lower_q), self.upper_q)
-        H_prior = self._prior(w_post2)
         # the tasks as arrays: S sites, 6 rows each (position, then orientation; weight 0 = unused)
         S = len(tasks)
-        sites = [t.site for t in tasks]
+        jac, jac_views = self._jacobian_buffers(S)
+        jac_rows = jac.reshape(6 * S, -1)
+        sites = np.array([t.site for t in tasks])
         p_target = np.array([t.p_target_world for t in tasks])
         w_rows = np.empty((S, 6))
-        hard_rows = np.zeros((S, 6), dtype=bool)
-        for k, t in enumerate(tasks):
-            w_rows[k, :3] = t.weight  # a number or (3,) per world axis
-            w_rows[k, 3:] = t.orientation_weight
-            if t.hard:
-                hard_rows[k, :3] = True
-                hard_rows[k, 3:] = t.orientation_weight > 0
-        hard_rows = hard_rows.ravel()
-        any_hard = any(t.hard for t in tasks)
-        jac = np.empty((S, 6, nv))
-        jac_rows = jac.reshape(6 * S, nv)
+        w_rows[:, 3] = [t.orientation_weight for t in tasks]
+        w_rows[:, 4:] = w_rows[:, 3:4]
         error = np.zeros((S, 6))
         # oriented tasks: target quaternions, and per iteration the world-frame rotation vector of
         # q_target * q_site^-1 (MuJoCo's quaternion routines: a few C calls instead of numpy on 3x3s)
-        oriented = [
-            (k, t.site, _quaternion(t.R_target_world))
-            for k, t in enumerate(tasks)
-            if t.orientation_weight > 0
-        ]
-        q_site, q_error = np.empty(4), np.empty(4)
+        site_xmat, q_targets = d.site_xmat, self._quaternion_buffer(S)
+        oriented = []
+        pattern = []  # per task: supporting, oriented (which rows are equalities)
+        for k, t in enumerate(tasks):
+            w_rows[k, :3] = t.weight  # a number or (3,) per world axis
+            is_oriented = t.orientation_weight > 0
+            if is_oriented:
+                mujoco.mju_mat2Quat(q_targets[k], t.R_target_world.reshape(9))
+                oriented.append((error[k, 3:], site_xmat[t.site], q_targets[k]))
+            pattern.append((bool(t.hard), bool(is_oriented)))
+        hard_rows = self._hard_rows(tuple(pattern))
+        any_hard = hard_rows is not None
+        q_site, q_error = self._q_site, self._q_error
         error_rows = error.reshape(6 * S)
         w_flat = w_rows.reshape(6 * S, 1)
         w_error = w_rows.reshape(6 * S)
         need_com = bool(polygons) or com_box is not None
+        jac_com, box_A = self._jac_com, self._box_rows
+        if com_box is not None:
+            box_high, box_low = com_box[0] + com_box[1], com_box[0] - com_box[1]
         base_moved = np.zeros(6)  # base displacement in this frame so far (tangent space, approx.)
         for iteration in range(iterations):
             if iteration or not kinematics_current:
                 kin.set_qpos(q)
-            for k, site in enumerate(sites):
-                mujoco.mj_jacSite(m, d, jac[k, :3], jac[k, 3:], site)
+            for site, (jac_p, jac_r) in zip(sites.tolist(), jac_views, strict=False):
+                mujoco.mj_jacSite(m, d, jac_p, jac_r, site)
             error[:, :3] = p_target - d.site_xpos[sites]
-            for k, site, q_target in oriented:
-                mujoco.mju_mat2Quat(q_site, d.site_xmat[site])
+            for out, R_site, q_target in oriented:
+                mujoco.mju_mat2Quat(q_site, R_site)
                 mujoco.mju_negQuat(q_site, q_site)
                 mujoco.mju_mulQuat(q_error, q_target, q_site)
-                mujoco.mju_quat2Vel(error[k, 3:], q_error, 1.0)
+                mujoco.mju_quat2Vel(out, q_error, 1.0)
             J = w_flat * jac_rows
-            H = J.T @ J + H_prior
-            g = -(J.T @ (w_error * error_rows))
+            H = J.T.dot(J) + H_prior
+            g = -J.T.dot(w_error * error_rows)
             q_joints = q[jq]
             g[jd] -= w_post2 * (q_posture - q_joints)
-            balance_A, balance_b = [], []
+            blocks_A, blocks_b = [], []  # inequality rows: balance, CoM speed box, collision
+            groups: dict[str, tuple[np.ndarray, np.ndarray]] = {}
             if need_com:
                 c = d.subtree_com[kin.base_body][:2]
-                jac_com = kin.com_jacobian()[:2]
+                mujoco.mj_jacSubtreeCom(m, d, jac_com, kin.base_body)
+                jac_com_xy = jac_com[:2]
                 for polygon, floor in polygons:
                     rhs = polygon.b - (cfg.com_margin + _COM_GUARD)
                     if floor is not None:
@@ -425,18 +453,31 @@ class FrameSolver:
                         violation = polygon.A @ c - rhs
                         worst = int(np.argmax(violation))
                         if violation[worst] > 0:
-                            J_pull = cfg.com_weight * jac_com
+                            J_pull = cfg.com_weight * jac_com_xy
                             H += J_pull.T @ J_pull
                             g += J_pull.T @ (cfg.com_weight * violation[worst] * polygon.A[worst])
                         rhs = np.maximum(rhs, floor)
-                    balance_A.append(polygon.A @ jac_com)
-                    balance_b.append(rhs - polygon.A @ c)
+                    blocks_A.append(polygon.A @ jac_com_xy)
+                    blocks_b.append(rhs - polygon.A @ c)
+                if blocks_A:
+                    groups["balance"] = (
+                        (blocks_A[0], blocks_b[0])
+                        if len(blocks_A) == 1
+                        else (np.concatenate(blocks_A), np.concatenate(blocks_b))
+                    )
+                if com_box is not None:
+                    box_A[:2] = jac_com_xy
+                    np.negative(jac_com_xy, out=box_A[2:])
+                    box = (box_A, np.concatenate((box_high - c, c - box_low)))
+                    groups["box"] = box
+                    blocks_A.append(box[0])
+                    blocks_b.append(box[1])
             # joint limits and trust region, then the velocity limit where the limits allow it
             upper = self.max_step.copy()
             lower = -self.max_step
-            upper[jd] = np.minimum(self.max_step[jd], self.upper_q - q_joints)
-            lower[jd] = np.maximum(lower[jd], self.lower_q - q_joints)
-            lower = np.minimum(lower, upper)
+            np.minimum(self.max_step[jd], self.upper_q - q_joints, out=upper[jd])
+            np.maximum(lower[jd], self.lower_q - q_joints, out=lower[jd])
+            np.minimum(lower, upper, out=lower)
             plain = (upper.copy(), lower.copy())
             if q_step is not None:
                 q_lo, q_hi, base = q_step
@@ -444,28 +485,93 @@ class FrameSolver:
                 lower[jd] = np.minimum(np.maximum(lower[jd], q_lo - q_joints), upper[jd])
                 upper[:6] = np.minimum(upper[:6], base - base_moved)
                 lower[:6] = np.minimum(np.maximum(lower[:6], -base - base_moved), upper[:6])
-            groups: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-            if balance_A:
-                groups["balance"] = (np.concatenate(balance_A), np.concatenate(balance_b))
-            if com_box is not None:
-                centre, radius = com_box
-                groups["box"] = (
-                    np.concatenate((jac_com, -jac_com)),
-                    np.concatenate((centre + radius - c, c - (centre - radius))),
-                )
             if cfg.collision_distance >= 0:
                 rows_c, rhs_c = self._collision_constraints(ignore, protected)
                 if rows_c.shape[0]:
                     groups["collision"] = (rows_c, rhs_c)
+                    blocks_A.append(rows_c)
+                    blocks_b.append(rhs_c)
             equality = (jac_rows[hard_rows], error_rows[hard_rows]) if any_hard else None
-            result, lower, upper = self._staged_qp(H, g, groups, (upper, lower), plain, equality)
-            dq = result.x
+            # every row group at once first (most steps end here); on a conflict the staged relaxation
+            dq = self._first_stage(H, g, equality, blocks_A, blocks_b, lower, upper)
+            if dq is None:
+                result, lower, upper = self._staged_qp(H, g, groups, (upper, lower), plain, equality)
+                dq = result.x
             # Joint limits are linear in q: clip the round-off so they hold exactly.
             dq[jd] = np.minimum(np.maximum(dq[jd], lower[jd]), upper[jd])
             mujoco.mj_integratePos(m, q, dq, 1.0)
             base_moved += dq[:6]
             self.iterations_used += 1
-            if float(dq @ dq) < _CONVERGED_STEP**2:
+            if float(dq.dot(dq)) < _CONVERGED_STEP**2:
                 break
         q[jq] = np.minimum(np.maximum(q[jq], self.lower_q), self.upper_q)
         return q
+
+    def _first_stage(
+        self,
+        H: np.ndarray,
+        g: np.ndarray,
+        equality: tuple[np.ndarray, np.ndarray] | None,
+        blocks_A: list[np.ndarray],
+        blocks_b: list[np.ndarray],
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> np.ndarray | None:
+        """The step with the equalities, every inequality block and the bounds (the first stage of
+        :meth:`_staged_qp`, assembled in one go for daqp), or None when daqp finds no solution."""
+        n_eq = 0 if equality is None else equality[0].shape[0]
+        if equality is not None:
+            blocks_A = [equality[0], *blocks_A]
+            blocks_b = [equality[1], *blocks_b]
+        if not blocks_A:
+            result = solve_qp(H, g, np.zeros((0, H.shape[0])), np.zeros(0), 0, lower, upper)
+            return result.x if result.converged else None
+        A = np.concatenate(blocks_A) if len(blocks_A) > 1 else blocks_A[0]
+        n_ineq = A.shape[0] - n_eq
+        if n_ineq > self._no_lower.shape[0]:
+            self._no_lower = np.full(2 * n_ineq, -NO_BOUND)
+        b_upper = np.concatenate((upper, *blocks_b))
+        if n_eq:
+            b_lower = np.concatenate((lower, equality[1], self._no_lower[:n_ineq]))  # type: ignore[index]
+        else:
+            b_lower = np.concatenate((lower, self._no_lower[:n_ineq]))
+        return solve_assembled(H, g, A, b_upper, b_lower, n_eq)
+
+    def _posture_prior(self, posture_weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(w_post2 (J,), the prior Hessian (nv, nv)) of the posture weights, cached for the last weights."""
+        last = self._last_posture
+        if last is not None and last[0] is posture_weights:
+            return last[1], last[2]
+        w_post2 = (self.config.posture_weight * posture_weights) ** 2
+        prior = self._prior(w_post2)
+        self._last_posture = (posture_weights, w_post2, prior)
+        return w_post2, prior
+
+    def _quaternion_buffer(self, S: int) -> np.ndarray:
+        """(S, 4) work array for the tasks' target quaternions (one solve's)."""
+        if self._q_targets.shape[0] < S:
+            self._q_targets = np.empty((S, 4))
+        return self._q_targets
+
+    def _hard_rows(self, pattern: tuple[tuple[bool, bool], ...]) -> np.ndarray | None:
+        """Indices into the 6 S task rows of those that are equalities (a supporting task's position
+        rows, and its orientation rows if it is oriented) for ``pattern`` (supporting, oriented) per
+        task, or None without a supporting task; cached per pattern."""
+        if pattern not in self._hard_masks:
+            rows = None
+            if any(hard for hard, _ in pattern):
+                mask = np.zeros((len(pattern), 6), dtype=bool)
+                for k, (hard, oriented) in enumerate(pattern):
+                    mask[k, :3] = hard
+                    mask[k, 3:] = hard and oriented
+                rows = mask.ravel().nonzero()[0]
+            self._hard_masks[pattern] = rows
+        return self._hard_masks[pattern]
+
+    def _jacobian_buffers(self, S: int) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+        """(S, 6, nv) Jacobian buffer for S site tasks, and its (position, rotation) row views per site."""
+        buffers = self._jacobians.get(S)
+        if buffers is None:
+            jac = np.empty((S, 6, self.kin.nv))
+            buffers = self._jacobians[S] = (jac, [(jac[k, :3], jac[k, 3:]) for k in range(S)])
+        return buffers
