@@ -8,7 +8,14 @@ from dynamixel_sdk import GroupSyncWrite, PacketHandler
 from hypothesis import given
 from hypothesis import strategies as st
 
-from keyrobot.dynamixel.protocol import build_fast_status, crc16, crc16_reference
+from keyrobot.dynamixel.protocol import (
+    Instruction,
+    build_fast_status,
+    build_instruction,
+    crc16,
+    crc16_reference,
+    parse_packet,
+)
 from keyrobot.dynamixel.stream_channel import _parse_fast, _read_until
 from keyrobot.dynamixel.stream_frames import FastReadReply, SyncWriteFrame, block_dtype
 
@@ -65,8 +72,20 @@ def test_sync_write_frame_is_the_sdk_packet(case):
     frame = SyncWriteFrame(address, size, ids)
     ours = frame.encode(np.array(values))
     theirs = sdk_sync_write(address, size, ids, values)
-    if ours is None:  # only when the SDK had to stuff: its packet is longer than the layout
-        assert len(theirs) > 14 + len(ids) * (1 + size)
+    if ours is None:  # only when the packet needs byte stuffing, which the general encoder does
+        params = (
+            address.to_bytes(2, "little")
+            + size.to_bytes(2, "little")
+            + b"".join(
+                bytes([i]) + (v & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
+                for i, v in zip(ids, values, strict=True)
+            )
+        )
+        stuffed = build_instruction(0xFE, Instruction.SYNC_WRITE, params)
+        assert len(stuffed) > 14 + len(ids) * (1 + size) and parse_packet(stuffed).params == params
+        # dynamixel-sdk 4.1.0 sends such a packet unstuffed: addStuffing rebinds its list when it grows, so
+        # txPacket writes the original bytes (a servo would cut the packet at FF FF FD)
+        assert len(theirs) == 14 + len(ids) * (1 + size) and b"\xff\xff\xfd" in theirs[7:-2]
     else:
         assert ours == theirs
 
