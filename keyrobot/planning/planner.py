@@ -49,6 +49,7 @@ SHIFT_LIFT = 0.1
 SHIFT_HEIGHTS = np.linspace(-0.15, 0.15, 13)
 """Pelvis heights [x leg length] around the straight line to the preparation that the weight shift tries."""
 SHIFT_LEANS = np.linspace(0.0, 0.8, 5)
+SHIFT_FIRST = 5  # the shift search tries the 5 fractions nearest the start first, then the other 35 at once
 """Trunk leans [rad] beyond the straight line's that the weight shift tries (the torso's mass ahead of hips
 that a flat trailing foot's ankle keeps back)."""
 PITCH_COVER = 0.3
@@ -354,30 +355,43 @@ class Planner:
             return None
         # candidates: along the line to the preparation's pelvis (lean likewise), each at heights around the
         # line's, capped by the flat feet's reach (Appendix A)
-        grid = np.stack(np.meshgrid(np.linspace(0.0, 1.0, 41)[1:], SHIFT_HEIGHTS, SHIFT_LEANS, indexing="ij"))
-        ts, dz, dlean = (g.ravel() for g in grid)
-        dz = dz * self.skeleton.dims.leg
-        roots = cur.root + ts[:, None] * (prep.root - cur.root)
         feet = self._feet(contacts)
-        y_f = np.min([builder.foot_limit(c, roots[:, :2], cur.yaw, "heel") for c, _ in feet.values()], axis=0)
-        reach = np.isfinite(y_f) & (roots[:, 2] + dz <= np.where(np.isfinite(y_f), y_f, -np.inf) + 1e-9)
-        roots[:, 2] += dz
-        leans = cur.lean + ts * (prep.lean - cur.lean) + dlean
-        ev = builder.evaluate(roots, cur.yaw, leans, contacts, support)
-        flat = np.all([ev.lifts[n] <= 1e-3 for n in feet], axis=0)
-        ok = (reach & flat & (ev.excess <= 1e-3) & ev.within_limits()
-              & (margin(toe_hull, ev.com[:, :2]) >= need) & (ev.margin >= need))  # fmt: skip
-        # a flat sole's ankle within its dorsiflexion range (a robot's ankle servo stops there; a pose past it
-        # is one the robot cannot take with the sole flat), where any candidate allows it
         ankles = [self.skeleton.joint_index(f"{n[0]}_ank_flex") for n in feet]
-        in_range = np.all([ev.q[:, j] >= self.skeleton.lower[j] for j in ankles], axis=0)
-        if (ok & in_range).any():
-            ok &= in_range
-        if not ok.any():
+        fallback = None  # the first chunk with an acceptable candidate, for when none keeps its ankles in range
+        # the fractions along the line in two chunks, nearest first: the search stops at the first chunk with
+        # a candidate whose flat soles' ankles are in range (the same answer as searching the whole grid of 2600
+        # candidates at once; usually the first chunk's 325 hold one)
+        line = np.linspace(0.0, 1.0, 41)[1:]
+        for fractions in (line[:SHIFT_FIRST], line[SHIFT_FIRST:]):
+            grid = np.stack(np.meshgrid(fractions, SHIFT_HEIGHTS, SHIFT_LEANS, indexing="ij"))
+            ts, dz, dlean = (g.ravel() for g in grid)
+            dz = dz * self.skeleton.dims.leg
+            roots = cur.root + ts[:, None] * (prep.root - cur.root)
+            y_f = np.min([builder.foot_limit(c, roots[:, :2], cur.yaw, "heel") for c, _ in feet.values()], axis=0)
+            reach = np.isfinite(y_f) & (roots[:, 2] + dz <= np.where(np.isfinite(y_f), y_f, -np.inf) + 1e-9)
+            roots[:, 2] += dz
+            leans = cur.lean + ts * (prep.lean - cur.lean) + dlean
+            ev = builder.evaluate(roots, cur.yaw, leans, contacts, support)
+            flat = np.all([ev.lifts[n] <= 1e-3 for n in feet], axis=0)
+            ok = (reach & flat & (ev.excess <= 1e-3) & ev.within_limits()
+                  & (margin(toe_hull, ev.com[:, :2]) >= need) & (ev.margin >= need))  # fmt: skip
+            # a flat sole's ankle within its dorsiflexion range (a robot's ankle servo stops there; a pose past
+            # it is one the robot cannot take with the sole flat), where any candidate allows it
+            in_range = np.all([ev.q[:, j] >= self.skeleton.lower[j] for j in ankles], axis=0)
+            if (ok & in_range).any():
+                return self._shift_pose(ev, ok & in_range, ts, dz, dlean, k, e, target, contacts, support, cur.yaw)
+            if fallback is None and ok.any():
+                fallback = (ev, ok, ts, dz, dlean)
+        if fallback is None:
             return None
+        return self._shift_pose(*fallback, k, e, target, contacts, support, cur.yaw)
+
+    def _shift_pose(self, ev, ok, ts, dz, dlean, k, e, target, contacts, support, yaw) -> KeyPose:
+        """The ``shift`` key-pose: the nearest acceptable fraction along the line, then the least extra lean
+        and height change there."""
         first = ts == ts[int(np.argmax(ok))]
         i = int(np.argmin(np.where(ok & first, dlean + np.abs(dz), np.inf)))
-        return builder.keypose(ev, i, "shift", k, e, target, contacts, support, cur.yaw)
+        return self.builder.keypose(ev, i, "shift", k, e, target, contacts, support, yaw)
 
     # ---------------------------------------------------------------- whole scenario
     def plan(self) -> list[KeyPose]:
