@@ -213,6 +213,27 @@ def test_every_frame_holds_with_torque_limits(name: str, shipped: dict, op3: Rob
     assert report["equilibrium"]["failed_frames"] == 0
 
 
+@pytest.mark.parametrize(
+    "name",
+    [
+        "op3/chair_sit", "op3/chair_stand", "op3/box_step_up",
+        pytest.param("op3/bicycle_mount", marks=pytest.mark.xfail(strict=True, reason=(
+            "the frames hold as measured (every contact within reach), but the retarget's own equilibrium test "
+            "fails 18 frames: it tests the planned contacts, and the pelvis is 25 mm off the saddle "
+            "(tests/integration/test_op3_hand_scenes.py)"))),
+    ],
+)  # fmt: skip
+def test_every_frame_of_the_robot_scale_scenes_holds_with_torque_limits(name: str, shipped_pipeline, op3: RobotConfig) -> None:
+    """The op3/ scenes planned on the robot's own body (op3/ladder_climb's retarget takes minutes: not in the suite)."""
+    from keyrobot.motion import load_motion
+
+    _, robot_path, report = shipped_pipeline(name)
+    robot_motion = load_motion(robot_path)
+    failures = _equilibrium_failures(robot_motion, op3)
+    assert not failures, f"{len(failures)} frames fail, first {failures[:3]}"
+    assert report["equilibrium"]["failed_frames"] == 0 and report["equilibrium"]["frames"] == robot_motion.num_frames
+
+
 def test_built_in_motions_hold_on_every_frame(retargeted: dict, op3: RobotConfig) -> None:
     for name in ("squat", "march"):
         _, robot_motion, report = retargeted[name]
