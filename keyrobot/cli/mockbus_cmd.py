@@ -108,6 +108,11 @@ def _bus(args: argparse.Namespace, robot: Any, emulated_bus: Any) -> AbstractCon
             if value:
                 raise InputError(f"mockbus {flag} belongs to the twin: add --physics")
         return emulated_bus(robot, wire_timing=args.wire_timing, baud=args.baud, realtime=args.realtime)
+    if args.realtime:
+        raise InputError(
+            "mockbus --realtime is for the ideal bus: the twin's physics at SCHED_FIFO would keep the kernel's tty "
+            "worker from delivering its replies; leave out --realtime or --physics"
+        )
     if args.scene is not None and not args.scene.is_file():
         raise InputError(f"--scene {args.scene}: no such motion file")
     if args.view:

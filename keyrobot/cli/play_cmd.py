@@ -282,7 +282,9 @@ def run(args: argparse.Namespace) -> int:
     if args.twin:
         from keyrobot.cli.twin_run import twin_session
 
-        with twin_session(robot_config, args.motion, args.twin_start, args.view, args.baud, args.realtime) as twin:
+        # --realtime is the host's alone here: the twin's physics catches up in bursts, and at SCHED_FIFO those
+        # keep the kernel's tty worker (normal priority) from delivering the replies (exit 4 seen on op3/chair_stand)
+        with twin_session(robot_config, args.motion, args.twin_start, args.view, args.baud) as twin:
             bus = _make_bus(twin.port, robot_config, args.baud)
             result = play(motion, robot_config, bus, options)  # the bytes the gate hashed
             twin_lines = twin.finish(result.log_path, args.video, result.summary.target_rate_hz)

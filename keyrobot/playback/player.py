@@ -63,7 +63,7 @@ class PlaybackOptions:
         quiet: no progress line; progress_stream: where it goes (stderr).
         install_signal_handlers: route SIGINT/SIGTERM to a clean stop (main thread only).
         spin_ns: busy-wait window before each deadline [ns].
-        realtime: stream (soft start, motion, stop policy) at SCHED_FIFO priority (``keyrobot.realtime``);
+        realtime: stream (soft start and motion) at SCHED_FIFO priority (``keyrobot.realtime``);
             when the system does not allow it, a warning and normal priority. The playlog's meta says which.
         out: where messages go (a function of one string).
     """
@@ -294,18 +294,21 @@ def play(
         if options.confirm is not None and not options.confirm(ramp.duration_s):
             raise InputError("playback cancelled at the confirmation prompt; nothing moved")
         flag = StopFlag()
-        with stop_on_signals(flag, options.install_signal_handlers), realtime_scheduling(options.realtime) as why_not:
-            telemetry.extra["realtime"] = why_not is None
-            if options.realtime and why_not is not None:
-                say(f"warning: --realtime: {why_not}; streaming at normal priority")
+        with stop_on_signals(flag, options.install_signal_handlers):
             bus.write_goal_positions(np.clip(present, robot_config.lower, robot_config.upper))
             bus.set_torque(True)
             torque_was_on = True
             if watchdog_ms:
                 bus.set_watchdog(watchdog_ms)
-            verdict, last = _run(
-                bus, commands, ramp, robot_config, limits, telemetry, settings, flag, options
-            )
+            # SCHED_FIFO for the stream alone (soft start and motion: select-based reads): the register writes
+            # around it busy-wait for their replies in the SDK and, at that priority, starve what delivers them
+            with realtime_scheduling(options.realtime) as why_not:
+                telemetry.extra["realtime"] = why_not is None
+                if options.realtime and why_not is not None:
+                    say(f"warning: --realtime: {why_not}; streaming at normal priority")
+                verdict, last = _run(
+                    bus, commands, ramp, robot_config, limits, telemetry, settings, flag, options
+                )
             stop = execute_stop(on_stop, bus, last, robot_config, commands.first, rate_hz, options.spin_ns)
             verdict = _worst(verdict, stop)
     except BaseException as error:

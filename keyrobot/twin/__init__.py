@@ -44,7 +44,8 @@ def twin_bus(
     realtime: bool = False,
 ) -> Iterator[EmulatedBus]:  # fmt: skip
     """An emulated bus for ``robot_config`` whose servos are the twin's joints (see :func:`make_plant`);
-    ``realtime``: its process (physics included) runs SCHED_FIFO (``keyrobot.realtime``)."""
+    ``realtime``: its process (physics included) runs SCHED_FIFO (``keyrobot.realtime``); the CLI never asks
+    for it: the physics' catch-up bursts at that priority starve the kernel's tty worker (replies arrive late)."""
     spec = twin_plant_spec(robot_config, scene, start, view, harness=harness)
     with emulated_bus(robot_config, baud=baud, wire_timing=wire_timing, physics=physics, plant=spec,
                       realtime=realtime) as emu:  # fmt: skip

@@ -109,3 +109,28 @@ def test_chair_sit_on_the_twin_completes_upright_in_its_final_pose_with_the_gap_
     # the last frame commands the planned pose plus the sag compensation tau/kp: the servos sag back towards the plan
     np.testing.assert_allclose(log["measured"][-1], motion.joint_positions[-1, order], atol=0.06)
     assert gap["worst_joint"] in log["joint_names"]
+
+
+@pytest.mark.slow(seconds=12)
+@pytest.mark.parametrize("name", ["op3/chair_sit", "op3/chair_stand"])
+def test_the_passing_robot_scale_scenes_play_on_the_twin_upright_to_the_end(name, op3_no_watchdog, tmp_path, capsys):
+    """op3/chair_sit and op3/chair_stand (planned on the OP3's body) from their scenario files: the dry-run passes
+    with its robust sweep, and play --twin completes with the robot upright and the gap within docs/twin.md's bound."""
+    from keyrobot.motion import save_motion
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.planning.synthesize import synthesize
+    from keyrobot.retarget import RetargetOptions, retarget
+    from keyrobot.safety import write_report
+
+    character = save_motion(synthesize(load_scenario(name)).motion, tmp_path / "motion.npz")
+    robot_motion, _ = retarget(load_motion(character), op3_no_watchdog, RetargetOptions(input_path=character))
+    path = save_motion(robot_motion, tmp_path / "robot_motion.npz")
+    report = dry_run(path, op3_no_watchdog)
+    assert report["verdict"] == "pass", [c["name"] for c in report["checks"] if not c["passed"]]
+    write_report(report, tmp_path / "robot_motion.report.json")
+    code = main(["play", str(path), "--robot", str(op3_no_watchdog.path), "--twin", "--yes", "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    log = load_playlog(tmp_path / "robot_motion.playlog.npz")
+    assert log["stop_reason"] == "completed" and not log["meta"]["twin"]["fell"], out
+    assert log["meta"]["sim_gap"]["rms_rad"] < 0.05 and log["meta"]["sim_gap"]["worst_error_rad"] < 0.2
