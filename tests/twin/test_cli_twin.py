@@ -54,3 +54,8 @@ def test_mockbus_refuses_twin_options_without_physics(extra, message, capsys):
 def test_mockbus_physics_without_a_scene_cannot_start_at_a_first_frame(capsys):
     assert main(["mockbus", "--physics", "--start", "first_frame"]) == 2
     assert "--start first_frame needs --scene MOTION.npz" in capsys.readouterr().err
+
+
+def test_mockbus_physics_refuses_realtime(capsys):
+    assert main(["mockbus", "--physics", "--realtime"]) == 2
+    assert "mockbus --realtime is for the ideal bus" in capsys.readouterr().err
