@@ -26,6 +26,12 @@ NOT_YET: dict[str, str] = {
     "2 variants, the CoP margin on the box foot falls to 0.2-2.3 mm at 27.4 s (single support) in 3, variant 1 "
     "falls at 28.2 s. Tried before: com_speed 0.2, single_support_margin 0.034-0.036, sag_smoothing 0.3, "
     "contact_ramp 0.4, support_lookahead 0.6-2.0",
+    "op3/box_step_up": "the nominal run fails planned_support only: after the first lift-off the left sole "
+    "hovers within the 5 mm contact lead for ~1.5 s (the IK's left ankle pitch zig-zags by 0.003-0.01 rad from "
+    "frame to frame after the stance ends, so the retiming crawls), and the dry-run's unloaded foot touches "
+    "57 % of its labelled 0-2.81 s span (75 % needed); robust 0/6: the same in 5 variants, the trailing toe "
+    "catches the box's front edge at lift-off (2.3 N, slip 5.9-6.6 mm) in 2, l_knee tracking 0.186 rad (0.18) "
+    "in 1, slip 6.3 mm of r_foot on the box top at the end in 1",
 }
 
 
@@ -40,7 +46,10 @@ pytestmark = pytest.mark.slow(seconds=6)
 
 
 @pytest.mark.parametrize(
-    "name", _params(["chair_sit", "chair_stand", "box_step_up", "op3/chair_sit", "op3/chair_stand"])
+    "name",
+    _params(
+        ["chair_sit", "chair_stand", "box_step_up", "op3/chair_sit", "op3/chair_stand", "op3/box_step_up"]
+    ),
 )
 def test_shipped_scenario_passes_the_dry_run(name: str, shipped_pipeline) -> None:
     _, robot_path, _ = shipped_pipeline(name)
