@@ -1,4 +1,5 @@
-"""Acceptance: the shipped ground scenarios and the robot-scale chair scenes (op3/chair_sit, op3/chair_stand),
+"""Acceptance: the shipped ground scenarios and the robot-scale ground scenes (op3/chair_sit, op3/chair_stand,
+op3/box_step_up),
 synthesised, retargeted onto the OP3 and dry-run in MuJoCo with every check at the op3.toml thresholds and the default robust sweep (6 variants, 5 must pass), get
 the verdict "pass".
 
