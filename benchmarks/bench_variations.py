@@ -67,7 +67,7 @@ def vary(name: str, rng: np.random.Generator) -> tuple[dict[str, Any], str]:
                 notes.append(f"{key} {params[key]:.3f}")
     # one shift per foot placement: a foot that stays put in the scene (the same "at" in several poses) stays
     # put in the variation too, rather than being asked for a 1 cm step
-    shifts: dict[tuple[float, ...], list[float]] = {}
+    shifts: dict[tuple[str, float, float], list[float]] = {}
     for pose in [data["initial"], *data["goals"]]:
         for contact in pose.get("contacts", []):
             if (
@@ -75,7 +75,7 @@ def vary(name: str, rng: np.random.Generator) -> tuple[dict[str, Any], str]:
                 and "at" in contact
                 and contact["effector"].endswith("_foot")
             ):
-                key = (hash(contact["effector"]), *map(float, contact["at"]))
+                key = (str(contact["effector"]), float(contact["at"][0]), float(contact["at"][1]))
                 shift = shifts.setdefault(
                     key, [float(v) for v in rng.uniform(-FOOT_SHIFT_M, FOOT_SHIFT_M, 2)]
                 )

@@ -784,10 +784,16 @@ def robot_body(config: RobotConfig) -> RobotBody:
     Raises ``ConfigError`` naming the MJCF and what it lacks when a leg, an arm, a foot's collision
     geoms or a hand point cannot be found.
     """
-    key = (str(config.path), config.sha256, str(config.mjcf_path), config.mjcf_path.stat().st_mtime_ns)
+    key = file_state(config)
     if key not in _CACHE:
         _CACHE[key] = _measure_body(config)
     return _CACHE[key]
+
+
+def file_state(config: RobotConfig) -> tuple[str, str, str, int]:
+    """The key of what is derived from a robot's files: the config's path and SHA-256, the MJCF's path and
+    modification time (an edited MJCF is measured anew)."""
+    return (str(config.path), config.sha256, str(config.mjcf_path), config.mjcf_path.stat().st_mtime_ns)
 
 
 def _measure_body(config: RobotConfig) -> RobotBody:

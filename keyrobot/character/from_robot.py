@@ -35,7 +35,7 @@ from keyrobot.character.body import CharacterBody
 from keyrobot.character.segments import build_segments
 from keyrobot.errors import ConfigError
 from keyrobot.motion import sha256_file
-from keyrobot.robot_body import RobotBody, robot_body
+from keyrobot.robot_body import RobotBody, file_state, robot_body
 from keyrobot.robot_config import RobotConfig
 
 TOE_STUB = 0.002
@@ -237,7 +237,7 @@ def robot_character_body(config: RobotConfig) -> CharacterBody:
 
     Built once per config and MJCF file state (cached like ``robot_body``; treat it as read-only): a
     robot-scale plan of two seconds costs less than compiling the MJCF."""
-    key = (str(config.path), config.sha256, str(config.mjcf_path), config.mjcf_path.stat().st_mtime_ns)
+    key = file_state(config)
     if key not in _CACHE:
         _CACHE[key] = _build_character_body(config)
     return _CACHE[key]

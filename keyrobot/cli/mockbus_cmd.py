@@ -123,4 +123,4 @@ def _bus(args: argparse.Namespace, robot: Any, emulated_bus: Any) -> AbstractCon
     from keyrobot.twin import twin_bus
 
     return twin_bus(robot, args.scene, args.start or "stand", view=args.view, harness=args.harness,
-                    baud=args.baud, wire_timing=args.wire_timing, realtime=args.realtime)  # fmt: skip
+                    baud=args.baud, wire_timing=args.wire_timing)  # fmt: skip

@@ -220,9 +220,9 @@ def open_port(
         ) from None
     print("keyrobot play: no --port: playing on a fresh emulated bus", file=sys.stderr)
     with emulated_bus(emulated_setups(robot_config, baud, start_pose), realtime=realtime) as emulator:
-        from keyrobot.cli.twin_run import warn_if_not_realtime
-
-        warn_if_not_realtime(emulator)
+        if realtime and emulator.realtime_problem:
+            print(f"keyrobot play: warning: the emulated bus answers at normal priority: {emulator.realtime_problem}",
+                  file=sys.stderr)  # fmt: skip
         yield emulator.port
 
 

@@ -124,20 +124,12 @@ class TwinSession:
 
 @contextmanager
 def twin_session(
-    robot_config: Any, motion_path: Path, start: str | None, view: bool = False, baud: int | None = None,
-    realtime: bool = False,
-) -> Iterator[TwinSession]:  # fmt: skip
+    robot_config: Any, motion_path: Path, start: str | None, view: bool = False, baud: int | None = None
+) -> Iterator[TwinSession]:
     """The twin of ``robot_config`` in the scene of ``motion_path``, started at ``start`` (default: its first frame)."""
     from keyrobot.twin import twin_bus
 
     start = start or "first_frame"
     print(f"keyrobot: playing on the MuJoCo twin (start: {start})", file=sys.stderr)
-    with twin_bus(robot_config, motion_path, start, view=view, baud=baud, realtime=realtime) as emu:
-        warn_if_not_realtime(emu)
+    with twin_bus(robot_config, motion_path, start, view=view, baud=baud) as emu:
         yield TwinSession(emu, robot_config, motion_path, start)
-
-
-def warn_if_not_realtime(emu: Any) -> None:
-    """One line on stderr when an emulator asked for SCHED_FIFO could not have it."""
-    if emu.realtime and emu.realtime_problem:
-        print(f"keyrobot: warning: the emulated bus runs at normal priority: {emu.realtime_problem}", file=sys.stderr)

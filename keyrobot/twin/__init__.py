@@ -41,12 +41,9 @@ def twin_plant_spec(
 def twin_bus(
     robot_config: Any, scene: str | Path | None = None, start: str = "stand", *, view: bool = False,
     harness: bool = True, baud: int | None = None, wire_timing: bool = False, physics: Any = None,
-    realtime: bool = False,
 ) -> Iterator[EmulatedBus]:  # fmt: skip
-    """An emulated bus for ``robot_config`` whose servos are the twin's joints (see :func:`make_plant`);
-    ``realtime``: its process (physics included) runs SCHED_FIFO (``keyrobot.realtime``); the CLI never asks
-    for it: the physics' catch-up bursts at that priority starve the kernel's tty worker (replies arrive late)."""
+    """An emulated bus for ``robot_config`` whose servos are the twin's joints (see :func:`make_plant`); always at
+    normal priority: the physics' catch-up bursts at SCHED_FIFO would starve the kernel's tty worker."""
     spec = twin_plant_spec(robot_config, scene, start, view, harness=harness)
-    with emulated_bus(robot_config, baud=baud, wire_timing=wire_timing, physics=physics, plant=spec,
-                      realtime=realtime) as emu:  # fmt: skip
+    with emulated_bus(robot_config, baud=baud, wire_timing=wire_timing, physics=physics, plant=spec) as emu:
         yield emu
