@@ -109,11 +109,13 @@ class Streamer:
         self._watchdog_ns = int(settings.watchdog_s * 1e9)
         self._last_write_ns = 0
         self._health_row = -_ALERT_HEALTH_EVERY
+        self._end_index = -1  # the last slot's index, set by run()
 
     def run(self) -> Verdict:
         """Stream every slot, then hold the last frame; returns why it ended."""
         hold_slots = round(self.settings.hold_last_s * self.commands.rate_hz)
         end = self.commands.n - 1 + hold_slots
+        self._end_index = end
         self.clock.start()
         while True:
             slot = self.clock.next_slot()
@@ -143,9 +145,11 @@ class Streamer:
         reference = self.last_commanded
         failed: str | None = None
         # A health read (two group reads) takes the place of that cycle's position read, so the
-        # cycle stays inside its period on a slow bus.
-        health_due = row % self.settings.health_every == 0
-        read_due = row % self.settings.read_every == 0 and not health_due
+        # cycle stays inside its period on a slow bus. The last cycle always reads the pose, so the
+        # log ends on a measured pose.
+        final = index >= self._end_index >= 0
+        health_due = row % self.settings.health_every == 0 and not final
+        read_due = (row % self.settings.read_every == 0 or final) and not health_due
         try:
             clamped = self.cycle.send(prepared, read_due)
             self._last_write_ns = self.clock.now_ns()

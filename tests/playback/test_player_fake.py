@@ -45,6 +45,16 @@ def test_full_play_completes_and_holds(setup):
     assert log["meta"]["summary"]["cycles"] == s.cycles
 
 
+def test_the_last_cycle_reads_the_pose_even_on_a_health_slot(setup):
+    motion_path, config, bus = setup
+    # 82 slots (76 + the 0.05 s hold): a health read every 81 cycles would fall on the last one
+    result = play(motion_path, config, bus, options(health_every_s=81 / 125))
+    assert result.completed
+    log = load_playlog(result.log_path)
+    assert np.isfinite(log["measured"][-1]).all(), "the log must end on a measured pose"
+    assert len(log["health_time_ns"]) >= 1
+
+
 def test_relax_ramps_to_the_first_frame_and_switches_torque_off(setup):
     motion_path, config, bus = setup
     result = play(motion_path, config, bus, options(on_stop="relax"))
@@ -207,8 +217,11 @@ def test_read_every_n_cycles(setup):
     result = play(motion_path, config, bus, options(read_every=4))
     log = load_playlog(result.log_path)
     measured_rows = np.flatnonzero(np.isfinite(log["measured"][:, 0]))
-    # every 4th cycle, except cycle 0 where the 1 Hz health read takes the position read's place
-    assert result.completed and np.array_equal(measured_rows, np.arange(4, log["slot"].size, 4))
+    # every 4th cycle, except cycle 0 where the 1 Hz health read takes the position read's place,
+    # and the last cycle, which always reads
+    last = log["slot"].size - 1
+    expected = np.union1d(np.arange(4, log["slot"].size, 4), [last])
+    assert result.completed and np.array_equal(measured_rows, expected)
 
 
 def test_progress_line_on_a_tty():
