@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize
 
 from keyrobot.retarget.config import load_retarget_config
 from keyrobot.retarget.ik import FrameSolver
@@ -62,23 +61,25 @@ def _ik_sized_problem(seed: int) -> tuple[np.ndarray, ...]:
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_ik_sized_qp_agrees_with_scipy(seed: int) -> None:
-    H, g, A_eq, b_eq, A, b, lower, upper, x0 = _ik_sized_problem(seed)
+def test_ik_sized_qp_agrees_with_quadprog(seed: int) -> None:
+    """Our solver (daqp under the staging) against a second, independent one: quadprog's dual
+    active-set method (Goldfarb-Idnani). SLSQP was the reference once; it fails outright on some
+    of these problems ('positive directional derivative'), which is the reference's fault, not ours."""
+    import quadprog
+
+    H, g, A_eq, b_eq, A, b, lower, upper, _feasible = _ik_sized_problem(seed)
     result = solve_qp(H, g, np.vstack([A_eq, A]), np.concatenate([b_eq, b]), A_eq.shape[0], lower, upper)
     assert result.converged and result.status == "optimal"
     x = result.x
     assert np.abs(A_eq @ x - b_eq).max() < 1e-9
     assert (A @ x - b).max() < 1e-6 and (x - upper).max() < 1e-6 and (lower - x).max() < 1e-6
-    reference = minimize(
-        lambda z: 0.5 * z @ H @ z + g @ z, x0, jac=lambda z: H @ z + g, method="SLSQP",
-        bounds=list(zip(lower, upper, strict=True)),
-        constraints=[{"type": "eq", "fun": lambda z: A_eq @ z - b_eq, "jac": lambda z: A_eq},
-                     {"type": "ineq", "fun": lambda z: b - A @ z, "jac": lambda z: -A}],
-        options={"ftol": 1e-12, "maxiter": 1000},
-    )  # fmt: skip
-    assert reference.success, reference.message
-    assert np.abs(x - reference.x).max() < 1e-5
-    assert 0.5 * x @ H @ x + g @ x <= reference.fun + 1e-9  # at least as good as the reference
+    n = H.shape[0]
+    # quadprog: min 1/2 x'Gx - a'x  s.t.  C'x >= b, the first meq rows equalities
+    C = np.vstack([A_eq, -A, np.eye(n), -np.eye(n)]).T
+    rhs = np.concatenate([b_eq, -b, lower, -upper])
+    reference, reference_cost = quadprog.solve_qp(H, -g, C, rhs, A_eq.shape[0])[:2]
+    assert np.abs(x - reference).max() < 1e-6
+    assert 0.5 * x @ H @ x + g @ x <= reference_cost + 1e-9  # at least as good as the reference
 
 
 def test_soft_qp_keeps_the_hard_rows_and_pays_for_the_slack() -> None:
