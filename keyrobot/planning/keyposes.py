@@ -392,6 +392,18 @@ class PoseBuilder:
         if arms_ok.any():
             score = np.where(arms_ok, ev.margin, -np.inf)
             return ev, int(np.argmax(score))
+        reach_ok = np.ones(len(leans), bool)
+        for strain in ev.arm_strain.values():
+            reach_ok &= strain <= REACH_TOL
+        if ev.limit_excess is not None and reach_ok.any():
+            # no lean keeps every joint of the robot's body in range: the least excess, balanced where one is
+            # (an upright seated OP3 with its feet moved apart needed l_ank_inv 0.11 rad past its range and had
+            # its CoM 7 mm behind its seat patch; leaning forward cut the excess to 0.04 rad with a 18 mm margin)
+            excess = np.where(reach_ok, ev.limit_excess, np.inf)
+            balanced = reach_ok & (ev.margin >= self.s.balance_margin) if need_balance else reach_ok
+            if balanced.any():
+                excess = np.where(balanced, excess, np.inf)
+            return ev, int(np.argmin(excess))
         total = sum(v for k, v in ev.limb_excess.items() if k.endswith("arm"))
         return ev, int(np.argmin(total))
 

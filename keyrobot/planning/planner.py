@@ -94,7 +94,9 @@ class Planner:
         builder, support = self.builder, tuple(contacts)
         if "pelvis" in contacts:
             seat = contacts["pelvis"]
-            ev, i = builder.fit_lean(builder.seat_root(seat), seat.yaw, 0.0, contacts, support, need_balance=False)
+            # the least forward lean that keeps the CoM balance_margin inside the feet and the seat patch (a
+            # robot sitting upright can have its CoM behind its thighs' patch and tip back)
+            ev, i = builder.fit_lean(builder.seat_root(seat), seat.yaw, 0.0, contacts, support, need_balance=True)
             builder.check_reach(ev, i, contacts, name)
             return builder.keypose(ev, i, name, transition, None, None, contacts, support, seat.yaw)
         feet = self._feet(contacts)

@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import mujoco
 import numpy as np
 
 from keyrobot.retarget.balance import (
@@ -160,15 +161,21 @@ def grasp_exclusions(
 ) -> list[list[tuple[int, int]]]:
     """Per frame, (robot body, scene object) pairs to ignore: an effector in contact with an object
     touches it on purpose (a hand grasps a bar; a stance foot, held by its equality rows, rests on
-    the floor or the box top)."""
+    the floor or the box top), with its site's body and every body whose contacts count for it (the
+    thighs of a seated pelvis rest on the seat: kept at the collision distance, they held the seat
+    point 6 mm above the seat they are planned to rest on)."""
     T = inputs.q_posture.shape[0]
     out: list[list[tuple[int, int]]] = [[] for _ in range(T)]
     for e in inputs.effectors:
-        body = int(kin.model.site_bodyid[e.site])
+        bodies = {int(kin.model.site_bodyid[e.site])}
+        for name in e.mapping.bodies:
+            body = mujoco.mj_name2id(kin.model, mujoco.mjtObj.mjOBJ_BODY, name)
+            if body >= 0:
+                bodies.add(body)
         for t in np.flatnonzero(e.target_index >= 0):
             owner = target_names[e.target_index[t]].split(".", 1)[0]
             if owner in kin.scene_objects:
-                out[t].append((body, kin.scene_objects.index(owner)))
+                out[t] += [(body, kin.scene_objects.index(owner)) for body in sorted(bodies)]
     return out
 
 
