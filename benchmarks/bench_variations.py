@@ -20,6 +20,7 @@ import sys
 import tempfile
 import time
 import tomllib
+import zlib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from keyrobot.resources import scenario_path, shipped_scenarios
+from keyrobot.scene.objects import KINDS
 
 GOAL_PASS_RATE = 0.9
 SEED = 20261217
@@ -42,6 +44,11 @@ SIZE_PARAMS = {
     "bicycle": {"handlebar_height": 0.06, "saddle_height": 0.05},
     "ladder": {"rung_spacing": 0.08},
 }
+
+
+def scene_rng(seed: int, name: str) -> np.random.Generator:
+    """The variations' generator of one scene: seeded by its name, so ``--only`` draws the same variations."""
+    return np.random.default_rng([seed, zlib.crc32(name.encode())])
 
 
 def scenes() -> list[str]:
@@ -63,7 +70,10 @@ def vary(name: str, rng: np.random.Generator) -> tuple[dict[str, Any], str]:
         params = obj.setdefault("params", {})
         for key, spread in SIZE_PARAMS.get(obj["kind"], {}).items():
             if key in params:
-                params[key] = float(params[key] * (1.0 + rng.uniform(-spread, spread)))
+                # inside the object's allowed range: a value the scenario check refuses is not a scene
+                allowed = KINDS[obj["kind"]].PARAMS[key]
+                value = params[key] * (1.0 + rng.uniform(-spread, spread))
+                params[key] = float(np.clip(value, allowed.lo, allowed.hi))
                 notes.append(f"{key} {params[key]:.3f}")
     # one shift per foot placement: a foot that stays put in the scene (the same "at" in several poses) stays
     # put in the variation too, rather than being asked for a 1 cm step
@@ -127,8 +137,8 @@ def run(
     """Every variation of every op3/ scene (``count`` each; 2 with ``quick``, else 20)."""
     count = count or (2 if quick else 20)
     jobs = []
-    for index, name in enumerate(only or scenes()):
-        rng = np.random.default_rng([seed, index])
+    for name in only or scenes():
+        rng = scene_rng(seed, name)
         jobs += [(name, *vary(name, rng)) for _ in range(count)]
     with ProcessPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
         results = list(pool.map(run_one, *zip(*jobs, strict=True)))

@@ -31,6 +31,9 @@ from keyrobot.planning.scenario import PlannerSettings
 from keyrobot.planning.support import support_polygon
 
 MAX_LEAN = 1.6
+SEATED_LIMIT_EXCESS = 0.05
+"""[rad] a robot joint past its range by more than this in a seated key-pose fails the plan: the seated
+chair variations with 0.05-0.19 rad all missed the seat by 11-25 mm in the retargeting, those below passed."""
 """Largest trunk lean [rad] the planner uses (pelvis tilt + spine + chest)."""
 
 TILT_SHARE = 0.4
@@ -313,6 +316,8 @@ class PoseBuilder:
                 )
         if ev.limit_excess is not None and not ev.within_limits()[i]:
             message = self._hinge_shortfall(ev.q[i], contacts, what)
+            if message is None and "pelvis" in contacts and ev.limit_excess[i] > SEATED_LIMIT_EXCESS:
+                message = self._seated_joint_shortfall(ev.q[i], contacts, what)
             if message is not None:
                 raise PlanningError(message)
         message = self._flat_ankle_shortfall(ev.q[i], contacts, what)
@@ -372,6 +377,19 @@ class PoseBuilder:
             if worst is None or abs(gap) > worst[0]:
                 worst = (abs(gap), line)
         return None if worst is None else worst[1]
+
+    def _seated_joint_shortfall(self, q: np.ndarray, contacts: dict[str, Contact], what: str) -> str:
+        """One line naming the joint of a robot's body furthest past its range in a seated key-pose: with the
+        pelvis held on its seat and the feet on theirs, no lean keeps it in range, and the retargeting could
+        only slide the pelvis off its seat point (op3/chair_sit with the chair moved: 11-25 mm misses)."""
+        sk = self.sk
+        limited = np.asarray(self._limited)
+        over = np.maximum(sk.lower[limited] - q[limited], q[limited] - sk.upper[limited])
+        j = int(limited[int(np.argmax(over))])
+        held = ", ".join(f"{e} on {c.target}" for e, c in contacts.items())
+        return (f"pelvis: {contacts['pelvis'].target} cannot be held at the {what} key-pose: {sk.joint_names[j]} would "
+                f"need {q[j]:.2f} rad, {float(over.max()):.2f} rad past its range [{sk.lower[j]:.2f}, "
+                f"{sk.upper[j]:.2f}] rad, with {held}; move the feet or the seat point")  # fmt: skip
 
     def fit_lean(self, root: np.ndarray, yaw: float, lean0: float, contacts, support, need_balance: bool,
                  swing=None, hand_air=None) -> tuple[Evaluation, int]:  # fmt: skip

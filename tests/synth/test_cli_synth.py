@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -137,3 +139,16 @@ def test_handlebars_10_cm_above_the_robots_reach_fail_in_synth_naming_the_hand(t
     assert code == 2 and files == [], err
     assert "bicycle.handlebar_" in err and "mm beyond reach" in err
     assert err.split("error: ", 1)[1].startswith(("l_hand:", "r_hand:")), err
+
+
+def test_a_stool_too_low_for_the_robots_hips_fails_in_synth_naming_the_joint(tmp_path, capsys):
+    """op3/chair_sit on a stool 10 % lower (0.104 m) with the feet where they were: sitting there would flex the OP3's
+    hips past their range in every lean the planner tries; synth says so (exit 2, nothing written) instead of leaving
+    the retargeting to slide the pelvis off its seat point (it missed by 11-25 mm in such variations)."""
+    text = scenario_path("op3/chair_sit").read_text()
+    assert "seat_height = 0.115" in text
+    code, err, files = _run(tmp_path, text.replace("seat_height = 0.115", "seat_height = 0.104"), capsys)
+    assert code == 2 and files == [], err
+    message = err.split("error: ", 1)[1]
+    assert message.startswith("pelvis: chair.seat cannot be held at the goal key-pose: "), message
+    assert re.search(r"[lr]_hip_flex would need -1\.\d\d rad, 0\.\d\d rad past its range \[-1\.68, 0\.42\] rad", message)
