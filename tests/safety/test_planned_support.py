@@ -60,3 +60,18 @@ def test_a_foot_loaded_far_beyond_what_it_carries_fails_naming_it(saved) -> None
     assert not check["passed"] and check["where"] == "l_foot/ground"
     # about half the weight on the left foot against three planned: 1 - (0.5 / 3) / 0.33 ~ 0.5
     assert 0.3 < check["worst"] < 0.7
+
+
+def test_support_is_judged_on_the_retarget_stance_not_on_a_label_the_contact_lead_extended(saved) -> None:
+    """A hand labelled on the ground (the labels may run longer than the IK's stance by a contact lead) that never
+    touches fails; recorded as no stance of the retarget (``ik_stances`` lists only the feet), it is not planned
+    support, and the check passes on the feet's stances."""
+    def build(c):
+        motion = _with_plan(M.hold_stand(c), {"l_foot": WEIGHT / 2, "r_foot": WEIGHT / 2}, hand=True)
+        n = motion.num_frames
+        stances = [["l_foot", "ground", 0, n], ["r_foot", "ground", 0, n]]
+        return replace(motion, metadata={**motion.metadata, "ik_stances": stances})
+
+    report = dry_run(saved("stand_hand_lead_only", build))
+    assert _check(report)["passed"], _check(report)
+    assert {r["effector"] for r in report["planned_support"]} == {"l_foot", "r_foot"}
