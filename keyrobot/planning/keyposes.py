@@ -44,6 +44,10 @@ REACH_TOL = 1e-4
 LIMIT_TOL = 0.02
 """[rad] a robot body's joint may pass its range (already the config's limit minus its margin) by this
 much in a key-pose: the retargeting IK holds the exact range."""
+PREFERRED_LIMIT_TOL = 0.005
+"""[rad] the searches prefer candidates whose joints pass their range by at most this (``within_limits``); the
+least excess otherwise. A seated OP3 plan 0.016 rad past its ankle roll range left the IK 3.5 mm short of the
+seat point, and the thighs hovered 2 mm above a seat planned to carry 0.43 of the weight."""
 LIMITED_DOFS = ("hip_flex", "hip_abd", "hip_rot", "knee", "ank_inv", "elbow")
 """Joints whose ranges a robot body's key-poses keep (the ankle's flexion has its own heel-lift rule)."""
 BALL_PITCH_MAX = 1.2
@@ -116,10 +120,10 @@ class Evaluation:
     None for a human, whose ranges the planner does not enforce."""
 
     def within_limits(self, tolerance: float = 0.0) -> np.ndarray:
-        """(N,) True where every bound joint is inside its range plus LIMIT_TOL (all True for a human)."""
+        """(N,) True where every bound joint is inside its range plus PREFERRED_LIMIT_TOL (all True for a human)."""
         if self.limit_excess is None:
             return np.ones(len(self.margin), bool)
-        return self.limit_excess <= LIMIT_TOL + tolerance
+        return self.limit_excess <= PREFERRED_LIMIT_TOL + tolerance
 
 
 def tilt_share(skeleton: Skeleton) -> float:
