@@ -27,16 +27,28 @@ def video_available() -> str:
     return ""
 
 
-def _frames(run: DryRun):
-    """Yield RGB frames (H, W, 3) at ``FPS`` replaying the recorded states."""
-    model = run.scene.model
-    data = mujoco.MjData(model)
-    renderer = mujoco.Renderer(model, HEIGHT, WIDTH)
-    # Shadows and reflections cost 5x per frame in software (llvmpipe) rendering.
+def offscreen_renderer(model: mujoco.MjModel) -> tuple[mujoco.Renderer, mujoco.MjvCamera]:
+    """A WIDTH x HEIGHT off-screen renderer and the videos' camera, set for software (llvmpipe) rendering:
+    no shadows nor reflections (5x per frame) and no multisampling (24 -> 8 ms per frame at 640 x 480,
+    measured on the 2-core CI-class VM; the edges are not smoothed). The model is left as it was."""
+    samples = int(model.vis.quality.offsamples)
+    model.vis.quality.offsamples = 0  # read when the renderer creates its framebuffer
+    try:
+        renderer = mujoco.Renderer(model, HEIGHT, WIDTH)
+    finally:
+        model.vis.quality.offsamples = samples
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
     camera = mujoco.MjvCamera()
     camera.distance, camera.elevation, camera.azimuth = 1.2, -15.0, 140.0
+    return renderer, camera
+
+
+def _frames(run: DryRun):
+    """Yield RGB frames (H, W, 3) at ``FPS`` replaying the recorded states."""
+    model = run.scene.model
+    data = mujoco.MjData(model)
+    renderer, camera = offscreen_renderer(model)
     t = run.trace.t
     base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, run.scene.base_body)
     try:

@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from keyrobot.errors import InputError
-from keyrobot.safety.video import FPS, HEIGHT, WIDTH, video_available
+from keyrobot.safety.video import FPS, HEIGHT, WIDTH, offscreen_renderer, video_available
 
 
 def display_missing() -> str:
@@ -38,15 +38,11 @@ def write_twin_video(
     path.parent.mkdir(parents=True, exist_ok=True)
     data = mujoco.MjData(model)
     try:
-        renderer = mujoco.Renderer(model, HEIGHT, WIDTH)
+        renderer, camera = offscreen_renderer(model)
     except (mujoco.FatalError, RuntimeError) as error:
         raise InputError(
             f"off-screen rendering failed ({error}); on a headless machine set MUJOCO_GL=egl"
         ) from None
-    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-    camera = mujoco.MjvCamera()
-    camera.distance, camera.elevation, camera.azimuth = 1.2, -15.0, 140.0
     base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, base_body)
     writer = imageio_ffmpeg.write_frames(str(path), (WIDTH, HEIGHT), fps=FPS, macro_block_size=16, quality=6)
     writer.send(None)
