@@ -3,7 +3,7 @@
 The bicycle runs the whole pipeline from its scenario file (synth -> retarget -> dry-run, the library calls the
 CLI makes); what holds is asserted, what does not is a strict xfail whose reason is the measured one. The ladder
 runs synth and its structure (rungs climbed, limbs moved, final rung) is asserted on the plan; its retarget
-(5300 frames, minutes on a loaded two-core machine) is not part of the suite, see docs/scenarios.md.
+(5500 frames, 58 s on the two-core VM; it stops on 9 misses) is not part of the suite, see docs/scenarios.md.
 """
 
 from __future__ import annotations

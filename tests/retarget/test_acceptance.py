@@ -224,7 +224,7 @@ def test_every_frame_holds_with_torque_limits(name: str, shipped: dict, op3: Rob
     ],
 )  # fmt: skip
 def test_every_frame_of_the_robot_scale_scenes_holds_with_torque_limits(name: str, shipped_pipeline, op3: RobotConfig) -> None:
-    """The op3/ scenes planned on the robot's own body (op3/ladder_climb's retarget takes minutes: not in the suite)."""
+    """The op3/ scenes planned on the robot's own body (op3/ladder_climb's retarget, ~1 min, stops on misses: not in the suite)."""
     from keyrobot.motion import load_motion
 
     _, robot_path, report = shipped_pipeline(name)
