@@ -31,10 +31,10 @@ from keyrobot.planning.scenario import PlannerSettings
 from keyrobot.planning.support import support_polygon
 
 MAX_LEAN = 1.6
+"""Largest trunk lean [rad] the planner uses (pelvis tilt + spine + chest)."""
 SEATED_LIMIT_EXCESS = 0.05
 """[rad] a robot joint past its range by more than this in a seated key-pose fails the plan: the seated
 chair variations with 0.05-0.19 rad all missed the seat by 11-25 mm in the retargeting, those below passed."""
-"""Largest trunk lean [rad] the planner uses (pelvis tilt + spine + chest)."""
 
 TILT_SHARE = 0.4
 """Share of the trunk lean taken by the pelvis's forward tilt (the rest by spine and chest); a body
@@ -283,9 +283,7 @@ class PoseBuilder:
         m = margin(hull, com[:, :2]) if len(hull) else np.full(N, -np.inf)
         limit_excess = None
         if len(self._limited):
-            q = res.q[:, self._limited]
-            over = np.maximum(sk.lower[self._limited] - q, q - sk.upper[self._limited])
-            limit_excess = np.maximum(over.max(axis=1), 0.0)
+            limit_excess = np.maximum(self._joint_excess(res.q).max(axis=1), 0.0)
         return Evaluation(
             roots, leans, res.q, res.R_root, com, m, res.excess, res.limb_excess, lifts, res.arm_strain,
             limit_excess,
@@ -382,14 +380,19 @@ class PoseBuilder:
                 worst = (abs(gap), line)
         return None if worst is None else worst[1]
 
+    def _joint_excess(self, q: np.ndarray) -> np.ndarray:
+        """(..., L) [rad] how far each range-kept joint (``_limited``) of configurations q (..., J) is past its
+        range (negative inside)."""
+        sk, limited = self.sk, self._limited
+        return np.maximum(sk.lower[limited] - q[..., limited], q[..., limited] - sk.upper[limited])
+
     def _seated_joint_shortfall(self, q: np.ndarray, contacts: dict[str, Contact], what: str) -> str:
         """One line naming the joint of a robot's body furthest past its range in a seated key-pose: with the
         pelvis held on its seat and the feet on theirs, no lean keeps it in range, and the retargeting could
         only slide the pelvis off its seat point (op3/chair_sit with the chair moved: 11-25 mm misses)."""
         sk = self.sk
-        limited = np.asarray(self._limited)
-        over = np.maximum(sk.lower[limited] - q[limited], q[limited] - sk.upper[limited])
-        j = int(limited[int(np.argmax(over))])
+        over = self._joint_excess(q)
+        j = int(np.asarray(self._limited)[int(np.argmax(over))])
         held = ", ".join(f"{e} on {c.target}" for e, c in contacts.items())
         return (f"pelvis: {contacts['pelvis'].target} cannot be held at the {what} key-pose: {sk.joint_names[j]} would "
                 f"need {q[j]:.2f} rad, {float(over.max()):.2f} rad past its range [{sk.lower[j]:.2f}, "
@@ -405,18 +408,16 @@ class PoseBuilder:
             else np.array([lean0])
         )
         ev = self.evaluate(np.tile(root, (len(leans), 1)), yaw, leans, contacts, support, swing, hand_air)
-        arms_ok = ev.within_limits()
+        reach_ok = np.ones(len(leans), bool)
         for strain in ev.arm_strain.values():
-            arms_ok &= strain <= REACH_TOL
+            reach_ok &= strain <= REACH_TOL
+        arms_ok = reach_ok & ev.within_limits()
         ok = arms_ok & (ev.margin >= self.s.balance_margin if need_balance else True)
         if ok.any():
             return ev, int(np.argmax(ok))
         if arms_ok.any():
             score = np.where(arms_ok, ev.margin, -np.inf)
             return ev, int(np.argmax(score))
-        reach_ok = np.ones(len(leans), bool)
-        for strain in ev.arm_strain.values():
-            reach_ok &= strain <= REACH_TOL
         if ev.limit_excess is not None and reach_ok.any():
             # no lean keeps every joint of the robot's body in range: the least excess, balanced where one is
             # (an upright seated OP3 with its feet moved apart needed l_ank_inv 0.11 rad past its range and had

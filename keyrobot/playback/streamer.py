@@ -109,13 +109,12 @@ class Streamer:
         self._watchdog_ns = int(settings.watchdog_s * 1e9)
         self._last_write_ns = 0
         self._health_row = -_ALERT_HEALTH_EVERY
-        self._end_index = -1  # the last slot's index, set by run()
+        # the last slot's index: the motion's last frame, then the hold
+        self._end_index = commands.n - 1 + round(settings.hold_last_s * commands.rate_hz)
 
     def run(self) -> Verdict:
         """Stream every slot, then hold the last frame; returns why it ended."""
-        hold_slots = round(self.settings.hold_last_s * self.commands.rate_hz)
-        end = self.commands.n - 1 + hold_slots
-        self._end_index = end
+        end = self._end_index
         self.clock.start()
         while True:
             slot = self.clock.next_slot()
@@ -147,7 +146,7 @@ class Streamer:
         # A health read (two group reads) takes the place of that cycle's position read, so the
         # cycle stays inside its period on a slow bus. The last cycle always reads the pose, so the
         # log ends on a measured pose.
-        final = index >= self._end_index >= 0
+        final = index >= self._end_index
         health_due = row % self.settings.health_every == 0 and not final
         read_due = (row % self.settings.read_every == 0 or final) and not health_due
         try:
