@@ -63,19 +63,32 @@ def signed_margin(polygon: SupportPolygon, p_xy: np.ndarray) -> float:
 
 
 def support_schedule(supporting: np.ndarray, times: np.ndarray, lookahead: float) -> np.ndarray:
-    """(T, C) bool: effectors that support now and keep supporting for ``lookahead`` [s].
+    """(T, C) bool: the supports the robot will stand on once the next contact within ``lookahead`` [s]
+    lifts off: those supporting through the rest of the window from that lift-off on.
 
-    Using these for the balance constraint makes the robot shift its CoM onto the
-    remaining supports before a foot or the seat lifts off, instead of at lift-off.
-    When no effector stays in support over the window, the current supports are used.
+    Using these for the balance constraint makes the robot shift its CoM onto the remaining
+    supports before a foot or the seat lifts off, instead of at lift-off. A contact that touches
+    down before that lift-off counts (op3/bicycle_mount: the right foot lands on its pedal 0.3 s
+    before the left leaves the floor; without it, the CoM was pulled over the hands and the saddle
+    alone, by swinging the right leg 67 mm off its path). With no lift-off in the window the
+    current supports are used, and so they are when nothing would support after it.
     """
     T = supporting.shape[0]
-    stays = supporting.copy()
     end = np.searchsorted(times, times + lookahead, side="right")
-    # Prefix sums: an effector stays when it supports in every frame of [t, end).
+    # Prefix sums: an effector supports throughout [a, b) when its count of non-supporting frames is 0.
     cumulative = np.vstack([np.zeros((1, supporting.shape[1]), int), np.cumsum(~supporting, axis=0)])
-    for_window = cumulative[end] - cumulative[np.arange(T)]
-    stays &= for_window == 0
+    frames = np.arange(T)
+    # the first frame of the window at which a contact supporting at t has lifted off (T if none)
+    lifted = np.zeros(supporting.shape, dtype=bool)
+    lifted[:-1] = supporting[:-1] & ~supporting[1:]  # supporting at f, not at f + 1
+    lift_frames = np.append(np.flatnonzero(lifted.any(axis=1)) + 1, T)  # T: none
+    off = lift_frames[np.searchsorted(lift_frames, frames + 1)]  # the first lift-off after frame t
+    in_window = off < end
+    start = np.where(in_window, off, frames)
+    stays = cumulative[end] - cumulative[start] == 0
+    # a contact that lifts off at ``off`` and has not come back is gone; one that supports now and in
+    # the rest of the window stays; one that lands before ``off`` and holds through the window joins
+    stays &= in_window[:, None] | supporting
     empty = ~stays.any(axis=1)
     stays[empty] = supporting[empty]
     return stays

@@ -65,24 +65,44 @@ class SolvedSequence(NamedTuple):
     fallback_frames: list[int]
 
 
-def frame_contacts(inputs: SequenceInputs, support: np.ndarray, t: int, bodies: list[int] | None = None) -> list:
-    """The statics contacts at frame ``t`` of the effectors ``support`` (E,) bool, at their frozen targets."""
+def frame_contacts(
+    inputs: SequenceInputs, support: np.ndarray, t: int | np.ndarray, bodies: list[int] | None = None
+) -> list:
+    """The statics contacts at frame ``t`` of the effectors ``support`` (E,) bool, at their frozen targets;
+    ``t`` may be one frame per effector (E,) (a support yet to land: its landing frame)."""
     effectors = inputs.effectors
+    rows = np.broadcast_to(np.asarray(t), (len(effectors),))
+    columns = np.arange(len(effectors))
     if inputs.surfaces is not None:
-        normals, friction = inputs.surfaces.normals[t], inputs.surfaces.friction[t]
+        normals, friction = inputs.surfaces.normals[rows, columns], inputs.surfaces.friction[rows, columns]
     else:
         normals, friction = np.tile([0.0, 0.0, 1.0], (len(effectors), 1)), np.full(len(effectors), 0.64)
-    p = np.array([e.p_target_world[t] for e in effectors]).reshape(-1, 3)
-    R = np.array([e.R_target_world[t] for e in effectors]).reshape(-1, 3, 3)
+    p = np.array([e.p_target_world[f] for e, f in zip(effectors, rows, strict=True)]).reshape(-1, 3)
+    R = np.array([e.R_target_world[f] for e, f in zip(effectors, rows, strict=True)]).reshape(-1, 3, 3)
     return statics_contacts(
         [e.mapping.effector for e in effectors], [tuple(e.mapping.support_patch) for e in effectors],
         bodies if bodies is not None else [-1] * len(effectors), p, R, normals, friction, np.asarray(support, bool),
     )  # fmt: skip
 
 
-def frame_polygon(inputs: SequenceInputs, support: np.ndarray, t: int) -> SupportPolygon | None:
-    """The CoM region at frame ``t`` of the effectors ``support`` (E,) bool, from their frozen targets."""
+def frame_polygon(inputs: SequenceInputs, support: np.ndarray, t: int | np.ndarray) -> SupportPolygon | None:
+    """The CoM region at frame ``t`` (or one frame per effector) of the effectors ``support`` (E,) bool,
+    from their frozen targets."""
     return balance_region(frame_contacts(inputs, support, t), inputs.mass)
+
+
+def landing_frames(inputs: SequenceInputs) -> np.ndarray:
+    """(T, E) per frame and effector the first frame from it on at which the effector is in contact (the
+    frame itself when there is none): an anticipated support that has yet to land counts where it lands."""
+    contact = np.stack([e.contact for e in inputs.effectors], axis=1)
+    T = contact.shape[0]
+    out = np.empty(contact.shape, dtype=np.int64)
+    frames = np.arange(T)
+    for k in range(contact.shape[1]):
+        hits = np.append(np.flatnonzero(contact[:, k]), T)
+        nxt = hits[np.searchsorted(hits, frames)]
+        out[:, k] = np.where(nxt < T, nxt, frames)
+    return out
 
 
 def polygon_features(inputs: SequenceInputs) -> np.ndarray:
@@ -112,18 +132,22 @@ def _polygon(
     cache: dict,
     single_extra: float = 0.0,
     features: np.ndarray | None = None,
+    landing: np.ndarray | None = None,
 ) -> SupportPolygon | None:
     """The region of the effectors ``support`` (E,) at frame t, cached by their frozen targets and surfaces
-    (``features``: :func:`polygon_features`, computed here when None).
+    (``features``: :func:`polygon_features`, computed here when None); with ``landing``
+    (:func:`landing_frames`) a support not yet in contact counts at its landing frame's target.
 
     On a single support (one foot) it is shrunk by ``single_extra`` [m]: the servos' compliance
     (ankle and hip roll) lets the robot lean off a lone foot towards its swing side, and more
     so the further its CoM is from the foot's centre."""
     support = np.asarray(support, bool)
-    frame = (polygon_features(inputs) if features is None else features)[t]
+    all_features = polygon_features(inputs) if features is None else features
+    rows: int | np.ndarray = t if landing is None else landing[t]
+    frame = all_features[rows, np.arange(support.shape[0])] if landing is not None else all_features[t]
     key = support.tobytes() + frame[support].tobytes()
     if key not in cache:
-        polygon = frame_polygon(inputs, support, t)
+        polygon = frame_polygon(inputs, support, rows)
         if polygon is not None and single_extra > 0 and int(np.count_nonzero(support)) == 1:
             polygon = SupportPolygon(polygon.A, polygon.b - single_extra, polygon.vertices)
         cache[key] = polygon
@@ -203,6 +227,7 @@ def solve_sequence(
     q = initial_qpos(kin, config, inputs.p_root_world[0])
     cache: dict[bytes, SupportPolygon | None] = {}
     features = polygon_features(inputs)
+    landing = landing_frames(inputs)
     dt = np.diff(times, prepend=times[0] - (times[1] - times[0] if T > 1 else 0.01))
     grasped = grasp_exclusions(kin, inputs, target_names)
     limbs = [limb_of(kin, e.mapping.site) for e in inputs.effectors]
@@ -249,7 +274,7 @@ def solve_sequence(
                 )
             )
         extra = max(0.0, config.single_support_margin - config.com_margin)
-        anticipated = _polygon(inputs, inputs.support[t], t, cache, extra, features)
+        anticipated = _polygon(inputs, inputs.support[t], t, cache, extra, features, landing)
         current = _polygon(inputs, inputs.support_now[t], t, cache, extra, features)
         polygons: list[tuple[SupportPolygon, np.ndarray | None]] = []
         box = None

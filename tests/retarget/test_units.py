@@ -39,6 +39,20 @@ def test_support_schedule_drops_a_support_before_lift_off() -> None:
     assert steady[4, 0] and not steady[5, 0]
 
 
+def test_support_schedule_counts_a_contact_that_lands_before_the_lift_off() -> None:
+    times = np.arange(20) * 0.1
+    supporting = np.zeros((20, 3), bool)
+    supporting[:, 0] = True  # a hand holds throughout
+    supporting[:12, 1] = True  # the left foot lifts off at 1.2 s
+    supporting[9:, 2] = True  # the right foot lands at 0.9 s, before it
+    schedule = support_schedule(supporting, times, lookahead=0.55)
+    # from 0.7 s on the left foot's lift-off is in the window: the CoM is to be over the hand and the
+    # right foot, which will carry it then, not over the hand alone
+    assert schedule[:7, 1].all() and not schedule[7:, 1].any()
+    assert schedule[7:, 2].all() and not schedule[:7, 2].any()
+    assert schedule[:, 0].all()
+
+
 def test_time_scaling_meets_limits_and_reports_the_factor() -> None:
     times = np.arange(101) / 100.0
     q = np.zeros((101, 8))
