@@ -374,8 +374,8 @@ class FrameSolver:
         rows. ``q_posture`` (J,) [rad] and ``posture_weights`` (J,): the posture prior.
         ``polygons``: (polygon, floor) pairs the CoM must be inside by the margin; ``floor`` (k,) per
         edge is the CoM's offset at the frame's start (an anticipated polygon: the CoM may not move
-        further out, and a soft pull of weight ``com_weight`` brings it in), or None for the full
-        margin at once. ``com_box``: (p_com_xy (2,) of the previous frame, radius [m]): how far the
+        further out, and a soft pull of weight ``com_weight`` brings it in; +inf: the pull alone, for
+        a region that counts a support yet to land), or None for the full margin at once. ``com_box``: (p_com_xy (2,) of the previous frame, radius [m]): how far the
         CoM may move in this frame. ``ignore``: (robot body, scene object) pairs that touch on
         purpose (a stance foot on the floor, a hand grasping a bar): no collision row.
         ``q_step``: (lowest, highest) (J,) joint positions [rad] reachable from the previous frame
@@ -456,6 +456,8 @@ class FrameSolver:
                             J_pull = cfg.com_weight * jac_com_xy
                             H += J_pull.T @ J_pull
                             g += J_pull.T @ (cfg.com_weight * violation[worst] * polygon.A[worst])
+                        if not np.isfinite(floor[0]):
+                            continue  # a region with a support yet to land: the pull alone
                         rhs = np.maximum(rhs, floor)
                     blocks_A.append(polygon.A @ jac_com_xy)
                     blocks_b.append(rhs - polygon.A @ c)

@@ -290,7 +290,9 @@ def solve_sequence(
             ):
                 box = (c, config.com_speed * dt[t])
             if anticipated is not None and not (anticipated is current and qs[t]):
-                polygons.append((anticipated, anticipated.A @ c))
+                # a support yet to land cannot hold the CoM yet: towards its region, but no hard rows
+                landed = not np.any(inputs.support[t] & (landing[t] != t))
+                polygons.append((anticipated, anticipated.A @ c if landed else np.full(len(anticipated.b), np.inf)))
         if current is not None and (qs[t] or t == 0):
             polygons.append((current, None))
         ignore = grasped[t] if grasped else []
