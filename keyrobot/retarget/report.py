@@ -16,7 +16,14 @@ from typing import Any
 import numpy as np
 
 from keyrobot.motion import Motion
-from keyrobot.retarget.balance import VERTICAL, balance_region, signed_margin, statics_contacts
+from keyrobot.retarget.balance import (
+    CORNER_SIGNS,
+    VERTICAL,
+    balance_region,
+    signed_margin,
+    statics_contacts,
+    support_polygon,
+)
 from keyrobot.retarget.checks import CollisionChecker
 from keyrobot.retarget.config import RetargetConfig
 from keyrobot.retarget.holding import Holding, holding_report, holding_test
@@ -107,16 +114,22 @@ class _Regions:
     def __init__(self, inputs: SequenceInputs, holding: Holding, p_sites: np.ndarray, R_sites: np.ndarray, mass: float):
         self.inputs, self.holding, self.p, self.R, self.mass = inputs, holding, p_sites, R_sites, mass
         self.cache: dict[tuple, Any] = {}
+        self.patched = [bool(e.mapping.support_patch) for e in inputs.effectors]
+        self.half = [np.asarray(e.mapping.support_patch[:2], float) if e.mapping.support_patch else None
+                     for e in inputs.effectors]  # fmt: skip
 
     def margin(self, t: int, com_xy: np.ndarray) -> float | None:
         """CoM distance [m] inside the region at output frame t (None: no region)."""
         h = self.holding
         active = h.active[t]
-        # stances hold still: the hull is cached by its points to 1 um (exact for the report's 0.01 mm), the
-        # LP region (milliseconds) by the contacts to 1 mm
-        vertical = bool(np.all(h.normals[t, active, 2] >= VERTICAL))
-        digits = 6 if vertical else 3
-        key = tuple((k, *np.round(self.p[t, k], digits), *np.round(self.R[t, k, :, 0], digits),
+        if bool(np.all(h.normals[t, active, 2] >= VERTICAL)):
+            # every normal vertical: the hull of the points, computed exactly at every frame (the stances'
+            # sites move by micrometres between frames, so a cache by position never hit)
+            polygon = support_polygon(self._vertical_points(t, active)) if active.any() else None
+            return None if polygon is None else signed_margin(polygon, com_xy)
+        # the LP region (milliseconds) is cached by the contacts to 1 mm; a point contact (a hand, no patch)
+        # does not turn with its site, so its x axis is not part of the key
+        key = tuple((k, *np.round(self.p[t, k], 3), *(np.round(self.R[t, k, :, 0], 3) if self.patched[k] else ()),
                      *np.round(h.normals[t, k], 6)) for k in np.flatnonzero(active))  # fmt: skip
         if key not in self.cache:
             effectors = self.inputs.effectors
@@ -127,6 +140,23 @@ class _Regions:
             self.cache[key] = balance_region(contacts, self.mass)
         region = self.cache[key]
         return None if region is None else signed_margin(region, com_xy)
+
+    def _vertical_points(self, t: int, active: np.ndarray) -> np.ndarray:
+        """(M, 2) the active contacts' points projected on the ground at frame t, all normals vertical: a patch
+        effector's rectangle turned by its site's x axis in the horizontal plane, a point effector's point
+        (what ``statics_contacts`` builds, without the statics objects)."""
+        points = []
+        for k in np.flatnonzero(active):
+            p = self.p[t, k, :2]
+            if not self.patched[k]:
+                points.append(p[None])
+                continue
+            x = self.R[t, k, :2, 0]
+            x = x / max(float(np.hypot(x[0], x[1])), 1e-12)
+            y = np.array([-x[1], x[0]])
+            half = self.half[k]
+            points.append(p + (CORNER_SIGNS[:, :1] * half[0]) * x + (CORNER_SIGNS[:, 1:] * half[1]) * y)
+        return np.concatenate(points)
 
 
 def joint_rows(kin: RobotKinematics, robot: RobotConfig, motion: Motion) -> list[dict[str, Any]]:

@@ -1,18 +1,21 @@
 """Robustness: the dry-run repeated on seeded perturbations of the model.
 
 Each variant draws, from ``numpy.random.default_rng([seed, variant])`` (so a
-variant does not depend on how many others run or in which process):
+variant does not depend on how many others run, in which process or thread):
 every robot link mass (and inertia) scaled by U(0.9, 1.1), one sliding friction
 coefficient U(0.5, 1.2) for every geom (MuJoCo takes the larger of the two
 geoms' coefficients, so all are set), every position actuator's gain scaled by
 U(0.8, 1.2), a command delay of 1 or 2 streaming cycles, and an initial tilt of
-U(0, 0.03) rad about a random horizontal axis.
+U(0, 0.03) rad about a random horizontal axis. The variants run on one thread per core
+(MuJoCo's rollout releases the GIL).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -122,11 +125,26 @@ def variant_count(run: DryRun, options: DryRunOptions) -> int:
     return int(run.thresholds.robust_variants) if options.robust is None else int(options.robust)
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def run_robust(run: DryRun, options: DryRunOptions) -> dict[str, Any]:
     """The report's ``robust`` field: the variants with ``options.seed``, their pass rate, and whether it
     reaches the config's ``min_robust_pass_rate`` (``passed``)."""
     count = variant_count(run, options)
-    results = [run_variant(run, options, v) for v in range(count)]
+    workers = min(count, available_cores())
+    if workers > 1:
+        # MuJoCo's rollout releases the GIL: the variants run side by side (each draws its own perturbation,
+        # so the results are the serial ones; 7.8 -> 4.7 s for six variants of box_step_up on two cores)
+        with ThreadPoolExecutor(workers) as pool:
+            results = list(pool.map(lambda v: run_variant(run, options, v), range(count)))
+    else:
+        results = [run_variant(run, options, v) for v in range(count)]
     passed = sum(r["passed"] for r in results)
     rate = round(passed / count, 6) if count else 0.0
     required = float(run.thresholds.min_robust_pass_rate)

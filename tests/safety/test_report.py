@@ -64,6 +64,19 @@ def test_same_inputs_give_the_same_report(saved):
     assert _strip(dry_run(path, options=options)) == _strip(dry_run(path, options=options))
 
 
+def test_robust_variants_on_threads_give_the_serial_results(saved, monkeypatch):
+    import keyrobot.safety.robust as robust
+
+    path = saved("squat", M.squat)
+    options = DryRunOptions(robust=3, seed=5)
+    monkeypatch.setattr(robust, "available_cores", lambda: 1)
+    serial = dry_run(path, options=options)["robust"]
+    monkeypatch.setattr(robust, "available_cores", lambda: 3)
+    threaded = dry_run(path, options=options)["robust"]
+    assert threaded == serial
+    assert [r["variant"] for r in threaded["results"]] == [0, 1, 2]
+
+
 def test_robust_seed_changes_the_perturbations(saved):
     path = saved("stand", M.hold_stand)
     first = dry_run(path, options=DryRunOptions(robust=2, seed=0))["robust"]["results"]
