@@ -46,6 +46,10 @@ class CharacterBody:
     planning_only: tuple[str, ...] = ()
     """DOFs the character keeps free although the body has no joint for them (a robot's shoulder axial
     rotation): a planning device; free limbs hold them at zero."""
+    hip_sequence: str = "yxz"
+    """The axes of the hip's rotations from the pelvis outward: ``"yxz"`` (flexion, abduction, rotation) for
+    a human; a robot's chain order, e.g. the OP3's yaw, roll, pitch ``"zxy"``, so that the character's hip
+    angles are the robot's joint angles."""
 
     @property
     def mass(self) -> float:
@@ -68,6 +72,7 @@ class CharacterBody:
             "seat_half": None if self.seat_half is None else list(self.seat_half),
             "planning_only": list(self.planning_only),
             "palm_gap": self.palm_gap,
+            "hip_sequence": self.hip_sequence,
         }
 
 
@@ -109,6 +114,10 @@ def body_from_metadata(data: Any) -> CharacterBody:
         raise InputError(f"metadata character.body.leg_reach: {leg_reach!r} is outside [0.5, 1.0]")
     seat = data.get("seat_half")
     seat_half = None if seat is None else (_finite(seat[0], "seat_half"), _finite(seat[1], "seat_half"))
+    hip_sequence = data.get("hip_sequence", "yxz")
+    if not isinstance(hip_sequence, str) or sorted(hip_sequence) != ["x", "y", "z"]:
+        raise InputError(f"metadata character.body.hip_sequence: {hip_sequence!r} must order the axes x, y and z")
     return CharacterBody(dims, masses, coms, limits, fixed, data.get("robot"), data.get("robot_config"),
                          data.get("robot_config_sha256"), leg_reach, seat_half,
-                         data.get("palm_gap"), tuple(str(d) for d in data.get("planning_only", [])))  # fmt: skip
+                         data.get("palm_gap"), tuple(str(d) for d in data.get("planning_only", [])),
+                         hip_sequence)  # fmt: skip

@@ -67,7 +67,7 @@ def bvh_text(skeleton: Skeleton, joint_positions: np.ndarray, root_position: np.
             lines.append(f"{pad}JOINT {s.name}")
             lines.append(pad + "{")
             lines.append(f"{pad}  OFFSET {_vec(s.offset)}")
-            names = " ".join(f"{_TO_BVH[a]}rotation" for a in joint_channel_order(s.order))
+            names = " ".join(f"{_TO_BVH[a]}rotation" for a in joint_channel_order(s.composition))
             lines.append(f"{pad}  CHANNELS 3 {names}")
         for c in children[i]:
             emit(c, depth + 1)
@@ -89,8 +89,8 @@ def bvh_text(skeleton: Skeleton, joint_positions: np.ndarray, root_position: np.
         if s.parent < 0:
             continue
         sl = skeleton.dof_slice(s.name)
-        block = np.zeros((T, 3))
-        block[:, : sl.stop - sl.start] = np.degrees(q[:, sl])
+        block = np.zeros((T, 3))  # the channels in composition order (a robot's hip: yaw, roll, pitch)
+        block[:, : sl.stop - sl.start] = np.degrees(q[:, [sl.start + k for k in s.permutation]])
         cols.append(block)
     data = np.concatenate(cols, axis=1)
     lines += ["MOTION", f"Frames: {T}", f"Frame Time: {frame_time:.6f}"]

@@ -261,4 +261,21 @@ def _build_character_body(config: RobotConfig) -> CharacterBody:
         leg_reach = min(1.0, (body.stand_pelvis_height - leg.ankle_height) / (leg.thigh_length + leg.shank_length))
     planning_only = tuple(d for d in FREE_WITHOUT_ROBOT_JOINT if d in dofs)
     return CharacterBody(dims, masses, coms, limits, fixed, config.name, str(config.path), sha256_file(config.path),
-                         leg_reach, seat, _forearm_radius(model, body), planning_only)  # fmt: skip
+                         leg_reach, seat, _forearm_radius(model, body), planning_only,
+                         hip_sequence(body, config))  # fmt: skip
+
+
+_DOF_AXIS = {"hip_flex": "y", "hip_abd": "x", "hip_rot": "z"}
+
+
+def hip_sequence(body: RobotBody, config: RobotConfig) -> str:
+    """The character hip's composition order that makes its angles the robot's joint angles: the axes of the
+    character DOFs the left hip's joints drive, in the MJCF's chain order from the pelvis (the OP3: yaw,
+    roll, pitch, ``"zxy"``), then any axis no joint drives (a DOF held at zero, wherever it composes).
+
+    With the human order (flexion first) the OP3's hip angles were another rotation than the robot's: the
+    planner checked its ranges on angles the robot never takes, and the retarget's posture prior pulled the
+    torso 20-90 degrees off the planned orientation on op3/ladder_climb."""
+    driven = {joint: dof for dof, (joint, _) in _joint_map(config).items()}
+    axes = [_DOF_AXIS[driven[j][2:]] for j in body.legs["l"].hip_joints if driven.get(j, "")[2:] in _DOF_AXIS]
+    return "".join(axes) + "".join(a for a in "yxz" if a not in axes)

@@ -70,6 +70,16 @@ def _unit(v: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
     return out
 
 
+def proximal_angles(R_relative: np.ndarray, sequence: str = "yxz") -> np.ndarray:
+    """(T, 3) flexion (y), abduction (x) and axial rotation (z) of a ball joint whose rotation
+    ``R_relative`` (T,3,3) composes its axes in ``sequence`` from the parent outward (a human's hip and
+    shoulder: ``"yxz"``; the OP3's hip: yaw, roll, pitch, ``"zxy"``)."""
+    angles = matrix_to_euler(R_relative, sequence)
+    if sequence == "yxz":
+        return angles
+    return angles[..., [sequence.index(axis) for axis in "yxz"]]
+
+
 def leg_ik_pose(
     R_pelvis: np.ndarray,
     p_hip: np.ndarray,
@@ -77,11 +87,13 @@ def leg_ik_pose(
     R_foot: np.ndarray,
     thigh: float,
     shank: float,
+    hip_sequence: str = "yxz",
 ) -> LimbSolution:
     """Leg angles reaching an ankle position with a foot rotation.
 
-    R_pelvis (T,3,3); p_hip (T,3) hip joint centre; p_ankle (T,3); R_foot (T,3,3).
-    Returns angles (T, 6): hip_flex, hip_abd, hip_rot (order yxz), knee, ank_flex, ank_inv (yx).
+    R_pelvis (T,3,3); p_hip (T,3) hip joint centre; p_ankle (T,3); R_foot (T,3,3); ``hip_sequence``: the
+    hip's composition order (:func:`proximal_angles`). Returns angles (T, 6): hip_flex, hip_abd, hip_rot,
+    knee, ank_flex, ank_inv (the ankle composes yx).
     """
     a, b = float(thigh), float(shank)
     r = np.einsum("tji,tj->ti", R_foot, p_hip - p_ankle)  # hip seen from the foot frame
@@ -94,7 +106,7 @@ def leg_ik_pose(
     R_thigh = (
         R_foot @ rot_x(-inv) @ rot_y(-(flex + k))
     )  # = R_shank @ R_y(-k), R_shank = R_foot R_x(-inv) R_y(-flex)
-    hip = matrix_to_euler(np.swapaxes(R_pelvis, -1, -2) @ R_thigh, "yxz")
+    hip = proximal_angles(np.swapaxes(R_pelvis, -1, -2) @ R_thigh, hip_sequence)
     angles = np.concatenate([hip, k[:, None], flex[:, None], inv[:, None]], axis=1)
     return LimbSolution(angles, np.maximum(d_raw - (a + b), 0.0))
 
@@ -107,6 +119,7 @@ def planar_limb_ik(
     distal: float,
     pole: np.ndarray,
     bend: float,
+    sequence: str = "yxz",
 ) -> LimbSolution:
     """Two-segment limb (segments along -z at rest) reaching ``p_target`` in the plane of ``pole``.
 
@@ -114,7 +127,8 @@ def planar_limb_ik(
     leg, thorax for an arm); p_base (T,3) the proximal joint; p_target (T,3) the end of the
     distal segment; pole (T,3) world direction the middle joint is pushed toward;
     bend = +1 for a knee (hinge angle >= 0), -1 for an elbow (hinge angle <= 0).
-    Returns angles (T, 4): proximal flex, abd, rot (order yxz) and the hinge angle.
+    Returns angles (T, 4): proximal flex, abd, rot (composed in ``sequence``, :func:`proximal_angles`)
+    and the hinge angle.
     """
     a, b = float(proximal), float(distal)
     dvec = p_target - p_base
@@ -133,7 +147,7 @@ def planar_limb_ik(
     x_p = _unit(-bend * s_perp, fallback)
     y_p = _cross(z_p, x_p)
     R_prox = np.stack([x_p, y_p, z_p], axis=-1)
-    angles = matrix_to_euler(np.swapaxes(R_parent, -1, -2) @ R_prox, "yxz")
+    angles = proximal_angles(np.swapaxes(R_parent, -1, -2) @ R_prox, sequence)
     hinge = bend * knee_angle(a, b, d)
     return LimbSolution(
         np.concatenate([angles, hinge[:, None]], axis=1), np.maximum(d_raw - (a + b), 0.0), R_prox, p_mid

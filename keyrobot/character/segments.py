@@ -19,6 +19,8 @@ class Segment:
 
     offset: (3,) [m] position of this segment's joint in the parent frame.
     com: (3,) [m] centre of mass in this segment's frame.
+    order: the axis of each DOF, in the order of ``dofs``; sequence: the axes in the order the rotations
+    compose from the parent outward ("" = ``order``; a robot's hip: ``"zxy"``, yaw then roll then pitch).
     """
 
     name: str
@@ -29,6 +31,17 @@ class Segment:
     offset: np.ndarray
     mass_fraction: float
     com: np.ndarray
+    sequence: str = ""
+
+    @property
+    def composition(self) -> str:
+        """The axes in composition order (``sequence``, else ``order``)."""
+        return self.sequence or self.order
+
+    @property
+    def permutation(self) -> tuple[int, ...]:
+        """Indices into ``dofs`` in composition order."""
+        return tuple(self.order.index(axis) for axis in self.composition)
 
 
 def _limb_segments(side: str, d: Dimensions, first: int) -> list[Segment]:

@@ -74,9 +74,10 @@ def _body_segments(body: CharacterBody) -> tuple[Segment, ...]:
         raise InputError(f"character body lacks the mass or centre of mass of segments: {', '.join(missing)}")
     total = body.mass
     return tuple(
-        replace(s, mass_fraction=body.segment_masses[s.name] / total, com=np.asarray(body.segment_coms[s.name], float))
+        replace(s, mass_fraction=body.segment_masses[s.name] / total, com=np.asarray(body.segment_coms[s.name], float),
+                sequence=body.hip_sequence if s.name.endswith("_thigh") else s.sequence)
         for s in segments
-    )
+    )  # fmt: skip
 
 
 class SegmentTransforms(NamedTuple):
@@ -126,6 +127,8 @@ class Skeleton:
             self.dims = body.dims
             self.segments = _body_segments(body)
         self.segment_names = tuple(s.name for s in self.segments)
+        self.hip_sequence = "yxz" if body is None else body.hip_sequence
+        """The hip's rotation axes from the pelvis outward (``CharacterBody.hip_sequence``)."""
         self.joint_names = tuple(dof for s in self.segments for dof in s.dofs)
         self._seg_index = {n: i for i, n in enumerate(self.segment_names)}
         self._joint_index = {n: i for i, n in enumerate(self.joint_names)}
@@ -242,10 +245,12 @@ class Skeleton:
             self._rot_cos[k, i, i] = self._rot_cos[k, j, j] = 1.0
             self._rot_sin[k, i, j], self._rot_sin[k, j, i] = -1.0, 1.0
         # Segments grouped by DOF count: (segment indices, first DOF column of each).
+        # per DOF count: (segment indices, (S, n) DOF columns of each in composition order)
         self._by_count = {}
         for n in (1, 2, 3):
             segs = [i for i, seg in enumerate(self.segments) if len(seg.dofs) == n]
-            self._by_count[n] = (np.array(segs, int), np.array([self._dof_slices[i][0] for i in segs], int))
+            columns = [[self._dof_slices[i][0] + k for k in self.segments[i].permutation] for i in segs]
+            self._by_count[n] = (np.array(segs, int), np.array(columns, int).reshape(len(segs), n))
         # Tree levels: every segment of a level has its parent in an earlier level.
         depth = [0] * len(self.segments)
         for i, seg in enumerate(self.segments):
@@ -264,12 +269,12 @@ class Skeleton:
         T = q.shape[0]
         out = np.empty((T, len(self.segments), 3, 3))
         out[:, 0] = np.eye(3)
-        segs, first = self._by_count[1]
-        out[:, segs] = E[:, first]
-        segs, first = self._by_count[2]
-        out[:, segs] = E[:, first] @ E[:, first + 1]
-        segs, first = self._by_count[3]
-        out[:, segs] = E[:, first] @ E[:, first + 1] @ E[:, first + 2]
+        segs, cols = self._by_count[1]
+        out[:, segs] = E[:, cols[:, 0]]
+        segs, cols = self._by_count[2]
+        out[:, segs] = E[:, cols[:, 0]] @ E[:, cols[:, 1]]
+        segs, cols = self._by_count[3]
+        out[:, segs] = E[:, cols[:, 0]] @ E[:, cols[:, 1]] @ E[:, cols[:, 2]]
         return out
 
     def _check(self, joint_positions, root_position, root_orientation):

@@ -173,7 +173,7 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             R_foot = rot_z(yaws) @ rot_y(lift)
             ankle = balls - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
             sol = leg_ik_pose(
-                R_root[frames], root[frames] + offs[side][frames], ankle, R_foot, d.thigh, d.shank
+                R_root[frames], root[frames] + offs[side][frames], ankle, R_foot, d.thigh, d.shank, sk.hip_sequence
             )
             q[frames, a : a + 6] = sol.angles
             toe = sk.joint_index(f"{side}_toe")
@@ -188,7 +188,8 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             u = np.where(first, rotation_progress(times[fr], times[f0], times[f1], lag=0.15, lead=0.0),
                          rotation_progress(times[fr], times[f1], times[f2], lag=0.0, lead=0.3))  # fmt: skip
             R_foot = np.where(first[:, None, None], slerp_matrix(Rk[0], Rk[1], u), slerp_matrix(Rk[1], Rk[2], u))
-            sol = leg_ik_pose(R_root[fr], root[fr] + offs[side][fr], bezier(P, s), R_foot, d.thigh, d.shank)
+            sol = leg_ik_pose(R_root[fr], root[fr] + offs[side][fr], bezier(P, s), R_foot, d.thigh, d.shank,
+                              sk.hip_sequence)  # fmt: skip
             q[fr, a : a + 6] = sol.angles
             # In the air the ankle angles do not move the ankle: keep them within the joint limits
             # (or within the swing's end values, so the ends stay continuous).

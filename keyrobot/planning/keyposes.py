@@ -258,7 +258,7 @@ class PoseBuilder:
             if eff in lifts and (free_heel or contacts[eff].ref.endswith("_toe")) and not contacts[eff].flat:
                 lg = goal.legs[side]
                 sol = leg_ik_pose(
-                    R_root, roots + offs[side], lg.ankle, lg.R_foot, sk.dims.thigh, sk.dims.shank
+                    R_root, roots + offs[side], lg.ankle, lg.R_foot, sk.dims.thigh, sk.dims.shank, sk.hip_sequence
                 )
                 lg.solution = sol
                 ank_flex = sol.angles[:, 4]

@@ -112,12 +112,12 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
         six = (
             lg.solution
             if lg.solution is not None and not free.any()
-            else leg_ik_pose(R_root, hip, ankle, lg.R_foot, d.thigh, d.shank)
+            else leg_ik_pose(R_root, hip, ankle, lg.R_foot, d.thigh, d.shank, sk.hip_sequence)
         )
         angles, leg_excess = six.angles, six.excess
         if lg.planar.any():
             pole = lg.R_foot[:, :, 0] * np.array([1.0, 1.0, 0.0])
-            planar = planar_limb_ik(R_root, hip, ankle, d.thigh, d.shank, pole, 1.0)
+            planar = planar_limb_ik(R_root, hip, ankle, d.thigh, d.shank, pole, 1.0, sk.hip_sequence)
             flat = np.concatenate([planar.angles, np.zeros((N, 2))], 1)
             angles = np.where(lg.planar[:, None], flat, angles)
             leg_excess = np.where(lg.planar, planar.excess, leg_excess)

@@ -20,7 +20,7 @@ from keyrobot.planning.synthesize import synthesize
 bvhio = pytest.importorskip("bvhio")
 
 
-@pytest.mark.parametrize("scenario", ["chair_sit", "box_step_up"])
+@pytest.mark.parametrize("scenario", ["chair_sit", "box_step_up", "op3/bicycle_mount"])  # op3: a hip composed yaw, roll, pitch
 def test_bvhio_world_positions_match_forward_kinematics(tmp_path: Path, scenario: str) -> None:
     motion = synthesize(load_scenario(scenario)).motion
     skeleton = Skeleton.from_metadata(motion.metadata["character"])

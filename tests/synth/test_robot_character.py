@@ -87,3 +87,56 @@ def test_scenario_names_the_robot_or_a_height() -> None:
     }  # fmt: skip
     with pytest.raises(ConfigError, match="either 'height'"):
         parse_scenario(data)
+
+
+@pytest.mark.parametrize("config_name", ["op3", "tests/robots/kr2/kr2.toml"])
+def test_the_characters_leg_angles_are_the_robots_joint_angles(config_name: str) -> None:
+    """The same leg angles turn the character's foot and the robot's foot alike relative to the pelvis: the
+    hip composes its rotations in the robot's chain order (the OP3's yaw, roll, pitch), so the planner's
+    ranges are checked on the angles the servos take."""
+    import mujoco
+
+    from keyrobot.retarget.config import load_retarget_config
+
+    config = load_robot_config(config_name)
+    body = robot_character_body(config)
+    assert body.hip_sequence == "zxy"
+    sk = Skeleton.from_body(body)
+    mapping = {j.source: (j.joint, j.sign) for j in load_retarget_config(config).joints if j.source}
+    model = mujoco.MjModel.from_xml_path(str(config.mjcf_path))
+    data = mujoco.MjData(model)
+    foot = model.body(robot_body_of_foot(config)).id
+    base = model.body(model.jnt_bodyid[0]).id if model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE else 1
+    rng = np.random.default_rng(7)
+    dofs = ["l_hip_flex", "l_hip_abd", "l_hip_rot", "l_knee", "l_ank_flex", "l_ank_inv"]
+
+    def relative(q_char: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tf = sk.forward_kinematics(q_char[None], np.zeros((1, 3)), IDENTITY)
+        R_char = tf.rotations[0, tf.names.index("l_foot")]
+        data.qpos[:] = model.qpos0
+        for dof in dofs:
+            joint, sign = mapping[dof]
+            data.qpos[model.jnt_qposadr[model.joint(joint).id]] = sign * q_char[sk.joint_index(dof)]
+        mujoco.mj_kinematics(model, data)
+        R_robot = data.xmat[base].reshape(3, 3).T @ data.xmat[foot].reshape(3, 3)
+        return R_char, R_robot
+
+    R_char0, R_robot0 = relative(np.zeros(len(sk.joint_names)))
+    worst = 0.0
+    for _ in range(20):
+        q = np.zeros(len(sk.joint_names))
+        for dof in dofs:
+            j = sk.joint_index(dof)
+            q[j] = rng.uniform(sk.lower[j], sk.upper[j])
+        R_char, R_robot = relative(q)
+        # each rotation relative to its own zero pose (the frames' axes may be named differently)
+        difference = (R_char @ R_char0.T) - (R_robot @ R_robot0.T)
+        worst = max(worst, float(np.abs(difference).max()))
+    assert worst < 1e-9
+
+
+def robot_body_of_foot(config) -> str:
+    """The MJCF body of the left foot (the last body of the left leg's chain)."""
+    from keyrobot.robot_body import robot_body
+
+    return robot_body(config).legs["l"].foot_bodies[0]
