@@ -12,6 +12,10 @@ import pytest
 
 from keyrobot.motion import Motion
 
+# One robust-sweep thread per process: pytest-xdist already runs a worker per core, and a sweep on every core
+# beside a real-time emulator (the twin) starved it until a status packet timed out.
+os.environ.setdefault("KEYROBOT_THREADS", "1")
+
 
 def make_motion(frames: int = 5, joints: int = 3, kind: str = "character") -> Motion:
     """A small valid motion with two effectors and a ground target."""

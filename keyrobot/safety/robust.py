@@ -125,12 +125,23 @@ def variant_count(run: DryRun, options: DryRunOptions) -> int:
     return int(run.thresholds.robust_variants) if options.robust is None else int(options.robust)
 
 
+THREADS_ENV = "KEYROBOT_THREADS"
+"""Environment variable: the most threads the robust sweep uses (default: the cores this process may use).
+The test suite sets 1: it already runs one worker per core, and a real-time emulator beside a sweep on every
+core was starved of CPU (a servo's status packet timed out)."""
+
+
 def available_cores() -> int:
-    """The cores this process may run on (its affinity mask where the OS has one)."""
+    """The threads the robust sweep may use: the cores this process may run on (its affinity mask where the
+    OS has one), at most ``KEYROBOT_THREADS`` when that is set to a positive integer."""
     try:
-        return max(1, len(os.sched_getaffinity(0)))
+        cores = max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
+        cores = max(1, os.cpu_count() or 1)
+    limit = os.environ.get(THREADS_ENV, "").strip()
+    if limit.isdigit() and int(limit) > 0:
+        return min(cores, int(limit))
+    return cores
 
 
 def run_robust(run: DryRun, options: DryRunOptions) -> dict[str, Any]:

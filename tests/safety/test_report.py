@@ -77,6 +77,21 @@ def test_robust_variants_on_threads_give_the_serial_results(saved, monkeypatch):
     assert [r["variant"] for r in threaded["results"]] == [0, 1, 2]
 
 
+def test_the_robust_threads_follow_the_affinity_and_the_environment_limit(monkeypatch):
+    import keyrobot.safety.robust as robust
+
+    monkeypatch.setattr(robust.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
+    monkeypatch.delenv(robust.THREADS_ENV, raising=False)
+    assert robust.available_cores() == 4
+    monkeypatch.setenv(robust.THREADS_ENV, "2")
+    assert robust.available_cores() == 2
+    monkeypatch.setenv(robust.THREADS_ENV, "9")
+    assert robust.available_cores() == 4
+    for ignored in ("0", "-1", "two", ""):
+        monkeypatch.setenv(robust.THREADS_ENV, ignored)
+        assert robust.available_cores() == 4
+
+
 def test_robust_seed_changes_the_perturbations(saved):
     path = saved("stand", M.hold_stand)
     first = dry_run(path, options=DryRunOptions(robust=2, seed=0))["robust"]["results"]
