@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
-import fcntl
-import json
 import os
-from pathlib import Path
 
-import numpy as np
-import pytest
+# One thread per worker process: pytest-xdist already runs a worker per core, and the playback tests keep
+# real time (emulated bus, the twin's physics). A robust sweep on every core beside the twin starved it until
+# a status packet timed out; BLAS and the software renderer (llvmpipe) would spawn a thread per core too.
+# Set before numpy loads its BLAS.
+for _variable in ("KEYROBOT_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
 
-from keyrobot.motion import Motion
+import fcntl  # noqa: E402
+import json  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-# One robust-sweep thread per process: pytest-xdist already runs a worker per core, and a sweep on every core
-# beside a real-time emulator (the twin) starved it until a status packet timed out.
-os.environ.setdefault("KEYROBOT_THREADS", "1")
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from keyrobot.motion import Motion  # noqa: E402
 
 
 def make_motion(frames: int = 5, joints: int = 3, kind: str = "character") -> Motion:
