@@ -6,9 +6,10 @@ import os
 
 # One thread per worker process: pytest-xdist already runs a worker per core, and the playback tests keep
 # real time (emulated bus, the twin's physics). A robust sweep on every core beside the twin starved it until
-# a status packet timed out; BLAS and the software renderer (llvmpipe) would spawn a thread per core too.
+# a status packet timed out; BLAS would spawn a thread per core too. (Not llvmpipe: the twin films in real
+# time, and a one-thread software renderer left its physics behind until play stopped on the watchdog.)
 # Set before numpy loads its BLAS.
-for _variable in ("KEYROBOT_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS"):
+for _variable in ("KEYROBOT_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")
 
 import fcntl  # noqa: E402
