@@ -2,24 +2,19 @@
 
 from __future__ import annotations
 
+import fcntl
+import json
 import os
+from pathlib import Path
 
-# One thread per worker process: pytest-xdist already runs a worker per core, and the playback tests keep
-# real time (emulated bus, the twin's physics). A robust sweep on every core beside the twin starved it until
-# a status packet timed out; BLAS would spawn a thread per core too. (Not llvmpipe: the twin films in real
-# time, and a one-thread software renderer left its physics behind until play stopped on the watchdog.)
-# Set before numpy loads its BLAS.
-for _variable in ("KEYROBOT_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+import numpy as np
+import pytest
 
-import fcntl  # noqa: E402
-import json  # noqa: E402
-from pathlib import Path  # noqa: E402
+from keyrobot.motion import Motion
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from keyrobot.motion import Motion  # noqa: E402
+# The robust sweep on one thread per worker (read when a sweep starts): pytest-xdist already runs a worker per
+# core, and a sweep on both cores beside the twin's real-time physics starved it until a status packet timed out.
+os.environ.setdefault("KEYROBOT_THREADS", "1")
 
 
 def make_motion(frames: int = 5, joints: int = 3, kind: str = "character") -> Motion:
