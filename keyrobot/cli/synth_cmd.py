@@ -90,15 +90,6 @@ def run(args: argparse.Namespace) -> int:
     finally:
         for tmp, _ in pending:
             tmp.unlink(missing_ok=True)
-    excess = m.metadata.get("range_excess")
-    if excess:
-        print(
-            f"keyrobot synth: note: the plan leaves {result.skeleton.robot}'s joint ranges by up to {excess['past']:.2f} "
-            f"rad ({excess['joint']} = {excess['value']:.2f} rad at {excess['time']:.2f} s, range "
-            f"[{excess['range'][0]:.2f}, {excess['range'][1]:.2f}]; {excess['frames']} of {excess['of']} frames more "
-            "than 0.05 rad past): the retarget holds the robot's limits and cannot follow it there",
-            file=sys.stderr,
-        )
     counts: dict[str, int] = {}
     for kp in result.keyposes:
         counts[kp.name] = counts.get(kp.name, 0) + 1

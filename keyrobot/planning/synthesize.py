@@ -8,8 +8,6 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from keyrobot.character.skeleton import Skeleton
 from keyrobot.errors import InputError
 from keyrobot.motion import Motion, new_provenance
@@ -115,7 +113,6 @@ def synthesize(
                                 robot_config=None if body is None else body.robot_config,
                                 robot_config_sha256=None if body is None else body.robot_config_sha256)  # fmt: skip
     metadata = {
-        "range_excess": range_excess(skeleton, traj.q, traj.times),
         "character": skeleton.to_metadata(),
         "keyposes": keypose_metadata(keyposes, traj.key_frames),
         "quasi_static": quasi,
@@ -131,30 +128,6 @@ def synthesize(
     return Synthesis(
         motion, keyposes, traj, skeleton, scenario, {"planning": t1 - t0, "interpolation": t2 - t1}
     )
-
-
-RANGE_NOTE = 0.05
-"""[rad] a plan on a robot's body further than this past a joint's range is reported (``range_excess``)."""
-
-
-def range_excess(skeleton: Any, q: np.ndarray, times: np.ndarray) -> dict[str, Any] | None:
-    """On a robot's body: the plan's worst excess over the ranges of the DOFs the robot's joints drive
-    (``joint``, its value and range [rad], ``past`` [rad], ``time`` [s], ``frames`` more than RANGE_NOTE past,
-    of ``of``); None for a human or when no frame is more than RANGE_NOTE past. The retarget holds the
-    robot's limits, so it cannot follow the plan where it is (the swing legs of op3/ladder_climb)."""
-    if skeleton.robot is None:
-        return None
-    driven = ~skeleton.fixed & np.array([not skeleton.fixed_in_robot(n) for n in skeleton.joint_names])
-    over = np.where(driven, np.maximum(skeleton.lower - q, q - skeleton.upper), 0.0)
-    frames = int(np.count_nonzero(over.max(axis=1) > RANGE_NOTE))
-    if frames == 0:
-        return None
-    f, j = np.unravel_index(int(np.argmax(over)), over.shape)
-    return {
-        "joint": skeleton.joint_names[j], "value": round(float(q[f, j]), 4),
-        "range": [round(float(skeleton.lower[j]), 4), round(float(skeleton.upper[j]), 4)],
-        "past": round(float(over[f, j]), 4), "time": round(float(times[f]), 4), "frames": frames, "of": len(q),
-    }  # fmt: skip
 
 
 def scenario_digest(data: dict[str, Any]) -> str:

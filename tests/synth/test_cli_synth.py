@@ -152,16 +152,3 @@ def test_a_stool_too_low_for_the_robots_hips_fails_in_synth_naming_the_joint(tmp
     message = err.split("error: ", 1)[1]
     assert message.startswith("pelvis: chair.seat cannot be held at the goal key-pose: "), message
     assert re.search(r"[lr]_hip_flex would need -1\.\d\d rad, 0\.\d\d rad past its range \[-1\.68, 0\.42\] rad", message)
-
-
-def test_synth_notes_a_plan_past_the_robots_ranges(tmp_path, capsys):
-    """op3/box_step_up's swing ankle leaves the OP3's range for a moment: synth writes the motion (exit 0) and
-    says by how much, where and when; op3/chair_stand, inside its ranges, prints no note."""
-    assert main(["synth", "op3/box_step_up", "-o", str(tmp_path / "box.npz")]) == 0
-    err = capsys.readouterr().err
-    note = re.search(r"the plan leaves op3's joint ranges by up to ([0-9.]+) rad \((\w+) = ", err)
-    assert note is not None, err
-    excess = load_motion(tmp_path / "box.npz").metadata["range_excess"]
-    assert float(note.group(1)) == pytest.approx(excess["past"], abs=0.005) and note.group(2) == excess["joint"]
-    assert main(["synth", "op3/chair_stand", "-o", str(tmp_path / "chair.npz")]) == 0
-    assert "joint ranges" not in capsys.readouterr().err

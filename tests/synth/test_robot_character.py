@@ -140,15 +140,3 @@ def robot_body_of_foot(config) -> str:
     from keyrobot.robot_body import robot_body
 
     return robot_body(config).legs["l"].foot_bodies[0]
-
-
-def test_a_plan_past_the_robots_ranges_is_reported() -> None:
-    """op3/ladder_climb's swing legs leave the OP3's hip range (the plan, not a rounding): the motion says so,
-    and synth prints it; op3/chair_stand stays inside, and a human has no robot ranges."""
-    from keyrobot.planning.synthesize import synthesize
-
-    ladder = synthesize(load_scenario("op3/ladder_climb")).motion.metadata["range_excess"]
-    assert ladder["joint"].endswith("_hip_flex") and ladder["past"] > 1.0
-    assert ladder["range"][0] <= ladder["range"][1] and 0 < ladder["frames"] <= ladder["of"]
-    assert synthesize(load_scenario("op3/chair_stand")).motion.metadata["range_excess"] is None
-    assert synthesize(load_scenario("chair_stand")).motion.metadata["range_excess"] is None
