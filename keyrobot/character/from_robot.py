@@ -273,9 +273,9 @@ def hip_sequence(body: RobotBody, config: RobotConfig) -> str:
     character DOFs the left hip's joints drive, in the MJCF's chain order from the pelvis (the OP3: yaw,
     roll, pitch, ``"zxy"``), then any axis no joint drives (a DOF held at zero, wherever it composes).
 
-    With the human order (flexion first) the OP3's hip angles were another rotation than the robot's: the
-    planner checked its ranges on angles the robot never takes, and the retarget's posture prior pulled the
-    torso 20-90 degrees off the planned orientation on op3/ladder_climb."""
+    With the human order (flexion first) the same three angles were another rotation than the robot's (up to
+    0.89 apart in the matrix): the planner checked the robot's ranges on angles its servos never take, and
+    the retarget's posture prior copied them onto the robot's joints."""
     driven = {joint: dof for dof, (joint, _) in _joint_map(config).items()}
     axes = [_DOF_AXIS[driven[j][2:]] for j in body.legs["l"].hip_joints if driven.get(j, "")[2:] in _DOF_AXIS]
     return "".join(axes) + "".join(a for a in "yxz" if a not in axes)

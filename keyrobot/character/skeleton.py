@@ -127,8 +127,6 @@ class Skeleton:
             self.dims = body.dims
             self.segments = _body_segments(body)
         self.segment_names = tuple(s.name for s in self.segments)
-        self.hip_sequence = "yxz" if body is None else body.hip_sequence
-        """The hip's rotation axes from the pelvis outward (``CharacterBody.hip_sequence``)."""
         self.joint_names = tuple(dof for s in self.segments for dof in s.dofs)
         self._seg_index = {n: i for i, n in enumerate(self.segment_names)}
         self._joint_index = {n: i for i, n in enumerate(self.joint_names)}
@@ -226,6 +224,11 @@ class Skeleton:
         """(S, 3) [m] each segment's centre of mass in its own frame."""
         return self._coms.copy()
 
+    @property
+    def hip_sequence(self) -> str:
+        """The hip's rotation axes from the pelvis outward (the thighs' composition order)."""
+        return self.segments[self._seg_index["l_thigh"]].composition
+
     def neutral(self, frames: int = 1) -> np.ndarray:
         """Joint positions of the neutral pose, (frames, J) zeros."""
         return np.zeros((frames, len(self.joint_names)))
@@ -244,7 +247,6 @@ class Skeleton:
             self._rot_const[k, axis, axis] = 1.0
             self._rot_cos[k, i, i] = self._rot_cos[k, j, j] = 1.0
             self._rot_sin[k, i, j], self._rot_sin[k, j, i] = -1.0, 1.0
-        # Segments grouped by DOF count: (segment indices, first DOF column of each).
         # per DOF count: (segment indices, (S, n) DOF columns of each in composition order)
         self._by_count = {}
         for n in (1, 2, 3):
