@@ -10,6 +10,7 @@ and the caller is told why. Threads started while it is on inherit the policy.
 
 from __future__ import annotations
 
+import gc
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -59,3 +60,20 @@ def is_realtime() -> bool:
     """True when the calling thread runs SCHED_FIFO or SCHED_RR."""
     policy = getattr(os, "sched_getscheduler", lambda pid: 0)(0)
     return policy in (getattr(os, "SCHED_FIFO", -1), getattr(os, "SCHED_RR", -1))
+
+
+@contextmanager
+def short_collector_pauses() -> Iterator[None]:
+    """Collect once, then keep every object alive now out of the garbage collector's later passes.
+
+    A full (generation 2) collection walks every object the process holds: in ``keyrobot demo`` (synth,
+    retarget and the dry-run in one process, 125,000 objects) one took 97 ms on a quiet machine, and under
+    load it held the playback loop longer than the 100 ms bus watchdog. Frozen objects are never walked, so
+    the collections during the stream see only what the stream allocates. The collector stays on.
+    """
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()

@@ -90,6 +90,30 @@ def shipped_pipeline(tmp_path_factory: pytest.TempPathFactory):
     return get
 
 
+# Modules whose tests stream at a fixed rate against a servo process that keeps wall-clock time (the emulated
+# bus, the physics twin), or that render with llvmpipe on every core. They share one pytest-xdist worker, one
+# after another: two of them side by side on a 2-core machine starved each other until slots were skipped or a
+# bus watchdog tripped (5 of 7 fresh-clone runs of the fourth session failed so, each on a different test).
+WALL_CLOCK_GROUP = "wall-clock"
+WALL_CLOCK_MODULES = (
+    "tests/twin/test_play_twin.py",
+    "tests/twin/test_cli_twin.py",
+    "tests/twin/test_faults_twin.py",
+    "tests/twin/test_sdk_physics.py",
+    "tests/playback/test_emulator.py",
+    "tests/playback/test_port_faults.py",
+    "tests/playback/test_realtime.py",
+    "tests/playback/test_pipeline.py",
+    "tests/test_demo.py",
+    "tests/test_readme.py",
+    "tests/safety/test_cli.py",
+)
+
+
+def _runs_against_the_wall_clock(item: pytest.Item) -> bool:
+    return item.nodeid.split("::")[0] in WALL_CLOCK_MODULES
+
+
 def _uses_module_fixture(item: pytest.Item) -> bool:
     info = getattr(item, "_fixtureinfo", None)
     defs = getattr(info, "name2fixturedefs", {}) if info is not None else {}
@@ -99,6 +123,7 @@ def _uses_module_fixture(item: pytest.Item) -> bool:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Scheduling for pytest-xdist (``--dist loadgroup``, pyproject.toml), the same in a serial run.
 
+    - The wall-clock modules (``WALL_CLOCK_MODULES``) are one group, run first, on one worker.
     - A module with a module-scoped fixture is one ``xdist_group`` (unless it names its own), so the
       fixture is built once and its tests see the state they would in a serial run.
     - Units (a group, else a test) holding a test marked ``slow`` run first, the longest first
@@ -107,7 +132,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     """
 
     for item in items:
-        if item.get_closest_marker("xdist_group") is None and _uses_module_fixture(item):
+        if _runs_against_the_wall_clock(item):
+            item.add_marker(pytest.mark.xdist_group(WALL_CLOCK_GROUP), append=False)
+        elif item.get_closest_marker("xdist_group") is None and _uses_module_fixture(item):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
 
     def unit(item: pytest.Item) -> str:  # what loadgroup hands a worker at once: a group, else one test
@@ -116,7 +143,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             return item.nodeid
         return str(group.args[0] if group.args else group.kwargs.get("name", "default"))
 
-    weight: dict[str, float] = {}
+    weight: dict[str, float] = {WALL_CLOCK_GROUP: float("inf")}  # the longest unit: it starts first
     for item in items:
         for mark in item.iter_markers("slow"):
             weight[unit(item)] = max(weight.get(unit(item), 0.0), float(mark.kwargs.get("seconds", 1.0)))

@@ -38,7 +38,7 @@ from keyrobot.playback.signals import StopFlag, stop_on_signals
 from keyrobot.playback.streamer import LoopSettings, Streamer, signal_verdict
 from keyrobot.playback.telemetry import Telemetry, TelemetrySummary
 from keyrobot.playback.trajectory import build_command_stream
-from keyrobot.realtime import realtime_scheduling
+from keyrobot.realtime import realtime_scheduling, short_collector_pauses
 
 DEFAULT_RATE_HZ = 125.0
 
@@ -294,7 +294,7 @@ def play(
         if options.confirm is not None and not options.confirm(ramp.duration_s):
             raise InputError("playback cancelled at the confirmation prompt; nothing moved")
         flag = StopFlag()
-        with stop_on_signals(flag, options.install_signal_handlers):
+        with stop_on_signals(flag, options.install_signal_handlers), short_collector_pauses():
             bus.write_goal_positions(np.clip(present, robot_config.lower, robot_config.upper))
             bus.set_torque(True)
             torque_was_on = True

@@ -55,6 +55,26 @@ def test_the_last_cycle_reads_the_pose_even_on_a_health_slot(setup):
     assert len(log["health_time_ns"]) >= 1
 
 
+def test_the_stream_runs_with_the_heap_frozen_and_thaws_it_after(setup, monkeypatch):
+    """Objects alive before the stream are out of the collector's passes while goals are written (a full
+    collection of a large process outlasted the bus watchdog), and back in them after."""
+    import gc
+
+    motion_path, config, bus = setup
+    frozen_during_writes: list[int] = []
+    write = bus.write_goal_positions
+
+    def recording_write(goals):
+        frozen_during_writes.append(gc.get_freeze_count())
+        return write(goals)
+
+    monkeypatch.setattr(bus, "write_goal_positions", recording_write)
+    before = gc.get_freeze_count()
+    assert play(motion_path, config, bus, options()).completed
+    assert min(frozen_during_writes) > before
+    assert gc.get_freeze_count() == before
+
+
 def test_relax_ramps_to_the_first_frame_and_switches_torque_off(setup):
     motion_path, config, bus = setup
     result = play(motion_path, config, bus, options(on_stop="relax"))

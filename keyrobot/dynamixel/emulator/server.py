@@ -11,6 +11,7 @@ moment the request was seen (the pty's own delivery time, ~30 us each way, comes
 from __future__ import annotations
 
 import contextlib
+import gc
 import math
 import os
 import random
@@ -305,6 +306,8 @@ def serve(conn: Any, setups: list[ServoSetup], wire_timing: bool, physics: Physi
         conn.send(("error", f"{type(error).__name__}: {error}"))
         return
     server.host_baud = None
+    gc.collect()
+    gc.freeze()  # the plant's model and the servos: never walked by a collection while packets wait
     conn.send(("ready", (os.ttyname(slave), problem) if realtime else os.ttyname(slave)))
     try:
         _serve_loop(conn, server, master, slave)
