@@ -11,6 +11,10 @@ from keyrobot.safety import DryRunOptions, dry_run
 from keyrobot.safety.checks import ALL_CHECKS
 from keyrobot.safety.report import failed_checks
 
+# The nominal run alone where a test judges one check of it: the robust sweep (six more runs) is tested in
+# test_report.py and by the nominal motions here.
+NOMINAL = DryRunOptions(robust=0)
+
 
 def _check(report, name):
     return next(c for c in report["checks"] if c["name"] == name)
@@ -66,7 +70,7 @@ def test_every_check_of_the_dry_run_is_shown_firing():
 
 @pytest.mark.parametrize("name, builder, args, expected, where, only", FIRING)
 def test_check_fires_on_motion_built_to_break_it(saved, name, builder, args, expected, where, only):
-    report = dry_run(saved(name, builder, *args))
+    report = dry_run(saved(name, builder, *args), options=NOMINAL)
     failed = failed_checks(report)
     assert report["verdict"] == "fail"
     assert expected in failed
@@ -78,21 +82,23 @@ def test_check_fires_on_motion_built_to_break_it(saved, name, builder, args, exp
 
 
 def test_fall_is_named_by_both_fall_checks(saved):
-    failed = failed_checks(dry_run(saved("fall_back", M.ankle_lean, -0.3)))
+    failed = failed_checks(dry_run(saved("fall_back", M.ankle_lean, -0.3), options=NOMINAL))
     assert {"fall_tilt", "fall_height", "balance"} <= set(failed)
 
 
 def test_thermal_proxy_fires_below_the_rms_torque(saved):
     path = saved("squat", M.squat)
-    nominal = _check(dry_run(path), "torque_thermal")
-    report = dry_run(path, options=DryRunOptions(thresholds={"continuous_torque": nominal["worst"] * 0.8}))
+    nominal = _check(dry_run(path, options=NOMINAL), "torque_thermal")
+    report = dry_run(
+        path, options=DryRunOptions(robust=0, thresholds={"continuous_torque": nominal["worst"] * 0.8})
+    )
     assert failed_checks(report) == ["torque_thermal"]
     assert _check(report, "torque_thermal")["where"] in ("l_knee", "r_knee")
 
 
 def test_balance_margin_near_zero_fails_nominal_lean(saved):
     # leaning onto the toes until the centre of pressure reaches the edge
-    report = dry_run(saved("lean_far", M.ankle_lean, 0.21))
+    report = dry_run(saved("lean_far", M.ankle_lean, 0.21), options=NOMINAL)
     assert "balance" in failed_checks(report)
     assert _check(report, "balance")["worst"] < 0.005
 
@@ -114,7 +120,7 @@ def test_first_frame_inside_an_object_is_a_penetration(op3, tmp_path):
         ],
     }
     motion.metadata["scene"] = {"objects": [box]}
-    report = dry_run(save_motion(motion, tmp_path / "inside.npz"))
+    report = dry_run(save_motion(motion, tmp_path / "inside.npz"), options=NOMINAL)
     check = _check(report, "penetration")
     assert not check["passed"] and check["where"] == "l_ank_roll_link/block"
     assert "planned first frame penetrates" in check["detail"] and check["time"] < 0
@@ -132,7 +138,7 @@ def test_planned_seat_contact_passes_and_unplanned_one_fails(op3, tmp_path):
     assert run.context.contact_force[-1, :, stool].sum() > 0.2 * run.context.weight  # the stool carries load
 
     seated.contact_targets[:, 2] = -1  # the same pose, but no pelvis contact planned
-    report = dry_run(save_motion(seated, tmp_path / "stool_unplanned.npz"))
+    report = dry_run(save_motion(seated, tmp_path / "stool_unplanned.npz"), options=NOMINAL)
     assert "unplanned_contact" in failed_checks(report)
     assert _check(report, "unplanned_contact")["where"] == "body_link/stool"
 
@@ -157,6 +163,6 @@ def test_a_joint_held_at_a_narrowed_limit_sags_beyond_it_in_the_simulation(tmp_p
     assert config.joint("l_knee").max_position == knee
     motion = M.deep_squat_hold(config, knee=knee, hold=1.0)
     motion.provenance["robot_config"] = str(config.path)
-    report = dry_run(save_motion(motion, tmp_path / "squat_at_limit.npz"), config)
+    report = dry_run(save_motion(motion, tmp_path / "squat_at_limit.npz"), config, NOMINAL)
     assert failed_checks(report) == ["joint_limits_sim"]  # commanded inside the limits: only the simulation
     assert _check(report, "joint_limits_sim")["where"] in ("l_knee", "r_knee")

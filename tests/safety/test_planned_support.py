@@ -9,8 +9,10 @@ import motions as M  # noqa: N812
 import numpy as np
 import pytest
 
-from keyrobot.safety import dry_run
+from keyrobot.safety import DryRunOptions, dry_run
 from keyrobot.safety.checks.support import FORCE_RATIO, TOUCH_FRACTION
+
+NOMINAL = DryRunOptions(robust=0)  # the check under test is the nominal run's
 
 WEIGHT = 3.15 * 9.81  # N, about the OP3's
 
@@ -31,8 +33,10 @@ def _check(report: dict) -> dict:
 
 
 def test_a_stand_whose_feet_carry_their_planned_load_passes(saved) -> None:
-    path = saved("stand_planned", lambda c: _with_plan(M.hold_stand(c), {"l_foot": WEIGHT / 2, "r_foot": WEIGHT / 2}))
-    report = dry_run(path)
+    path = saved(
+        "stand_planned", lambda c: _with_plan(M.hold_stand(c), {"l_foot": WEIGHT / 2, "r_foot": WEIGHT / 2})
+    )
+    report = dry_run(path, options=NOMINAL)
     check = _check(report)
     assert check["passed"] and check["worst"] == 0.0
     rows = {r["effector"]: r for r in report["planned_support"]}
@@ -44,8 +48,11 @@ def test_a_stand_whose_feet_carry_their_planned_load_passes(saved) -> None:
 
 
 def test_a_planned_hand_contact_that_never_touches_fails_naming_it(saved) -> None:
-    path = saved("stand_hand_in_air", lambda c: _with_plan(M.hold_stand(c), {"l_foot": WEIGHT / 2, "r_foot": WEIGHT / 2}, hand=True))
-    report = dry_run(path)
+    path = saved(
+        "stand_hand_in_air",
+        lambda c: _with_plan(M.hold_stand(c), {"l_foot": WEIGHT / 2, "r_foot": WEIGHT / 2}, hand=True),
+    )
+    report = dry_run(path, options=NOMINAL)
     check = _check(report)
     assert not check["passed"] and "planned_support" in report["failed"]
     assert check["where"] == "r_hand/ground"
@@ -55,8 +62,11 @@ def test_a_planned_hand_contact_that_never_touches_fails_naming_it(saved) -> Non
 
 
 def test_a_foot_loaded_far_beyond_what_it_carries_fails_naming_it(saved) -> None:
-    path = saved("stand_overplanned", lambda c: _with_plan(M.hold_stand(c), {"l_foot": 3 * WEIGHT, "r_foot": WEIGHT / 2}))
-    check = _check(dry_run(path))
+    path = saved(
+        "stand_overplanned",
+        lambda c: _with_plan(M.hold_stand(c), {"l_foot": 3 * WEIGHT, "r_foot": WEIGHT / 2}),
+    )
+    check = _check(dry_run(path, options=NOMINAL))
     assert not check["passed"] and check["where"] == "l_foot/ground"
     # about half the weight on the left foot against three planned: 1 - (0.5 / 3) / 0.33 ~ 0.5
     assert 0.3 < check["worst"] < 0.7
@@ -66,12 +76,13 @@ def test_support_is_judged_on_the_retarget_stance_not_on_a_label_the_contact_lea
     """A hand labelled on the ground (the labels may run longer than the IK's stance by a contact lead) that never
     touches fails; recorded as no stance of the retarget (``ik_stances`` lists only the feet), it is not planned
     support, and the check passes on the feet's stances."""
+
     def build(c):
         motion = _with_plan(M.hold_stand(c), {"l_foot": WEIGHT / 2, "r_foot": WEIGHT / 2}, hand=True)
         n = motion.num_frames
         stances = [["l_foot", "ground", 0, n], ["r_foot", "ground", 0, n]]
         return replace(motion, metadata={**motion.metadata, "ik_stances": stances})
 
-    report = dry_run(saved("stand_hand_lead_only", build))
+    report = dry_run(saved("stand_hand_lead_only", build), options=NOMINAL)
     assert _check(report)["passed"], _check(report)
     assert {r["effector"] for r in report["planned_support"]} == {"l_foot", "r_foot"}

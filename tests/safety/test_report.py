@@ -119,7 +119,7 @@ def _knife_edge(op3, motion_dir):
     for i in range(7):
         lean = 0.5 * (low + high)
         path = M.save(M.ankle_lean(op3, lean), motion_dir, f"knife_{i}")
-        report = dry_run(path)
+        report = dry_run(path, options=DryRunOptions(robust=0))  # nominally: the sweep is the test's
         if report["verdict"] == "pass":
             low, best = lean, (path, report)
         else:
