@@ -190,6 +190,9 @@ def retarget(
     else:
         T = len(motion.times)
         v_max = np.broadcast_to(v_max, (T, len(joint_columns)))
+        # what the servos' torque leaves for speed: the planned and the commanded joints alike
+        torque_limited = _torque_speed_limits(kin, robot_config, solved.qpos, None if sag is None else sag[1])
+        v_max = np.tile(torque_limited, (1, len(joint_columns) // torque_limited.shape[1]))
         a_max = np.broadcast_to(a_max, (T, len(joint_columns))).copy()
         # quasi-static stretches (weight shifts) move slower: at the full limits the dry-run's CoP
         # leaves the support polygon's 5 mm margin on box_step_up
@@ -258,6 +261,27 @@ def retarget(
     }
     robot_motion.metadata["retarget_report"] = report
     return robot_motion, report
+
+
+def _torque_speed_limits(
+    kin: RobotKinematics, robot_config: RobotConfig, qpos: np.ndarray, holding: np.ndarray | None
+) -> np.ndarray:
+    """(T, J) joint velocity limits [rad/s] within the dry-run's torque threshold (``[safety] max_torque``)
+    once the holding torques (T, J) [N m] (None: not computed, taken as 0) and the MJCF's joint damping and
+    armature have their share (``torque_speed``)."""
+    from keyrobot.retarget.torque_speed import BUDGET_FRACTION, torque_speed_limits
+    from keyrobot.safety.thresholds import config_thresholds
+
+    max_torque = config_thresholds(robot_config.sections.get("safety", {}), str(robot_config.path)).max_torque
+    model = kin.model
+    return torque_speed_limits(
+        robot_config.max_velocity,
+        robot_config.max_acceleration,
+        np.zeros((qpos.shape[0], len(kin.joint_dof))) if holding is None else holding,
+        model.dof_damping[kin.joint_dof],
+        model.dof_armature[kin.joint_dof],
+        BUDGET_FRACTION * max_torque,
+    )
 
 
 def _sag_compensation(
