@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from keyrobot.character.rotations import quat_multiply, quat_to_matrix
 from keyrobot.errors import InputError
 
 
@@ -62,6 +63,10 @@ class Geom:
     pos: np.ndarray
     quat: np.ndarray
     friction: float = 0.8
+    rotation: np.ndarray = field(init=False, repr=False, compare=False)  # (3, 3) of ``quat``
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rotation", quat_to_matrix(np.asarray(self.quat, float)))
 
     def to_dict(self) -> dict[str, Any]:
         """The ``geoms`` entry of docs/interfaces.md."""
@@ -91,17 +96,6 @@ def quat_z_to(direction: np.ndarray) -> np.ndarray:
 def quat_yaw(yaw: float) -> np.ndarray:
     """w-first quaternion of a rotation ``yaw`` [rad] about z."""
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-
-
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])  # fmt: skip
 
 
 SCALE_PARAM = Param(1.0, 0.01, 100.0, "", length=False)
@@ -183,7 +177,7 @@ class SceneObject:
                 g.type,
                 g.size,
                 R @ g.pos + self.position,
-                _qmul(qy, g.quat),
+                quat_multiply(qy, g.quat),
                 g.friction,
             )
             for g in self._local_geoms()

@@ -106,13 +106,7 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
 
 
 def _local(g: Geom, pts: np.ndarray) -> np.ndarray:
-    w, x, y, z = g.quat
-    R = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])  # fmt: skip
-    return (pts - g.pos) @ R
+    return (pts - g.pos) @ g.rotation
 
 
 def _geom_signed(g: Geom, pts: np.ndarray) -> np.ndarray:

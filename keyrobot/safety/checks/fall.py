@@ -5,14 +5,14 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from keyrobot.character.rotations import quat_to_matrix
 from keyrobot.safety.checks.base import Check, CheckResult
 from keyrobot.safety.context import Context
 
 
 def _z_axis(quat: np.ndarray) -> np.ndarray:
     """(N, 3) body z axis in the world of (N, 4) w-first quaternions."""
-    w, x, y, z = quat.T
-    return np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    return quat_to_matrix(quat)[:, :, 2]
 
 
 def _root_adr(ctx: Context) -> int:
