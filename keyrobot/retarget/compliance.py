@@ -39,30 +39,45 @@ def actuator_gains(model: mujoco.MjModel, joint_dof: np.ndarray) -> np.ndarray:
 TANGENTIAL_PENALTY = 10.0  # weight of a contact force's horizontal components against its vertical one
 
 
-def liftoff_shares(supporting: np.ndarray, times: np.ndarray, ramp: float) -> np.ndarray:
-    """(T, E) share in (0, 1] of the load an effector may take: it falls smoothly to MIN_SHARE over the
-    ``ramp`` [s] before each lift-off (not at the motion's end), 1 elsewhere.
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    return MIN_SHARE + (1 - MIN_SHARE) * x * x * (3 - 2 * x)
 
-    Our rule. The least-norm split of the weight over two feet loads a foot about to lift off until its
+
+def support_shares(supporting: np.ndarray, times: np.ndarray, unload: float, load: float = 0.0) -> np.ndarray:
+    """(T, E) share in (0, 1] of the load an effector may take: it falls smoothly to MIN_SHARE over the
+    ``unload`` [s] before each lift-off (not at the motion's end) and rises from MIN_SHARE over the ``load``
+    [s] after each touchdown (not at the motion's start), each over at most half the stance; 1 elsewhere.
+
+    Our rules. The least-norm split of the weight over two feet loads a foot about to lift off until its
     last frame, so the commanded (sag-compensated) pose presses it down and the load leaves it in one
     step at lift-off: on op3/box_step_up the trailing toe carried 10 N (a third of the weight) to the
     frame it rose, and slid 5-9 mm. The IK has the CoM over the remaining supports by then (the
-    look-ahead), so they can take the load; a lower share moves it there before the foot rises."""
+    look-ahead), so they can take the load; a lower share moves it there before the foot rises.
+    The same split gives a foot that has just landed its share at once, while the CoM is still over the
+    other foot: its leg's command moved the landing sole 3.5 mm forward and 2 mm inward of the plan on
+    op3/box_step_up, and at friction 0.50-0.59 the sole slid 5.6-6.5 mm on the box top once it carried load.
+    Loading it over ``load`` keeps its command on the plan until the weight comes."""
     share = np.ones(supporting.shape, float)
-    if ramp <= 0:
-        return share
     for e in range(supporting.shape[1]):
         on = supporting[:, e]
-        ends = np.flatnonzero(on[:-1] & ~on[1:])  # last supporting frame of each stretch
-        for end in ends:
-            first = end
-            while first > 0 and on[first - 1]:
-                first -= 1
-            left = times[end] - times[first : end + 1]
-            # at most over the stretch's second half: a short stance keeps its share of the load at first
-            x = np.clip(left / min(ramp, 0.5 * float(left[0])) if left[0] > 0 else 1.0, 0.0, 1.0)
-            share[first : end + 1, e] = np.minimum(share[first : end + 1, e],
-                                                   MIN_SHARE + (1 - MIN_SHARE) * x * x * (3 - 2 * x))  # fmt: skip
+        if unload > 0:
+            for end in np.flatnonzero(on[:-1] & ~on[1:]):  # last supporting frame of each stretch
+                first = end
+                while first > 0 and on[first - 1]:
+                    first -= 1
+                left = times[end] - times[first : end + 1]
+                # at most over the stretch's second half: a short stance keeps its share of the load at first
+                x = np.clip(left / min(unload, 0.5 * float(left[0])) if left[0] > 0 else 1.0, 0.0, 1.0)
+                share[first : end + 1, e] = np.minimum(share[first : end + 1, e], _smoothstep(x))
+        if load > 0:
+            for start in np.flatnonzero(~on[:-1] & on[1:]) + 1:  # first supporting frame of each stretch
+                end = start
+                while end + 1 < len(on) and on[end + 1]:
+                    end += 1
+                since = times[start : end + 1] - times[start]
+                span = float(since[-1])
+                x = np.clip(since / min(load, 0.5 * span) if span > 0 else 1.0, 0.0, 1.0)
+                share[start : end + 1, e] = np.minimum(share[start : end + 1, e], _smoothstep(x))
     return share
 
 
@@ -145,12 +160,14 @@ def compensate_sag(
     upper: np.ndarray,
     window: float,
     unload: float = 0.0,
+    load: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Commanded joints (T, J) for the planned path ``qpos`` (T, nq) and the holding torques (T, J) [N m];
-    a support is unloaded over the ``unload`` [s] before its lift-off (:func:`liftoff_shares`).
+    a support is unloaded over the ``unload`` [s] before its lift-off and loaded over the ``load`` [s]
+    after its touchdown (:func:`support_shares`).
 
     The command is clipped into ``[lower, upper]`` (the limits minus the margin), never beyond the plan."""
-    shares = liftoff_shares(supporting, times, unload)
+    shares = support_shares(supporting, times, unload, load)
     tau = smooth(holding_torques(model, data, qpos, joint_dof, supports, supporting, shares), times, window)
     kp = actuator_gains(model, joint_dof)
     correction = np.divide(tau, kp, out=np.zeros_like(tau), where=kp > 0)

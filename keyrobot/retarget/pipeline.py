@@ -29,6 +29,10 @@ from keyrobot.retarget.timescale import time_scale
 from keyrobot.robot_config import RobotConfig
 
 QUASI_STATIC_ACCELERATION_FRACTION = 0.5  # of the joints' acceleration limits, in quasi-static frames
+# [s] of character time over which a landed foot's sag compensation takes its share of the load (compliance.
+# support_shares). op3/box_step_up, robust 6: 0.15 -> 3/6, 0.3 -> 4/6, 0.6 -> 5/6, 1.0 -> 3/6 (the slip is gone
+# from 0.3 on; what still fails is the trailing toe touching the box face, which varies with the timing)
+TOUCHDOWN_LOAD_S = 0.6
 
 
 @dataclass(frozen=True)
@@ -300,6 +304,7 @@ def _sag_compensation(
     return compensate_sag(
         kin.model, kin.data, times, qpos, kin.joint_qpos, kin.joint_dof, sites, supporting,
         kin.lower + margin, kin.upper - margin, config.sag_smoothing, config.support_lookahead,
+        TOUCHDOWN_LOAD_S,
     )  # fmt: skip
 
 

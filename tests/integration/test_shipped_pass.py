@@ -27,10 +27,6 @@ NOT_YET: dict[str, str] = {
     "2 variants, the CoP margin on the box foot falls to 0.2-2.3 mm at 27.4 s (single support) in 3, variant 1 "
     "falls at 28.2 s. Tried before: com_speed 0.2, single_support_margin 0.034-0.036, sag_smoothing 0.3, "
     "contact_ramp 0.4, support_lookahead 0.6-2.0",
-    "op3/box_step_up": "the nominal run passes every check (planned support is judged on the retarget's stances, "
-    "not on labels extended by the contact lead); robust 2/6: the trailing right foot (r_ank_roll_link) touches "
-    "the box at 15.6 s in 3 variants (2.6-4.5 N), r_foot slips 5.8-6.5 mm on the box top at 20.1 s in 2 (friction "
-    "0.50-0.59), l_knee tracking 0.186 rad (0.18) in 1; swing_clearance 0.015-0.020 did not help (2/6, 1/6)",
 }
 
 

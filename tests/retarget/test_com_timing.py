@@ -1,5 +1,6 @@
 """Weight shifts the servos and the feet can follow: the retimed CoM's acceleration keeps the ZMP near it
-(keyrobot/retarget/com_timing.py), and a foot about to lift off is unloaded first (compliance.liftoff_shares)."""
+(keyrobot/retarget/com_timing.py), a foot about to lift off is unloaded first and a foot that has just landed
+is loaded gradually (compliance.support_shares)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 
 from keyrobot.motion import load_motion
 from keyrobot.retarget.com_timing import GRAVITY, ZMP_SHARE, com_acceleration_limit
-from keyrobot.retarget.compliance import MIN_SHARE, liftoff_shares
+from keyrobot.retarget.compliance import MIN_SHARE, support_shares
 from keyrobot.retarget.config import load_retarget_config
 from keyrobot.robot_config import load_robot_config
 
@@ -24,7 +25,7 @@ def test_a_support_is_unloaded_before_it_lifts_off_and_only_then() -> None:
     supporting = np.zeros((300, 2), bool)
     supporting[:200, 0] = True  # lifts off after frame 199
     supporting[:, 1] = True  # supports to the end: never unloaded
-    share = liftoff_shares(supporting, times, 0.5)
+    share = support_shares(supporting, times, 0.5)
     assert share[199, 0] == pytest.approx(MIN_SHARE)
     assert np.all(share[:149, 0] == 1.0)  # before the 0.5 s ramp
     assert np.all(np.diff(share[140:200, 0]) <= 0)
@@ -32,7 +33,24 @@ def test_a_support_is_unloaded_before_it_lifts_off_and_only_then() -> None:
     # a short stance keeps its load over its first half
     short = np.zeros((300, 1), bool)
     short[:40, 0] = True
-    assert np.all(liftoff_shares(short, times, 0.5)[:20, 0] == 1.0)
+    assert np.all(support_shares(short, times, 0.5)[:20, 0] == 1.0)
+
+
+def test_a_support_that_lands_takes_its_share_over_the_load_ramp_and_the_first_stance_at_once() -> None:
+    times = np.arange(300) * 0.01
+    supporting = np.zeros((300, 2), bool)
+    supporting[100:, 0] = True  # lands at frame 100, supports to the end
+    supporting[:, 1] = True  # supports from the start: loaded at once
+    share = support_shares(supporting, times, 0.0, load=0.5)
+    assert share[100, 0] == pytest.approx(MIN_SHARE)
+    assert np.all(np.diff(share[100:151, 0]) >= 0) and np.all(share[150:, 0] == 1.0)
+    assert np.all(share[:, 1] == 1.0)
+    # a short stance is loaded over its first half only, and unloaded over its second
+    short = np.zeros((300, 1), bool)
+    short[100:140, 0] = True
+    both = support_shares(short, times, 0.5, load=0.5)[:, 0]
+    assert both[100] == pytest.approx(MIN_SHARE) and both[139] == pytest.approx(MIN_SHARE)
+    assert both[119] == pytest.approx(1.0, abs=1e-2)
 
 
 def test_the_retimed_step_up_accelerates_its_com_within_the_bound(shipped_pipeline) -> None:
