@@ -112,9 +112,10 @@ def test_chair_sit_on_the_twin_completes_upright_in_its_final_pose_with_the_gap_
 
 
 @pytest.mark.slow(seconds=12)
-@pytest.mark.parametrize("name", ["op3/chair_sit", "op3/chair_stand"])
+@pytest.mark.parametrize("name", ["op3/chair_sit", "op3/chair_stand", "op3/box_step_up"])
 def test_the_passing_robot_scale_scenes_play_on_the_twin_upright_to_the_end(name, op3_no_watchdog, tmp_path, capsys):
-    """op3/chair_sit and op3/chair_stand (planned on the OP3's body) from their scenario files: the dry-run passes
+    """op3/chair_sit, op3/chair_stand and op3/box_step_up (planned on the OP3's body; the box's 21 s in real
+    time) from their scenario files: the dry-run passes
     with its robust sweep, and play --twin completes with the robot upright and the gap within docs/twin.md's bound."""
     from keyrobot.motion import save_motion
     from keyrobot.planning.scenario import load_scenario
