@@ -19,7 +19,8 @@ import numpy as np
 
 FLOOR_FRACTION = 0.25  # of max_velocity: the slowest a torque budget makes a joint
 INERTIA_FRACTION = 0.5  # of armature x max_acceleration reserved (peak accelerations rarely meet peak speeds)
-BUDGET_FRACTION = 0.75  # of the dry-run's max_torque: the robust variants scale gains by up to 1.2, masses by 1.1
+# of the dry-run's max_torque: the robust variants scale gains by up to 1.2 and masses by 1.1
+BUDGET_FRACTION = 0.75
 
 
 def torque_speed_limits(
@@ -38,7 +39,8 @@ def torque_speed_limits(
     v_max = np.broadcast_to(np.asarray(max_velocity, float), holding.shape)
     a_max = np.broadcast_to(np.asarray(max_acceleration, float), holding.shape)
     damping = np.asarray(damping, float)
-    spare = np.asarray(budget, float) - np.abs(holding) - INERTIA_FRACTION * np.asarray(armature, float) * a_max
+    reserve = INERTIA_FRACTION * np.asarray(armature, float) * a_max
+    spare = np.asarray(budget, float) - np.abs(holding) - reserve
     with np.errstate(divide="ignore", invalid="ignore"):
         allowed = np.where(damping > 0, spare / np.where(damping > 0, damping, 1.0), np.inf)
     return np.minimum(v_max, np.maximum(allowed, FLOOR_FRACTION * v_max))
