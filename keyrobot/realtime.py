@@ -1,4 +1,4 @@
-"""Real-time scheduling (Linux SCHED_FIFO) for the threads that must meet deadlines: the playback loop, the emulator.
+"""Real-time scheduling (Linux SCHED_FIFO) and short garbage-collector pauses for the loops that must meet deadlines.
 
 Under load a normal-priority thread waits a scheduler tick or more behind other work; measured on the
 project's 2-core VM at load 8, 40-70 % of 150-200 Hz cycles then finish late, against 1-3 % with
