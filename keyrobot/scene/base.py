@@ -9,6 +9,7 @@ cylinder: (radius, half-length), axis = the geom's local z); quaternions are w-f
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, ClassVar
 
 import numpy as np
@@ -63,10 +64,11 @@ class Geom:
     pos: np.ndarray
     quat: np.ndarray
     friction: float = 0.8
-    rotation: np.ndarray = field(init=False, repr=False, compare=False)  # (3, 3) of ``quat``
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "rotation", quat_to_matrix(np.asarray(self.quat, float)))
+    @cached_property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) rotation matrix of ``quat``, built when first needed (point queries), then kept."""
+        return quat_to_matrix(np.asarray(self.quat, float))
 
     def to_dict(self) -> dict[str, Any]:
         """The ``geoms`` entry of docs/interfaces.md."""
