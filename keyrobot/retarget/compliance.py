@@ -58,26 +58,21 @@ def support_shares(supporting: np.ndarray, times: np.ndarray, unload: float, loa
     op3/box_step_up, and at friction 0.50-0.59 the sole slid 5.6-6.5 mm on the box top once it carried load.
     Loading it over ``load`` keeps its command on the plan until the weight comes."""
     share = np.ones(supporting.shape, float)
+    T = supporting.shape[0]
     for e in range(supporting.shape[1]):
-        on = supporting[:, e]
-        if unload > 0:
-            for end in np.flatnonzero(on[:-1] & ~on[1:]):  # last supporting frame of each stretch
-                first = end
-                while first > 0 and on[first - 1]:
-                    first -= 1
-                left = times[end] - times[first : end + 1]
+        edges = np.diff(np.concatenate([[0], supporting[:, e].astype(np.int8), [0]]))
+        for first, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+            span = float(times[stop - 1] - times[first])  # one stance: frames first .. stop - 1
+            rows = slice(first, stop)
+            if unload > 0 and stop < T:  # it lifts off (not the motion's end)
+                left = times[stop - 1] - times[rows]
                 # at most over the stretch's second half: a short stance keeps its share of the load at first
-                x = np.clip(left / min(unload, 0.5 * float(left[0])) if left[0] > 0 else 1.0, 0.0, 1.0)
-                share[first : end + 1, e] = np.minimum(share[first : end + 1, e], _smoothstep(x))
-        if load > 0:
-            for start in np.flatnonzero(~on[:-1] & on[1:]) + 1:  # first supporting frame of each stretch
-                end = start
-                while end + 1 < len(on) and on[end + 1]:
-                    end += 1
-                since = times[start : end + 1] - times[start]
-                span = float(since[-1])
+                x = np.clip(left / min(unload, 0.5 * span) if span > 0 else 1.0, 0.0, 1.0)
+                share[rows, e] = np.minimum(share[rows, e], _smoothstep(x))
+            if load > 0 and first > 0:  # it lands (not the motion's start)
+                since = times[rows] - times[first]
                 x = np.clip(since / min(load, 0.5 * span) if span > 0 else 1.0, 0.0, 1.0)
-                share[start : end + 1, e] = np.minimum(share[start : end + 1, e], _smoothstep(x))
+                share[rows, e] = np.minimum(share[rows, e], _smoothstep(x))
     return share
 
 

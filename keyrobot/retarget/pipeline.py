@@ -179,7 +179,7 @@ def retarget(
     ik_seconds, ik_cpu_seconds = time.perf_counter() - started, time.process_time() - started_cpu
     fps = float(options.fps or motion.fps)
     path, joint_columns = solved.qpos, kin.joint_qpos
-    v_max, a_max = robot_config.max_velocity, robot_config.max_acceleration
+    a_max = robot_config.max_acceleration  # the velocity limits come with the time scaling (torque-speed)
     sag = None
     if config.sag_compensation:
         sag = _sag_compensation(kin, config, inputs, motion.times, solved.qpos)
@@ -188,15 +188,14 @@ def retarget(
         J = len(kin.joint_qpos)
         path = np.hstack([solved.qpos, sag[0]])
         joint_columns = np.concatenate([kin.joint_qpos, kin.nq + np.arange(J)])
-        v_max, a_max = np.tile(v_max, 2), np.tile(a_max, 2)
+        a_max = np.tile(a_max, 2)
     if not options.time_scaling:
         v_max, a_max = np.full(len(joint_columns), np.inf), np.full(len(joint_columns), np.inf)
     else:
         T = len(motion.times)
-        v_max = np.broadcast_to(v_max, (T, len(joint_columns)))
         # what the servos' torque leaves for speed: the planned and the commanded joints alike
-        torque_limited = _torque_speed_limits(kin, robot_config, solved.qpos, None if sag is None else sag[1])
-        v_max = np.tile(torque_limited, (1, len(joint_columns) // torque_limited.shape[1]))
+        torque_limited = _torque_speed_limits(kin, robot_config, T, None if sag is None else sag[1])
+        v_max = np.tile(torque_limited, (1, len(joint_columns) // len(kin.joint_qpos)))
         a_max = np.broadcast_to(a_max, (T, len(joint_columns))).copy()
         # quasi-static stretches (weight shifts) move slower: at the full limits the dry-run's CoP
         # leaves the support polygon's 5 mm margin on box_step_up
@@ -268,10 +267,10 @@ def retarget(
 
 
 def _torque_speed_limits(
-    kin: RobotKinematics, robot_config: RobotConfig, qpos: np.ndarray, holding: np.ndarray | None
+    kin: RobotKinematics, robot_config: RobotConfig, frames: int, holding: np.ndarray | None
 ) -> np.ndarray:
-    """(T, J) joint velocity limits [rad/s] within the dry-run's torque threshold (``[safety] max_torque``)
-    once the holding torques (T, J) [N m] (None: not computed, taken as 0) and the MJCF's joint damping and
+    """(frames, J) joint velocity limits [rad/s] within the dry-run's torque threshold (``[safety] max_torque``)
+    once the holding torques (frames, J) [N m] (None: not computed, taken as 0) and the MJCF's joint damping and
     armature have their share (``torque_speed``)."""
     from keyrobot.retarget.torque_speed import BUDGET_FRACTION, torque_speed_limits
     from keyrobot.safety.thresholds import config_thresholds
@@ -281,7 +280,7 @@ def _torque_speed_limits(
     return torque_speed_limits(
         robot_config.max_velocity,
         robot_config.max_acceleration,
-        np.zeros((qpos.shape[0], len(kin.joint_dof))) if holding is None else holding,
+        np.zeros((frames, len(kin.joint_dof))) if holding is None else holding,
         model.dof_damping[kin.joint_dof],
         model.dof_armature[kin.joint_dof],
         BUDGET_FRACTION * max_torque,
