@@ -107,6 +107,7 @@ WALL_CLOCK_MODULES = (
     "tests/test_demo.py",
     "tests/test_readme.py",
     "tests/safety/test_cli.py",
+    "tests/hardware/test_hardware.py",
 )
 
 

@@ -38,9 +38,14 @@ def test_corrupted_replies_are_retried(bus, emu):
 
 
 def test_late_replies_are_retried(bus, emu):
-    emu.inject(delay=0.05, delay_s=0.1, seed=1)  # later than any timeout of the pty bus
+    # A delayed reply comes 30 ms late: past one attempt's timeout on the pty bus (about 20 ms), so
+    # it is stale when it arrives, yet well inside the four attempts' budget (about 80 ms). The
+    # emulator holds every later packet behind it, so a delay near the whole budget (it was 100 ms)
+    # made the last attempt a race against a loaded machine's scheduler.
+    emu.inject(delay=0.05, delay_s=0.03, seed=1)
     cycles(bus, 60)
     assert emu.fault_counts()["delay"] > 0 and bus.stats.retries > 0
+    assert bus.stats.failures == 0
 
 
 def test_a_removed_servo_is_named_within_one_read(bus, emu):
