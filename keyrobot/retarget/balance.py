@@ -94,6 +94,18 @@ def support_schedule(supporting: np.ndarray, times: np.ndarray, lookahead: float
     return stays
 
 
+def approach_frames(contact: np.ndarray, times: np.ndarray, window: float) -> np.ndarray:
+    """(T,) bool: the frames out of ``contact`` (T,) bool whose next touchdown is at most ``window`` [s] ahead."""
+    contact = np.asarray(contact, bool)
+    onsets = np.flatnonzero(contact & ~np.concatenate(([False], contact[:-1])))
+    if onsets.size == 0:
+        return np.zeros(contact.shape, dtype=bool)
+    following = np.searchsorted(onsets, np.arange(contact.shape[0]))
+    ahead = following < onsets.size
+    onset_time = np.where(ahead, times[onsets[np.minimum(following, onsets.size - 1)]], np.inf)
+    return ~contact & ahead & (onset_time - times <= window + 1e-9)
+
+
 def steady_support(supporting: np.ndarray) -> np.ndarray:
     """(T, C) bool: effectors supporting in a frame and in both its neighbours.
 
@@ -136,7 +148,9 @@ class ContactSurfaces(NamedTuple):
 def body_friction(model: Any, body: int) -> float:
     """Largest sliding friction of a body's collision geoms (MuJoCo takes the larger of a pair's)."""
     geoms = range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body])
-    values = [float(model.geom_friction[g, 0]) for g in geoms if model.geom_contype[g] or model.geom_conaffinity[g]]
+    values = [
+        float(model.geom_friction[g, 0]) for g in geoms if model.geom_contype[g] or model.geom_conaffinity[g]
+    ]
     return max(values, default=0.0)
 
 
@@ -147,7 +161,10 @@ def object_friction(scene: dict, target: str, floor_friction: float = FLOOR_FRIC
     owner = target.split(".", 1)[0]
     for obj in scene.get("objects", []):
         if obj.get("name") == owner:
-            return max((float(g.get("friction", OBJECT_FRICTION)) for g in obj.get("geoms", [])), default=OBJECT_FRICTION)
+            return max(
+                (float(g.get("friction", OBJECT_FRICTION)) for g in obj.get("geoms", [])),
+                default=OBJECT_FRICTION,
+            )
     return OBJECT_FRICTION
 
 

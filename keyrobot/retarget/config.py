@@ -43,6 +43,7 @@ _TOP_KEYS = {
     "joint_margin",
     "com_margin",
     "single_support_margin",
+    "seat_approach_margin",
     "com_speed",
     "com_weight",
     "support_lookahead",
@@ -174,6 +175,9 @@ class RetargetConfig:
     joint_margin: float = 0.05
     com_margin: float = 0.01
     single_support_margin: float = 0.0  # m: the CoM margin on a single support (one foot), if larger
+    seat_approach_margin: float | None = (
+        None  # m: the CoM margin over the feet while a seat lands; None = com_margin
+    )
     com_speed: float = 0.25
     com_weight: float = 10.0
     support_lookahead: float = 0.5
@@ -198,7 +202,9 @@ class RetargetConfig:
         False  # command q_plan + tau/kp: pre-compensate the position servos' sag under load
     )
     sag_smoothing: float = 0.2  # s: full width of the Hann window smoothing the holding torques
-    own_body: bool = False  # the motion was planned on this robot's body: contacts are kept exactly where planned
+    own_body: bool = (
+        False  # the motion was planned on this robot's body: contacts are kept exactly where planned
+    )
     root_site: str = "pelvis"
     root_weight: float = 3.0
     root_horizontal_weight: float = 3.0
@@ -328,6 +334,7 @@ def parse_retarget_section(
         "joint_margin": (0.0, 0.5),
         "com_margin": (0.0, 0.1),
         "single_support_margin": (0.0, 0.1),
+        "seat_approach_margin": (0.0, 0.1),
         "com_speed": (1e-3, 10.0),
         "com_weight": (0.0, 1e4),
         "support_lookahead": (0.0, 5.0),

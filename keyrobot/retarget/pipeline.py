@@ -17,7 +17,13 @@ import numpy as np
 
 from keyrobot.errors import RetargetError
 from keyrobot.motion import Motion, new_provenance, sha256_file
-from keyrobot.retarget.balance import quasi_static_frames, steady_support, support_schedule, support_surfaces
+from keyrobot.retarget.balance import (
+    approach_frames,
+    quasi_static_frames,
+    steady_support,
+    support_schedule,
+    support_surfaces,
+)
 from keyrobot.retarget.com_timing import com_acceleration_limit, com_path
 from keyrobot.retarget.config import RetargetConfig, load_retarget_config
 from keyrobot.retarget.kinematics import RobotKinematics
@@ -132,7 +138,9 @@ def own_body_config(config: RetargetConfig) -> RetargetConfig:
                 orientation_weight=e.orientation_weight if e.orientation else 0.3)
         for e in config.effectors
     )  # fmt: skip
-    return replace(config, scale=1.0, root_height_offset=0.0, crouch_fade=0.0, effectors=effectors, own_body=True)
+    return replace(
+        config, scale=1.0, root_height_offset=0.0, crouch_fade=0.0, effectors=effectors, own_body=True
+    )
 
 
 def retarget(
@@ -357,6 +365,7 @@ def _sequence_inputs(
     supporting = np.stack([t.contact for t in effectors], axis=1)
     schedule = support_schedule(supporting, motion.times, config.support_lookahead)
     quasi_static = quasi_static_frames(motion.times, motion.metadata)
+    com_margin = seat_approach_margins(config, effectors, supporting, motion.times)
     R_root_site = R_root @ kin.zero_pose_site_rotation(config.root_site)
     offset = config.root_height_offset
     if offset is None:
@@ -381,7 +390,39 @@ def _sequence_inputs(
         support=schedule,
         support_now=steady_support(supporting),
         quasi_static=quasi_static,
+        com_margin=com_margin,
     )
+
+
+SEAT_EFFECTOR = "pelvis"  # the effector whose contacts are the seat's
+
+
+def seat_approach_margins(
+    config: RetargetConfig, effectors: list, supporting: np.ndarray, times: np.ndarray
+) -> np.ndarray | None:
+    """(T,) CoM margin [m] over the current supports; None when the config does not relax it.
+
+    ``seat_approach_margin`` in the ``support_lookahead`` before a seat takes the robot and while the
+    robot sits on a seat it landed on, except in the ``support_lookahead`` before it stands up again
+    (there the CoM must be well over the feet); ``com_margin`` elsewhere, a motion's opening seated
+    stretch included (chair_stand fell back onto its seat at 10 mm).
+
+    Why: on the way down the seat is a few millimetres under the thighs, so a CoM that strays back lands
+    the robot on it a little early instead of tipping it over. Holding the full margin there pinned the
+    OP3's hips at their flexion limit, and the IK found the CoM room by yawing both hips the same way:
+    human chair_sit rolled the torso 0.23 rad, landed on one buttock and slid 10.7 mm on the seat.
+    """
+    relaxed = config.seat_approach_margin
+    seats = [k for k, e in enumerate(effectors) if e.mapping.effector == SEAT_EFFECTOR]
+    if relaxed is None or relaxed >= config.com_margin or not seats:
+        return None
+    approach = np.zeros(times.shape[0], dtype=bool)
+    for k in seats:
+        seated = supporting[:, k]
+        landed = seated & (np.maximum.accumulate(np.where(seated, 0, np.arange(1, seated.shape[0] + 1))) > 0)
+        leaving = approach_frames(~seated, times, config.support_lookahead)  # seated, about to stand up
+        approach |= approach_frames(seated, times, config.support_lookahead) | (landed & ~leaving)
+    return np.where(approach, relaxed, config.com_margin)
 
 
 def _robot_motion(

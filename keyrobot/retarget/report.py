@@ -242,15 +242,23 @@ def build_report(
         quasi |= (motion.times >= a - 1e-9) & (motion.times <= b + 1e-9)
     worst_balance: dict[str, Any] = {"margin_mm": None, "frame": None, "time": None, "frames_checked": 0}
     worst_balance["frames_without_region"] = 0
+    # the margin each frame was held to (smaller while a seat lands: sequence_inputs' com_margin)
+    required = np.full(motion.num_frames, config.com_margin)
+    if inputs.com_margin is not None:
+        required = inputs.com_margin[timed.source_frame]
+    worst_balance["required_mm"] = 1e3 * config.com_margin
+    shortfall = None
     for t in np.flatnonzero(quasi):
         margin = regions.margin(int(t), com[t, :2])
         if margin is None:
             worst_balance["frames_without_region"] += 1
             continue
         worst_balance["frames_checked"] += 1
-        if worst_balance["margin_mm"] is None or 1e3 * margin < worst_balance["margin_mm"]:
-            worst_balance.update(margin_mm=1e3 * margin, frame=int(t), time=float(motion.times[t]))
-    worst_balance["required_mm"] = 1e3 * config.com_margin
+        if shortfall is None or margin - required[t] < shortfall:
+            shortfall = margin - required[t]
+            worst_balance.update(
+                margin_mm=1e3 * margin, frame=int(t), time=float(motion.times[t]), required_mm=1e3 * required[t]
+            )
 
     checker = CollisionChecker(robot.mjcf_path, scene)
     self_hit, scene_hit = checker.run(qpos)

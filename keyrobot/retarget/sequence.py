@@ -41,7 +41,8 @@ class SequenceInputs:
     q_posture (T, J) [rad], posture_weights (J,); support_now (T, E) bool: effectors that
     support in the frame (feet, seat, hands); support (T, E): those that also keep supporting over
     the look-ahead (the anticipated region); quasi_static (T,) bool; surfaces: the normal and friction
-    of each contact (None: horizontal surfaces, friction 0.64).
+    of each contact (None: horizontal surfaces, friction 0.64); com_margin (T,) [m]: the CoM margin the
+    current supports must keep in each frame (None: the config's ``com_margin`` everywhere).
     """
 
     effectors: list[EffectorTargets]
@@ -54,6 +55,7 @@ class SequenceInputs:
     quasi_static: np.ndarray
     surfaces: ContactSurfaces | None = None
     mass: float = 1.0
+    com_margin: np.ndarray | None = None
 
 
 class SolvedSequence(NamedTuple):
@@ -276,6 +278,11 @@ def solve_sequence(
         extra = max(0.0, config.single_support_margin - config.com_margin)
         anticipated = _polygon(inputs, inputs.support[t], t, cache, extra, features, landing)
         current = _polygon(inputs, inputs.support_now[t], t, cache, extra, features)
+        held, margin = current, config.com_margin
+        if inputs.com_margin is not None and current is not None and inputs.com_margin[t] < margin:
+            # a seat about to land: the feet hold the CoM by a smaller margin (widened by the difference)
+            held = SupportPolygon(current.A, current.b + (margin - inputs.com_margin[t]), current.vertices)
+            margin = float(inputs.com_margin[t])
         polygons: list[tuple[SupportPolygon, np.ndarray | None]] = []
         box = None
         if t > 0:
@@ -283,18 +290,16 @@ def solve_sequence(
             c = kin.com()[:2]
             hard = current is not None and qs[t]
             # the speed box must not conflict with a hard polygon the CoM has yet to enter
-            if (
-                current is None
-                or not hard
-                or float(np.minimum.reduce(current.b - current.A @ c)) >= config.com_margin
-            ):
+            if current is None or not hard or float(np.minimum.reduce(current.b - current.A @ c)) >= margin:
                 box = (c, config.com_speed * dt[t])
             if anticipated is not None and not (anticipated is current and qs[t]):
                 # a support yet to land cannot hold the CoM yet: towards its region, but no hard rows
                 landed = not np.any(inputs.support[t] & (landing[t] != t))
-                polygons.append((anticipated, anticipated.A @ c if landed else np.full(len(anticipated.b), np.inf)))
-        if current is not None and (qs[t] or t == 0):
-            polygons.append((current, None))
+                polygons.append(
+                    (anticipated, anticipated.A @ c if landed else np.full(len(anticipated.b), np.inf))
+                )
+        if held is not None and (qs[t] or t == 0):
+            polygons.append((held, None))
         ignore = grasped[t] if grasped else []
         q_step = None
         if t > 0 and velocity_limit is not None:

@@ -17,11 +17,6 @@ from keyrobot.safety import dry_run
 
 # scenarios that do not pass yet, with the measured reason (strict: a pass fails the xfail)
 NOT_YET: dict[str, str] = {
-    "chair_sit": "slip 8.9 mm of the pelvis bodies on the seat at 4.62 s (5 mm allowed; each body's material "
-    "point under its centre of pressure) and contact_load 0.80 at 4.41 s: the sit site is pressed 4 mm into the "
-    "seat so the seat carries load, the right thigh lands on the seat's front edge (impact 38 N at 4.40 s), "
-    "bounces and lands again; robust 0/6 (slip in all 6, contact_load in 5, planned_support in 1). With the sit "
-    "site 4 mm higher the seat never touches and planned_support fails (the robot hovers, the feet carry all)",
     "box_step_up": "the nominal run passes every check; robust 1/6 (5 of 6 must pass): the trailing toe catches "
     "the box's front edge as it lifts off (2.1-4.0 N at 22.4-23.9 s, slip 6.6-7.9 mm of r_foot on the ground) in "
     "2 variants, the CoP margin on the box foot falls to 0.2-2.3 mm at 27.4 s (single support) in 3, variant 1 "
