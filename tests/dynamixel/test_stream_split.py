@@ -77,10 +77,14 @@ def test_a_servo_missing_from_a_split_read_is_named(bus, emu):
 
 def test_emulator_advances_physics_only_until_it_is_told(joints20):
     server = BusServer([ServoSetup(j.servo_id) for j in joints20], wire_timing=True, now=0.0)
+    behind = time.monotonic() - 0.01  # 10 ms behind
     for servo in server.servos.values():
         servo.set("torque_enable", 1)
-        servo.last_update = time.monotonic() - 0.01  # 10 ms behind
+        servo.last_update = behind
     server.advance(time.monotonic() - 1.0)  # a deadline already past: nothing is done
-    assert all(s.last_update < time.monotonic() - 0.005 for s in server.servos.values())
-    server.advance(time.monotonic() + 1.0)
-    assert all(s.last_update > time.monotonic() - 0.005 for s in server.servos.values())
+    assert all(s.last_update == behind for s in server.servos.values())
+    # compared with the clock before the call, not after it: a loaded CI machine once spent more than
+    # 5 ms between the first servo's update and the assertion
+    before = time.monotonic()
+    server.advance(before + 1.0)
+    assert all(s.last_update >= before for s in server.servos.values())
