@@ -50,6 +50,7 @@ _TOP_KEYS = {
     "collision_distance",
     "stance_clearance",
     "swing_clearance",
+    "own_body_swing_clearance",
     "toe_clearance",
     "crouch_fade",
     "collision_activation",
@@ -185,6 +186,9 @@ class RetargetConfig:
     crouch_fade: float = 0.0  # m of root drop below standing over which the stand crouch fades out; 0 = never
     stance_clearance: float = -1.0  # m kept between a plane stance's sole patch and scene geoms; < 0 = off
     swing_clearance: float = -1.0  # m a swing sole passes over scene geoms (box edges); < 0 = off
+    # m the same on a motion planned on the robot's own body (its planner cleared the robot's own foot);
+    # None = swing_clearance
+    own_body_swing_clearance: float | None = None
     toe_clearance: float = 0.0  # m of stance clearance added in front of the toe
     collision_activation: float = 0.015
     neutral_keyframe: str | None = "stand"
@@ -341,6 +345,7 @@ def parse_retarget_section(
         "collision_distance": (0.0, 0.05),
         "stance_clearance": (-1.0, 0.1),
         "swing_clearance": (-1.0, 0.1),
+        "own_body_swing_clearance": (-1.0, 0.1),
         "toe_clearance": (0.0, 0.1),
         "crouch_fade": (0.0, 1.0),
         "collision_activation": (1e-4, 0.2),

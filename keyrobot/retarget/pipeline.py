@@ -131,16 +131,21 @@ def match_widths(
 def own_body_config(config: RetargetConfig) -> RetargetConfig:
     """The retarget settings for a motion planned on the robot's own body: scale 1, and none of the
     corrections a scaled human needs (the stand crouch is already in the plan, the feet, hips and seat
-    point are the robot's own, so no width matching, no forward perch and no forward matching)."""
+    point are the robot's own, so no width matching, no forward perch and no forward matching); the swing
+    clearance is ``own_body_swing_clearance`` when set: the planner already lifted the robot's own foot."""
     effectors = tuple(
         replace(e, match_width=False, forward_offset=0.0, match_forward=False,
                 orientation=e.orientation or e.effector == "pelvis",
                 orientation_weight=e.orientation_weight if e.orientation else 0.3)
         for e in config.effectors
     )  # fmt: skip
-    return replace(
-        config, scale=1.0, root_height_offset=0.0, crouch_fade=0.0, effectors=effectors, own_body=True
+    swing = (
+        config.swing_clearance if config.own_body_swing_clearance is None else config.own_body_swing_clearance
     )
+    return replace(
+        config, scale=1.0, root_height_offset=0.0, crouch_fade=0.0, effectors=effectors, own_body=True,
+        swing_clearance=swing,
+    )  # fmt: skip
 
 
 def retarget(

@@ -16,13 +16,7 @@ import pytest
 from keyrobot.safety import dry_run
 
 # scenarios that do not pass yet, with the measured reason (strict: a pass fails the xfail)
-NOT_YET: dict[str, str] = {
-    "box_step_up": "the nominal run passes every check; robust 1/6 (5 of 6 must pass): the trailing toe catches "
-    "the box's front edge as it lifts off (2.1-4.0 N at 22.4-23.9 s, slip 6.6-7.9 mm of r_foot on the ground) in "
-    "2 variants, the CoP margin on the box foot falls to 0.2-2.3 mm at 27.4 s (single support) in 3, variant 1 "
-    "falls at 28.2 s. Tried before: com_speed 0.2, single_support_margin 0.034-0.036, sag_smoothing 0.3, "
-    "contact_ramp 0.4, support_lookahead 0.6-2.0",
-}
+NOT_YET: dict[str, str] = {}
 
 
 def _params(names: list[str]) -> list:
