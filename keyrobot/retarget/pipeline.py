@@ -424,7 +424,9 @@ def seat_approach_margins(
     approach = np.zeros(times.shape[0], dtype=bool)
     for k in seats:
         seated = supporting[:, k]
-        landed = seated & (np.maximum.accumulate(np.where(seated, 0, np.arange(1, seated.shape[0] + 1))) > 0)
+        # seated in a run that began after a frame off the seat (the robot landed in this motion)
+        last_off = np.maximum.accumulate(np.where(seated, 0, np.arange(1, seated.shape[0] + 1)))
+        landed = seated & (last_off > 0)
         leaving = approach_frames(~seated, times, config.support_lookahead)  # seated, about to stand up
         approach |= approach_frames(seated, times, config.support_lookahead) | (landed & ~leaving)
     return np.where(approach, relaxed, config.com_margin)
