@@ -129,9 +129,15 @@ def test_the_passing_robot_scale_scenes_play_on_the_twin_upright_to_the_end(name
     report = dry_run(path, op3_no_watchdog)
     assert report["verdict"] == "pass", [c["name"] for c in report["checks"] if not c["passed"]]
     write_report(report, tmp_path / "robot_motion.report.json")
-    code = main(["play", str(path), "--robot", str(op3_no_watchdog.path), "--twin", "--yes", "--quiet"])
-    out = capsys.readouterr().out
-    assert code == 0, out
+    # 25 failed cycles (0.2 s) before a comm-loss stop, not 5: on the 2-core CI machine beside CPU-bound
+    # tests the twin's physics once fell 82 ms behind the wall clock 13 s into op3/box_step_up's 21 s,
+    # and the stop policy (tested in tests/twin/test_faults_twin.py) ended the run with exit 4
+    code = main(
+        ["play", str(path), "--robot", str(op3_no_watchdog.path), "--twin", "--yes", "--quiet",
+         "--max-comm-failures", "25"]
+    )  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 0, captured.out + captured.err
     log = load_playlog(tmp_path / "robot_motion.playlog.npz")
-    assert log["stop_reason"] == "completed" and not log["meta"]["twin"]["fell"], out
+    assert log["stop_reason"] == "completed" and not log["meta"]["twin"]["fell"], captured.out
     assert log["meta"]["sim_gap"]["rms_rad"] < 0.05 and log["meta"]["sim_gap"]["worst_error_rad"] < 0.2
