@@ -42,9 +42,12 @@ def pytest_collection_modifyitems(config, items):
                 item.add_marker(skip)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def hw_port():
-    """KEYROBOT_PORT, or the pty of a twin of KEYROBOT_ROBOT (default op3) for the whole session."""
+    """KEYROBOT_PORT, or the pty of a twin of KEYROBOT_ROBOT (default op3) for this module's tests.
+
+    Module scope, not session: a twin steps its physics in real time until it is closed, and one left
+    running beside the other wall-clock tests on their worker fell 20 ms behind and loaded that worker."""
     if PORT:
         yield PORT
         return

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from keyrobot.playback import play
+from keyrobot.playback.clock import DeadlineClock
 from keyrobot.playback.gate import check_gate
 from keyrobot.safety.api import dry_run_full
 from keyrobot.safety.options import DryRunOptions
@@ -15,8 +16,37 @@ from keyrobot.safety.report import write_report
 from tests.playback.fakes import InMemoryFakeBus, quiet_options
 
 
+class VirtualTime:
+    """A clock that moves only when the stream sleeps: no slot is ever late, whatever the machine's load
+    (a loaded CI machine once skipped one of 130 slots, and the streams differed in length)."""
+
+    def __init__(self) -> None:
+        self.ns = 0
+
+    def now(self) -> int:
+        return self.ns
+
+    def sleep(self, seconds: float) -> None:
+        self.ns += max(0, round(seconds * 1e9))
+
+
+@pytest.fixture
+def virtual_time(monkeypatch):
+    import keyrobot.playback.player as player_module
+    import keyrobot.playback.ramp as ramp_module
+
+    time = VirtualTime()
+
+    def virtual_clock(rate_hz: float, spin_ns: int = 0) -> DeadlineClock:
+        return DeadlineClock(rate_hz, 0, clock=time.now, sleep=time.sleep, adaptive=False)
+
+    monkeypatch.setattr(player_module, "DeadlineClock", virtual_clock)  # the motion
+    monkeypatch.setattr(ramp_module, "DeadlineClock", virtual_clock)  # the soft start
+    return time
+
+
 @pytest.mark.parametrize("start", ["first_frame", "stand"])
-def test_the_dry_run_streams_what_play_streams(op3, tmp_path, start):
+def test_the_dry_run_streams_what_play_streams(op3, tmp_path, start, virtual_time):
     # 50 fps key-frames resampled at 125 Hz (the last interval is a short one), the first frame away from
     # stand so the stand start has a real ramp, one goal beyond a limit so both clamp the same way
     _, begin, goal = M._posed(op3, head_pan=-0.3, l_sho_roll=0.4)
@@ -45,3 +75,5 @@ def test_the_dry_run_streams_what_play_streams(op3, tmp_path, start):
     assert played.shape == simulated.shape
     np.testing.assert_array_equal(played, simulated)
     assert len(bus.goals) >= 1 + len(simulated)
+    # both streams (soft start, motion) ran on the virtual clock: 8 ms a slot, each one's first slot at once
+    assert virtual_time.ns == (len(simulated) - 2) * 8_000_000
