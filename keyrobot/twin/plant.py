@@ -117,7 +117,8 @@ class TwinPlant:
 
     def control(self, command: str, *args: Any) -> Any:
         """``pose``, ``stats``, ``reset_stats``, ``recording`` (times [s], qpos rows), ``joints`` (per joint: torque,
-        goal, setpoint, position [rad], actuator torque [N m], kp), ``release`` (the harness lets go)."""
+        goal, setpoint, position [rad], actuator torque [N m], kp), ``release`` (the harness lets go), ``hang``
+        (lift [m], default 0.05: the harness holds the base that high above its start for good)."""
         w = self.world
         w.step_to(time.monotonic())
         if command == "pose":
@@ -133,10 +134,13 @@ class TwinPlant:
                     "position_rad": w.data.qpos[w.qadr].tolist(), "torque_nm": w.data.actuator_force[w.act].tolist(),
                     "kp": w.model.actuator_gainprm[w.act, 0].tolist()}  # fmt: skip
         if command == "release":
-            w.held = False
+            w.held = w.hanging = False
+            return None
+        if command == "hang":
+            w.hang(float(args[0]) if args else 0.05)
             return None
         raise ValueError(
-            f"the twin has no command '{command}'; it has: pose, stats, reset_stats, recording, joints, release"
+            f"the twin has no command '{command}'; it has: pose, stats, reset_stats, recording, joints, release, hang"
         )
 
     def close(self) -> None:

@@ -83,6 +83,7 @@ class TwinWorld:
         self.base_q = int(m.jnt_qposadr[jnt])
         self.base_v = int(m.jnt_dofadr[jnt])
         self.held = True
+        self.hanging = False  # True: the harness never lets go (see :meth:`hang`)
         self.held_qpos = self.data.qpos[self.base_q : self.base_q + 7].copy()
         self.start_height = float(self.held_qpos[2])
         self.max_tilt = 0.0  # largest torso tilt from upright since the start [rad]
@@ -134,7 +135,13 @@ class TwinWorld:
             self._apply_gains(j, g.kp, g.kv)
         else:
             self._apply_gains(j, 0.0, 0.0)
-        if self.held and torque_on and self.on_bus.any() and self.torque[self.on_bus].all():
+        if (
+            self.held
+            and not self.hanging
+            and torque_on
+            and self.on_bus.any()
+            and self.torque[self.on_bus].all()
+        ):
             self.held = False  # every servo has taken the robot: the harness lets go
 
     def _limits(self, j: int | None = None) -> None:
@@ -154,6 +161,14 @@ class TwinWorld:
         self.model.actuator_gainprm[a, 0] = kp
         self.model.actuator_biasprm[a, 1] = -kp
         self.model.actuator_biasprm[a, 2] = -kv
+
+    def hang(self, lift: float) -> None:
+        """Hold the base ``lift`` [m] above where it started, for good: the robot hangs free in the harness, as
+        a real one must for the driver's motion check (docs/hardware.md), its feet off the floor."""
+        self.held_qpos[2] = self.start_height + lift
+        self.data.qpos[self.base_q : self.base_q + 7] = self.held_qpos
+        self.data.qvel[self.base_v : self.base_v + 6] = 0.0
+        self.held = self.hanging = True
 
     def lock(self, j: int, on: bool) -> None:
         """Block (or free) joint ``j`` where it is (fault injection: a stalled output shaft)."""

@@ -55,6 +55,10 @@ def hw_port():
     from keyrobot.twin import twin_bus
 
     with twin_bus(load_robot(os.environ.get("KEYROBOT_ROBOT", "op3"))) as emu:
+        # hung 5 cm up in the harness for good, as the real robot must be for the motion check: standing on
+        # the floor, the loaded hips and knees settled 13-25 mrad short of the 10 mrad the check allows, and
+        # the check passed only when it read the joints before the robot had settled (twice not, in CI)
+        emu.plant("hang", 0.05)
         yield emu.port
 
 

@@ -85,6 +85,25 @@ def test_torque_on_holds_and_the_harness_lets_go_only_when_every_servo_has_torqu
     assert abs(channels[knee].current) > 0.05  # the knee carries the body
 
 
+def test_a_hung_robot_stays_in_the_harness_with_its_feet_off_the_floor_and_its_joints_unloaded(plant):
+    world = plant.world
+    xm = model_by_name("XM430-W350")
+    plant.control("hang", 0.05)
+    channels = [plant.attach(j.servo_id, xm, None, 0.0) for j in world.joints]
+    for c in channels:
+        c.drive(Drive(torque_on=True, goal=c.position, max_current=3.2))
+    assert world.held  # every servo has torque, and the harness still holds
+    for _ in range(250):
+        world._step()
+    world._publish()
+    pose = world.pose()
+    assert abs(pose["height_m"] - world.start_height - 0.05) < 1e-9 and pose["tilt_rad"] < 1e-6
+    knee = world.scene.joint_names.index("l_knee")
+    assert abs(channels[knee].current) < 0.05  # nothing to carry
+    plant.control("release")
+    assert not world.held
+
+
 class FakeViewer:
     """Stands in for MuJoCo's passive viewer window (no display here): counts syncs, can be closed by the user."""
 
