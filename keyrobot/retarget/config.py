@@ -176,9 +176,8 @@ class RetargetConfig:
     joint_margin: float = 0.05
     com_margin: float = 0.01
     single_support_margin: float = 0.0  # m: the CoM margin on a single support (one foot), if larger
-    seat_approach_margin: float | None = (
-        None  # m: the CoM margin over the feet while a seat lands; None = com_margin
-    )
+    # m: the CoM margin over the feet while a seat lands; None = com_margin
+    seat_approach_margin: float | None = None
     com_speed: float = 0.25
     com_weight: float = 10.0
     support_lookahead: float = 0.5
@@ -206,9 +205,8 @@ class RetargetConfig:
         False  # command q_plan + tau/kp: pre-compensate the position servos' sag under load
     )
     sag_smoothing: float = 0.2  # s: full width of the Hann window smoothing the holding torques
-    own_body: bool = (
-        False  # the motion was planned on this robot's body: contacts are kept exactly where planned
-    )
+    # the motion was planned on this robot's body: contacts are kept exactly where planned
+    own_body: bool = False
     root_site: str = "pelvis"
     root_weight: float = 3.0
     root_horizontal_weight: float = 3.0

@@ -34,6 +34,7 @@ from keyrobot.retarget.targets import EffectorFrames, contact_intervals, effecto
 from keyrobot.retarget.timescale import time_scale
 from keyrobot.robot_config import RobotConfig
 
+SEAT_EFFECTOR = "pelvis"  # the effector whose contacts are the seat's
 QUASI_STATIC_ACCELERATION_FRACTION = 0.5  # of the joints' acceleration limits, in quasi-static frames
 # [s] of character time over which a landed foot's sag compensation takes its share of the load (compliance.
 # support_shares). op3/box_step_up, robust 6: 0.15 -> 3/6, 0.3 -> 4/6, 0.6 -> 5/6, 1.0 -> 3/6 (the slip is gone
@@ -135,7 +136,7 @@ def own_body_config(config: RetargetConfig) -> RetargetConfig:
     clearance is ``own_body_swing_clearance`` when set: the planner already lifted the robot's own foot."""
     effectors = tuple(
         replace(e, match_width=False, forward_offset=0.0, match_forward=False,
-                orientation=e.orientation or e.effector == "pelvis",
+                orientation=e.orientation or e.effector == SEAT_EFFECTOR,
                 orientation_weight=e.orientation_weight if e.orientation else 0.3)
         for e in config.effectors
     )  # fmt: skip
@@ -397,9 +398,6 @@ def _sequence_inputs(
         quasi_static=quasi_static,
         com_margin=com_margin,
     )
-
-
-SEAT_EFFECTOR = "pelvis"  # the effector whose contacts are the seat's
 
 
 def seat_approach_margins(

@@ -41,6 +41,5 @@ def torque_speed_limits(
     damping = np.asarray(damping, float)
     reserve = INERTIA_FRACTION * np.asarray(armature, float) * a_max
     spare = np.asarray(budget, float) - np.abs(holding) - reserve
-    with np.errstate(divide="ignore", invalid="ignore"):
-        allowed = np.where(damping > 0, spare / np.where(damping > 0, damping, 1.0), np.inf)
+    allowed = np.where(damping > 0, spare / np.where(damping > 0, damping, 1.0), np.inf)
     return np.minimum(v_max, np.maximum(allowed, FLOOR_FRACTION * v_max))
