@@ -108,32 +108,12 @@ WALL_CLOCK_MODULES = (
     "tests/test_readme.py",
     "tests/safety/test_cli.py",
     "tests/hardware/test_hardware.py",
+    "tests/playback/test_clock.py",
 )
 
 
 def _runs_against_the_wall_clock(item: pytest.Item) -> bool:
     return item.nodeid.split("::")[0] in WALL_CLOCK_MODULES
-
-
-CPU_BOUND_NICENESS = 10  # added to the niceness of the workers that never run the wall-clock group
-_WORKER_ROLE = {"wall_clock": False, "niced": False}
-
-
-def pytest_runtest_setup(item: pytest.Item) -> None:
-    """Under pytest-xdist, lower the CPU priority of a worker whose first test is not a wall-clock one.
-
-    The wall-clock group runs on one worker; the other workers' CPU-bound tests (and the processes they
-    start) then yield the CPU to its emulated bus and twin, which keep real time. On 2 cores the twin's
-    physics still fell 82 ms behind beside them once, and a fault test's emulator missed its retries.
-    A worker that has run a wall-clock test keeps its priority for the rest of the run.
-    """
-    if not os.environ.get("PYTEST_XDIST_WORKER"):
-        return
-    if _runs_against_the_wall_clock(item):
-        _WORKER_ROLE["wall_clock"] = True
-    elif not _WORKER_ROLE["wall_clock"] and not _WORKER_ROLE["niced"]:
-        _WORKER_ROLE["niced"] = True
-        os.nice(CPU_BOUND_NICENESS)
 
 
 def _uses_module_fixture(item: pytest.Item) -> bool:
