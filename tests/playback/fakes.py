@@ -144,13 +144,18 @@ def write_report(
 
 
 def make_played_files(
-    folder: Path, duration: float = 3.0, joints: int = 4, playback: str = "", start_pose: str = "zero"
+    folder: Path,
+    duration: float = 3.0,
+    joints: int = 4,
+    playback: str = "",
+    start_pose: str = "zero",
+    watchdog_ms: int = 100,
 ) -> tuple[Path, Path]:
     """A robot config, a robot motion and a passing report for them; returns (motion path, config path).
 
     The report's start pose is every joint at 0 (``start_pose="zero"``: where a fresh emulated bus and
     the default fake bus start) or the motion's first frame (``"first"``)."""
-    config_path = write_robot_config(folder, joints=joints, playback=playback)
+    config_path = write_robot_config(folder, joints=joints, playback=playback, watchdog_ms=watchdog_ms)
     config = load_robot_config(config_path)
     motion = make_robot_motion(config, duration)
     motion_path = save_motion(motion, folder / "robot_motion.npz")

@@ -156,8 +156,12 @@ def test_play_on_a_port_held_by_another_program_exits_4_naming_it_busy(files, ca
     assert not motion_path.with_name("robot_motion.playlog.npz").exists()
 
 
-def test_two_play_commands_on_one_port_the_second_is_refused_the_first_completes(files):
-    motion_path, config = files
+def test_two_play_commands_on_one_port_the_second_is_refused_the_first_completes(tmp_path):
+    # a 500 ms bus watchdog: the second command's start-up (about 1 s of imports) beside another test worker
+    # on 2 cores once starved the first stream past 100 ms and the servos' watchdog stopped it (exit 4); the
+    # watchdog has tests of its own, this one is about the port's lock
+    motion_path, config_path = make_played_files(tmp_path, duration=2.0, watchdog_ms=500)
+    config = load_robot_config(config_path)
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     with emulated_bus(config) as emulator:
 
