@@ -35,6 +35,7 @@ from keyrobot.character.body import CharacterBody
 from keyrobot.character.segments import build_segments
 from keyrobot.errors import ConfigError
 from keyrobot.motion import sha256_file
+from keyrobot.retarget.joint_signs import mapping_for_model
 from keyrobot.robot_body import RobotBody, file_state, robot_body
 from keyrobot.robot_config import RobotConfig
 
@@ -47,8 +48,9 @@ FREE_WITHOUT_ROBOT_JOINT = ("l_sho_rot", "r_sho_rot")
 """DOFs the character keeps although no robot joint drives them (module docstring)."""
 
 
-def _joint_map(config: RobotConfig) -> dict[str, tuple[str, float]]:
-    """Character DOF -> (robot joint, sign) from ``[retarget.joints]``; ConfigError naming a bad entry."""
+def _joint_map(config: RobotConfig, body: RobotBody | None = None) -> dict[str, tuple[str, float]]:
+    """Character DOF -> (robot joint, sign) from ``[retarget.joints]``, the sign mirrored where the model's
+    axis points the other way (``joint_signs``, given the ``body``); ConfigError naming a bad entry."""
     table = config.sections.get("retarget", {}).get("joints", {})
     out: dict[str, tuple[str, float]] = {}
     for joint, entry in table.items():
@@ -59,6 +61,8 @@ def _joint_map(config: RobotConfig) -> dict[str, tuple[str, float]]:
             continue
         if not isinstance(sign, int | float) or isinstance(sign, bool) or abs(abs(float(sign)) - 1.0) > 1e-9:
             raise ConfigError(f"{config.path}: key 'retarget.joints.{joint}.sign': is {sign!r}, allowed: 1 or -1")
+        if body is not None:
+            sign, _ = mapping_for_model(body, str(joint), str(source), float(sign), 0.0)
         out[str(source)] = (str(joint), float(sign))
     return out
 
@@ -208,7 +212,7 @@ def _limits(
     body: RobotBody, config: RobotConfig, dofs: list[str]
 ) -> tuple[dict[str, tuple[float, float]], tuple[str, ...]]:
     """Character DOF ranges (of ``dofs``) from the robot joints that drive them, and the DOFs no joint drives."""
-    mapping = _joint_map(config)
+    mapping = _joint_map(config, body)
     unknown = sorted(j for j, _ in mapping.values() if j not in body.joints)
     if unknown:
         raise ConfigError(f"{config.path}: [retarget.joints] names joints the MJCF lacks: {', '.join(unknown)}")

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from keyrobot.errors import ConfigError
+from keyrobot.retarget.joint_signs import mapping_for_model
 from keyrobot.robot_body import EFFECTOR_SITES, RobotBody, robot_body
 from keyrobot.robot_config import RobotConfig
 
@@ -445,6 +446,10 @@ def parse_retarget_section(
             item["offset"] = _number(entry, key, "offset", -2 * math.pi, 2 * math.pi, source)
         if "weight" in entry:
             item["weight"] = _number(entry, key, "weight", 0.0, 1e3, source)
+        if body is not None and item["source"] is not None:
+            item["sign"], item["offset"] = mapping_for_model(
+                body, name, item["source"], item.get("sign", 1.0), item.get("offset", 0.0)
+            )
         joints.append(JointMap(**item))
     values["joints"] = tuple(joints)
     sites = []

@@ -1,0 +1,92 @@
+"""A config ported to a differently built model of the same robot: MuJoCo Menagerie's OP3 negates eleven of
+the OP3's joint axes. Ported the way a new user ports it (each ``[joints]`` range and servo sign flipped, the
+model's keyframes mirrored, ``[retarget.joints]`` copied unchanged), it must plan and retarget exactly the
+motion of the shipped OP3, mirrored column by column: the mapping's signs follow from the MJCF's axes."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from keyrobot.motion import load_motion
+from keyrobot.planning.scenario import load_scenario
+from keyrobot.planning.synthesize import synthesize
+from keyrobot.retarget import RetargetOptions, retarget
+from keyrobot.retarget.config import load_retarget_config
+from keyrobot.robot_config import RobotConfig, load_robot_config
+
+MENAGERIE_NEGATED = ("head_tilt", "l_sho_roll", "r_sho_pitch", "r_sho_roll", "l_hip_yaw", "l_hip_roll",
+                     "l_ank_pitch", "r_hip_yaw", "r_hip_roll", "r_hip_pitch", "r_knee")  # fmt: skip
+"""The joints whose axis Menagerie's robotis_op3/op3.xml gives the opposite sign of ours."""
+
+
+def _negate(values: str, columns: list[int]) -> str:
+    items = values.split()
+    for c in columns:
+        items[c] = repr(-float(items[c]))
+    return " ".join(items)
+
+
+def port_to_mirrored_axes(folder: Path) -> RobotConfig:
+    """The shipped OP3 with Menagerie's axis signs, and op3.toml ported to it as a user would."""
+    op3 = load_robot_config("op3")
+    xml, toml = op3.mjcf_path.read_text(), op3.path.read_text()
+    joints = re.findall(r'<joint name="([^"]+)"', xml)
+    actuated = re.findall(r'<position[^>]*joint="([^"]+)"', xml)
+    for name in MENAGERIE_NEGATED:
+        match = re.search(rf'name="{name}" axis="(\S+) (\S+) (\S+)" range="(\S+) (\S+)"', xml)
+        assert match is not None, name
+        axis = " ".join(repr(-float(v)) if float(v) else "0" for v in match.groups()[:3])
+        low, high = float(match[4]), float(match[5])
+        xml = xml.replace(match[0], f'name="{name}" axis="{axis}" range="{-high} {-low}"')
+        table = re.search(rf"\[joints\.{name}\][^\[]*", toml)
+        assert table is not None, name
+        low_c = float(re.search(r"min_position = (\S+)", table[0])[1])  # type: ignore[index]
+        high_c = float(re.search(r"max_position = (\S+)", table[0])[1])  # type: ignore[index]
+        ported = re.sub(r"min_position = \S+", f"min_position = {-high_c}", table[0])
+        ported = re.sub(r"max_position = \S+", f"max_position = {-low_c}", ported)
+        ported = re.sub(r"sign = (-?1)", lambda s: f"sign = {-int(s[1])}", ported)
+        toml = toml.replace(table[0], ported)
+    qpos_columns = [7 + joints.index(n) for n in MENAGERIE_NEGATED]
+    ctrl_columns = [actuated.index(n) for n in MENAGERIE_NEGATED]
+    xml = re.sub(r'qpos="([^"]+)"', lambda m: f'qpos="{_negate(m[1], qpos_columns)}"', xml)
+    xml = re.sub(r'ctrl="([^"]+)"', lambda m: f'ctrl="{_negate(m[1], ctrl_columns)}"', xml)
+    (folder / "op3_mirrored.xml").write_text(xml)
+    toml = re.sub(r'mjcf = "[^"]*"', 'mjcf = "op3_mirrored.xml"', toml).replace(
+        'name = "op3"', 'name = "op3_mirrored"'
+    )
+    (folder / "op3_mirrored.toml").write_text(toml)
+    return load_robot_config(folder / "op3_mirrored.toml")
+
+
+@pytest.fixture(scope="module")
+def mirrored(tmp_path_factory: pytest.TempPathFactory) -> RobotConfig:
+    return port_to_mirrored_axes(tmp_path_factory.mktemp("ported"))
+
+
+def test_the_copied_mapping_is_mirrored_where_the_axis_is(mirrored: RobotConfig) -> None:
+    shipped = {j.joint: j for j in load_retarget_config(load_robot_config("op3")).joints}
+    ported = {j.joint: j for j in load_retarget_config(mirrored).joints}
+    for name, joint in shipped.items():
+        flip = -1.0 if name in MENAGERIE_NEGATED else 1.0
+        assert (ported[name].sign, ported[name].offset) == (flip * joint.sign, flip * joint.offset), name
+    assert ported["r_knee"].offset == pytest.approx(-0.8)  # the stand crouch still bends the knee forward
+
+
+def test_the_ported_robot_plans_and_retargets_the_shipped_motion_mirrored(
+    mirrored: RobotConfig, shipped_pipeline, tmp_path: Path
+) -> None:
+    character_path, robot_path, _ = shipped_pipeline("op3/chair_sit")
+    character = synthesize(load_scenario("op3/chair_sit"), robot=str(mirrored.path)).motion
+    expected = load_motion(character_path)
+    np.testing.assert_allclose(character.joint_positions, expected.joint_positions, atol=1e-9)
+    motion, report = retarget(character, mirrored, RetargetOptions())
+    shipped = load_motion(robot_path)
+    assert list(motion.joint_names) == list(shipped.joint_names)
+    flip = np.array([-1.0 if n in MENAGERIE_NEGATED else 1.0 for n in shipped.joint_names])
+    np.testing.assert_allclose(motion.joint_positions * flip, shipped.joint_positions, atol=1e-6)
+    np.testing.assert_allclose(motion.root_position, shipped.root_position, atol=1e-6)
+    assert report["robot"] == "op3_mirrored", report["robot"]
