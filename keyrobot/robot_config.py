@@ -317,10 +317,9 @@ def _read_joints(
         sign = entry["sign"]
         if sign not in (1, -1) or isinstance(sign, bool):
             raise read.fail(f"{key}.sign", f"is {sign!r}, allowed: 1 or -1")
-        model_range = model_ranges[name]
-        if model_range is None:
-            raise read.fail(f"{key}", "the MJCF joint has no range: every joint of the model must be limited")
-        low_allowed, high_allowed = model_range
+        # an unlimited MJCF joint (MuJoCo Menagerie's OP3 gives no ranges) takes its range from the config,
+        # within a position-mode servo's turn; the driver and the dry-run hold the config's range either way
+        low_allowed, high_allowed = model_ranges[name] or (-math.pi, math.pi)
         low = read.number(entry, key, "min_position", low_allowed - _RANGE_TOLERANCE, high_allowed)
         high = read.number(entry, key, "max_position", low_allowed, high_allowed + _RANGE_TOLERANCE)
         if low >= high:

@@ -213,13 +213,19 @@ def test_malformed_toml(tmp_path: Path) -> None:
         load_robot_config(path)
 
 
-def test_unlimited_model_joint_is_rejected(tmp_path: Path) -> None:
-    path = write_config(tmp_path)
-    (tmp_path / "tiny.xml").write_text(
-        MJCF.format(angle="radian").replace('<joint limited="true" range="-1 1"/>', "")
-    )
-    with pytest.raises(ConfigError, match="'joints.a': the MJCF joint has no range"):
-        load_robot_config(path)
+def test_an_unlimited_model_joint_takes_the_configs_range_within_a_turn(tmp_path: Path) -> None:
+    """MuJoCo Menagerie's OP3 gives its joints no range: the config's range is the one held, up to +/- pi."""
+    unlimited = MJCF.format(angle="radian").replace('<joint limited="true" range="-1 1"/>', "")
+    for high, accepted in ((0.9, True), (3.5, False)):
+        path = write_config(
+            tmp_path, joints=JOINTS_OK.replace("max_position = 0.9", f"max_position = {high}", 1)
+        )
+        (tmp_path / "tiny.xml").write_text(unlimited)
+        if accepted:
+            assert load_robot_config(path).joints[0].max_position == high
+        else:
+            with pytest.raises(ConfigError, match=r"joints\.a\.max_position"):
+                load_robot_config(path)
 
 
 def test_unknown_robot_name_lists_shipped() -> None:
