@@ -1,7 +1,10 @@
-"""A config ported to a differently built model of the same robot: MuJoCo Menagerie's OP3 negates eleven of
-the OP3's joint axes. Ported the way a new user ports it (each ``[joints]`` range and servo sign flipped, the
-model's keyframes mirrored, ``[retarget.joints]`` copied unchanged), it must plan and retarget exactly the
-motion of the shipped OP3, mirrored column by column: the mapping's signs follow from the MJCF's axes."""
+"""A config ported to a differently built model of the same robot, as MuJoCo Menagerie builds the OP3.
+
+Menagerie's robotis_op3/op3.xml negates eleven of our OP3's joint axes. Ported the way a new user ports it
+(each ``[joints]`` range and servo sign flipped, the model's keyframes mirrored, ``[retarget.joints]`` copied
+unchanged), the config must plan and retarget exactly the motion of the shipped OP3, mirrored column by column:
+the mapping's signs follow from the MJCF's axes. The rest of Menagerie's build (joints without ranges, no sites,
+unnamed collision meshes instead of primitives, feet of two boxes) must still pass the dry-run."""
 
 from __future__ import annotations
 
@@ -11,12 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from keyrobot.motion import load_motion
+from keyrobot.motion import load_motion, save_motion
 from keyrobot.planning.scenario import load_scenario
 from keyrobot.planning.synthesize import synthesize
 from keyrobot.retarget import RetargetOptions, retarget
 from keyrobot.retarget.config import load_retarget_config
 from keyrobot.robot_config import RobotConfig, load_robot_config
+from keyrobot.safety import dry_run
 
 MENAGERIE_NEGATED = ("head_tilt", "l_sho_roll", "r_sho_pitch", "r_sho_roll", "l_hip_yaw", "l_hip_roll",
                      "l_ank_pitch", "r_hip_yaw", "r_hip_roll", "r_hip_pitch", "r_knee")  # fmt: skip
@@ -90,3 +94,74 @@ def test_the_ported_robot_plans_and_retargets_the_shipped_motion_mirrored(
     np.testing.assert_allclose(motion.joint_positions * flip, shipped.joint_positions, atol=1e-6)
     np.testing.assert_allclose(motion.root_position, shipped.root_position, atol=1e-6)
     assert report["robot"] == "op3_mirrored", report["robot"]
+
+
+def _mesh_vertices(kind: str, tag: str) -> np.ndarray:
+    """(V, 3) [m] points in the body frame whose convex hull is the primitive of geom ``tag`` (capsules: rings)."""
+    size = [float(v) for v in re.search(r'size="([^"]+)"', tag)[1].split()]  # type: ignore[index]
+    if kind == "box":
+        pos = (
+            np.array([float(v) for v in re.search(r' pos="([^"]+)"', tag)[1].split()])
+            if " pos=" in tag
+            else 0.0
+        )  # type: ignore[index]
+        corners = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
+        return pos + corners * np.array(size)
+    ends = np.array([float(v) for v in re.search(r'fromto="([^"]+)"', tag)[1].split()]).reshape(2, 3)  # type: ignore[index]
+    axis = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
+    side = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
+    side /= np.linalg.norm(side)
+    other = np.cross(axis, side)
+    points = []
+    for end, outward in ((ends[0], -1.0), (ends[1], 1.0)):
+        for phi in np.linspace(0.0, np.pi / 2, 4):
+            for theta in np.linspace(0.0, 2 * np.pi, 12, endpoint=False):
+                ring = np.cos(theta) * side + np.sin(theta) * other
+                points.append(end + size[0] * (np.cos(phi) * ring + outward * np.sin(phi) * axis))
+    return np.unique(np.round(points, 9), axis=0)
+
+
+def port_to_menagerie_build(folder: Path) -> RobotConfig:
+    """:func:`port_to_mirrored_axes`, then Menagerie's build: no joint ranges, no sites, every collision
+    primitive but the feet an unnamed inline mesh, each foot two boxes (a long narrow one, a short wide one)."""
+    config = port_to_mirrored_axes(folder)
+    xml = config.mjcf_path.read_text()
+    xml = re.sub(r' range="[^"]*"', "", xml).replace(' limited="true"', "")
+    xml = xml.replace('inheritrange="1"', 'ctrlrange="-3.141592 3.141592"')
+    xml = re.sub(r'\s*<site name="[^"]+"[^>]*/>', "", xml)
+    meshes = []
+
+    def to_mesh(match: re.Match[str]) -> str:
+        tag = match[0]
+        kind = re.search(r'type="([^"]+)"', tag)[1]  # type: ignore[index]
+        vertices = _mesh_vertices(kind, tag)
+        meshes.append(
+            f'<mesh name="m{len(meshes)}" vertex="{" ".join(f"{v:.9f}" for v in vertices.ravel())}"/>'
+        )
+        mass = re.search(r'mass="[^"]+"', tag)
+        return f'<geom class="collision" type="mesh" mesh="m{len(meshes) - 1}" {mass[0] if mass else ""}/>'
+
+    xml = re.sub(r'<geom name="[^"]+" class="collision"[^>]*?/>', to_mesh, xml, flags=re.S)
+    for side, sign in (("l", 1), ("r", -1)):
+        xml, count = re.subn(
+            rf'<geom name="{side}_foot_collision" class="foot" pos="[^"]*" mass="0.069"/>',
+            f'<geom class="foot" pos="0.024 {sign * 0.013} -0.0255" size="0.0635 0.028 0.005" mass="0.069"/>'
+            f'<geom class="foot" pos="0.024 {sign * 0.0125} -0.0255" size="0.057 0.039 0.005" mass="0"/>',
+            xml,
+        )
+        assert count == 1, side
+    xml = xml.replace("<default>", "<asset>" + "".join(meshes) + "</asset><default>", 1)
+    config.mjcf_path.write_text(xml)
+    return load_robot_config(config.path)
+
+
+def test_the_menagerie_build_of_the_op3_sits_down_and_passes_the_dry_run(tmp_path: Path) -> None:
+    config = port_to_menagerie_build(tmp_path)
+    xml = config.mjcf_path.read_text()
+    assert "<site name" not in xml and " range=" not in xml and 'name="l_foot_collision"' not in xml
+    assert xml.count('type="mesh"') == 14  # every collision primitive but the feet
+    character = synthesize(load_scenario("op3/chair_sit"), robot=str(config.path)).motion
+    motion, _ = retarget(character, config, RetargetOptions())
+    path = save_motion(motion, tmp_path / "robot_motion.npz")
+    verdict = dry_run(path, config)
+    assert verdict["verdict"] == "pass", verdict["failed"]
