@@ -52,7 +52,10 @@ class DyingBus(DynamixelBus):
 
 @pytest.fixture
 def files(tmp_path):
-    motion_path, config_path = make_played_files(tmp_path, duration=2.0)
+    # a 500 ms bus watchdog: these tests inject port and bus faults, and a real-time stream beside a CPU-bound
+    # test worker on 2 cores twice went 120 ms without a write, which a 100 ms watchdog stops; its trip is
+    # injected where it is the subject (trip_watchdog), and the arming test reads the registers
+    motion_path, config_path = make_played_files(tmp_path, duration=2.0, watchdog_ms=500)
     return motion_path, load_robot_config(config_path)
 
 
@@ -156,12 +159,10 @@ def test_play_on_a_port_held_by_another_program_exits_4_naming_it_busy(files, ca
     assert not motion_path.with_name("robot_motion.playlog.npz").exists()
 
 
-def test_two_play_commands_on_one_port_the_second_is_refused_the_first_completes(tmp_path):
-    # a 500 ms bus watchdog: the second command's start-up (about 1 s of imports) beside another test worker
-    # on 2 cores once starved the first stream past 100 ms and the servos' watchdog stopped it (exit 4); the
-    # watchdog has tests of its own, this one is about the port's lock
-    motion_path, config_path = make_played_files(tmp_path, duration=2.0, watchdog_ms=500)
-    config = load_robot_config(config_path)
+def test_two_play_commands_on_one_port_the_second_is_refused_the_first_completes(files):
+    # the second command's start-up (about 1 s of imports) beside another test worker once starved the first
+    # stream past 100 ms: the fixture's 500 ms watchdog
+    motion_path, config = files
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     with emulated_bus(config) as emulator:
 
@@ -288,7 +289,7 @@ def test_a_bus_that_goes_silent_mid_motion_is_exit_4_with_the_policy_tried_and_t
             )
         finally:
             os.kill(emulator._process.pid, signal.SIGCONT)
-    # the retries of the silent reads outlast the 100 ms bus watchdog, or 5 cycles fail: both are exit 4
+    # the retries of the silent reads outlast the bus watchdog, or 5 cycles fail: both are exit 4
     assert result.stop_reason in (StopReason.WATCHDOG, StopReason.COMM_LOSS), result.detail
     assert int(result.exit_code) == 4 and not result.stop.ok and not result.stop.port_lost
     assert "no status packet" in result.stop.detail
