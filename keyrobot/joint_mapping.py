@@ -11,11 +11,12 @@ the DOF's (an elbow bending in another plane at the zero pose) keep the config's
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from keyrobot.character.anthropometry import dimensions
 from keyrobot.character.segments import build_segments
-from keyrobot.robot_body import RobotBody
 
 ALIGNED = 0.9
 """|cos| between the joint axis and the DOF axis above which the direction is read from the model."""
@@ -29,22 +30,19 @@ DOF_AXES: dict[str, int] = {
 """Character DOF -> the index of its rotation axis in its segment frame (the skeleton's convention)."""
 
 
-def axis_sign(body: RobotBody, joint: str, dof: str) -> float | None:
-    """+1 or -1: the direction of ``joint``'s axis along character DOF ``dof``'s; None when they are not
-    aligned (or either is unknown)."""
-    geometry = body.joints.get(joint)
-    if geometry is None or dof not in DOF_AXES:
+def axis_sign(axis_base: Sequence[float], dof: str) -> float | None:
+    """+1 or -1: the direction of a joint axis (base frame, zero pose) along character DOF ``dof``'s; None when
+    they are not aligned or the DOF is unknown."""
+    if dof not in DOF_AXES:
         return None
-    cosine = float(np.asarray(geometry.axis_base, float)[DOF_AXES[dof]])
+    cosine = float(np.asarray(axis_base, float)[DOF_AXES[dof]])
     return float(np.sign(cosine)) if abs(cosine) >= ALIGNED else None
 
 
-def mapping_for_model(
-    body: RobotBody, joint: str, dof: str, sign: float, offset: float
-) -> tuple[float, float]:
-    """(sign, offset) of the mapping of ``joint`` from ``dof`` on this model: the config's, mirrored when its
-    sign points against the joint's aligned axis (module docstring)."""
-    direction = axis_sign(body, joint, dof)
+def mapping_for_axis(axis_base: Sequence[float], dof: str, sign: float, offset: float) -> tuple[float, float]:
+    """(sign, offset) of a joint's mapping from ``dof`` on this model: the config's, mirrored when its sign
+    points against the joint's aligned axis (module docstring)."""
+    direction = axis_sign(axis_base, dof)
     if direction is None or np.sign(sign) == direction:
         return sign, offset
     return -sign, -offset

@@ -39,6 +39,7 @@ import mujoco
 import numpy as np
 
 from keyrobot.errors import ConfigError
+from keyrobot.joint_mapping import mapping_for_axis
 from keyrobot.robot_config import RobotConfig
 from keyrobot.statics.hull import convex_hull
 
@@ -185,10 +186,12 @@ class RobotBody:
     body_masses: dict[str, float]  # [kg] per body of the base's subtree
     total_mass: float
     com_zero: np.ndarray  # (3,) base frame, zero pose
-    com_stand: np.ndarray | None  # (3,) base frame, neutral keyframe (None without one)
+    # the neutral posture: the neutral keyframe, else (stand_keyframe None) mapped_neutral_qpos's; None with
+    # neither
+    com_stand: np.ndarray | None  # (3,) base frame
     stand_keyframe: str | None
-    stand_joint_positions: dict[str, float] | None  # the neutral keyframe's joint angles [rad]
-    stand_pelvis_height: float | None  # pelvis above the lower sole at the neutral keyframe
+    stand_joint_positions: dict[str, float] | None  # its joint angles [rad]
+    stand_pelvis_height: float | None  # pelvis above the lower sole
     joint_margin: float
     joints: dict[str, JointGeometry]
     sites: dict[str, BodySite]  # l_sole, r_sole, pelvis, sit, l_hand, r_hand
@@ -770,6 +773,28 @@ def _sites(
     return sites
 
 
+def mapped_neutral_qpos(
+    model: mujoco.MjModel, config: RobotConfig, joints: dict[str, JointGeometry]
+) -> np.ndarray | None:
+    """The robot's neutral posture on a model without the neutral keyframe (MuJoCo Menagerie's OP3 has none):
+    the image of the character's neutral pose under ``[retarget.joints]``, each mapped joint at its ``offset``
+    (mirrored with its axis, ``keyrobot.joint_mapping``) inside its range less the joint margin, the rest at
+    qpos0; None when the config maps no joint."""
+    table = config.section("retarget").get("joints", {})
+    qpos, mapped = model.qpos0.copy(), 0
+    for name, entry in table.items():
+        if not isinstance(entry, dict) or entry.get("source") is None or name not in joints:
+            continue
+        geometry = joints[name]
+        _, offset = mapping_for_axis(
+            geometry.axis_base, str(entry["source"]), float(entry.get("sign", 1.0)), float(entry.get("offset", 0.0))
+        )
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        qpos[model.jnt_qposadr[j]] = float(np.clip(offset, geometry.lower, geometry.upper))
+        mapped += 1
+    return qpos if mapped else None
+
+
 def _retarget_value(config: RobotConfig, key: str, default: object) -> object:
     return config.section("retarget").get(key, default)
 
@@ -834,9 +859,11 @@ def _measure_body(config: RobotConfig) -> RobotBody:
         )
     keyframe = _retarget_value(config, "neutral_keyframe", DEFAULT_NEUTRAL_KEYFRAME)
     key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, keyframe) if isinstance(keyframe, str) else -1
+    joints = _joints(measurer, float(margin))
     com_stand = stand_q = stand_pelvis = None
-    if key >= 0:
-        measurer.set_qpos(m.key_qpos[key])
+    stand = m.key_qpos[key].copy() if key >= 0 else mapped_neutral_qpos(m, config, joints)
+    if stand is not None:
+        measurer.set_qpos(stand)
         com_stand = measurer.to_base(d.subtree_com[measurer.base])
         stand_q = {
             j.name: float(d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name)]])
@@ -869,6 +896,6 @@ def _measure_body(config: RobotConfig) -> RobotBody:
         stand_joint_positions=stand_q,
         stand_pelvis_height=stand_pelvis,
         joint_margin=float(margin),
-        joints=_joints(measurer, float(margin)),
+        joints=joints,
         sites=_sites(measurer, legs, arms, pelvis, seat),
     )

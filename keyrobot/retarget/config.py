@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from keyrobot.errors import ConfigError
-from keyrobot.retarget.joint_signs import mapping_for_model
+from keyrobot.joint_mapping import mapping_for_axis
 from keyrobot.robot_body import EFFECTOR_SITES, RobotBody, robot_body
 from keyrobot.robot_config import RobotConfig
 
@@ -191,7 +191,10 @@ class RetargetConfig:
     own_body_swing_clearance: float | None = None
     toe_clearance: float = 0.0  # m of stance clearance added in front of the toe
     collision_activation: float = 0.015
-    neutral_keyframe: str | None = "stand"
+    # the MJCF keyframe of the neutral posture; None: "stand" when the MJCF has it, else the posture the joint
+    # mapping gives the character's neutral pose (every mapped joint at its offset; MuJoCo Menagerie's OP3 has
+    # no keyframes)
+    neutral_keyframe: str | None = None
     iterations: int = 3
     first_frame_iterations: int = 60
     posture_weight: float = 0.15
@@ -446,9 +449,9 @@ def parse_retarget_section(
             item["offset"] = _number(entry, key, "offset", -2 * math.pi, 2 * math.pi, source)
         if "weight" in entry:
             item["weight"] = _number(entry, key, "weight", 0.0, 1e3, source)
-        if body is not None and item["source"] is not None:
-            item["sign"], item["offset"] = mapping_for_model(
-                body, name, item["source"], item.get("sign", 1.0), item.get("offset", 0.0)
+        if body is not None and item["source"] is not None and name in body.joints:
+            item["sign"], item["offset"] = mapping_for_axis(
+                body.joints[name].axis_base, item["source"], item.get("sign", 1.0), item.get("offset", 0.0)
             )
         joints.append(JointMap(**item))
     values["joints"] = tuple(joints)

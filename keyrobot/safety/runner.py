@@ -356,13 +356,13 @@ def initial_qpos(scene: Scene, motion: Motion, start: str) -> Start:
         return Start(first.qpos, z_offset, first.qpos[scene.qpos_adr].copy(), first)
     if start != "stand":
         raise InputError(f"start '{start}' is unknown; allowed: {', '.join(STARTS)}")
-    key = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_KEY, "stand")
-    if key < 0:
+    if scene.stand_qpos is None:
         names = [scene.model.key(k).name for k in range(scene.model.nkey)]
         raise InputError(
-            f"--start stand needs a 'stand' keyframe in the robot MJCF; it has: {', '.join(names) or 'none'}"
+            "--start stand needs a 'stand' keyframe in the robot MJCF or a [retarget.joints] mapping; "
+            f"the MJCF has keyframes: {', '.join(names) or 'none'}"
         )
-    qpos = scene.model.key_qpos[key].copy()
+    qpos = scene.stand_qpos.copy()
     adr = zadr - 2
     qpos[adr : adr + 2] = root_pos[:2]
     yaw = _yaw_quat(root_quat)

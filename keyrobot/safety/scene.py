@@ -86,6 +86,22 @@ class Scene:
     foot_polygons: dict[str, np.ndarray] = field(default_factory=dict)
     mass: float = 0.0
     base_body: str = ""
+    stand_qpos: np.ndarray | None = None
+
+    @classmethod
+    def stand_of(cls, model: mujoco.MjModel, body: RobotBody) -> np.ndarray | None:
+        """qpos of the robot standing (``--start stand``): the MJCF's "stand" keyframe, else the robot body's
+        neutral posture (``robot_body.mapped_neutral_qpos`` on a model without keyframes) at qpos0's base;
+        None with neither."""
+        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "stand")
+        if key >= 0:
+            return model.key_qpos[key].copy()
+        if body.stand_joint_positions is None:
+            return None
+        qpos = model.qpos0.copy()
+        for name, angle in body.stand_joint_positions.items():
+            qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)]] = angle
+        return qpos
 
     def columns(self, name: str) -> slice:
         """Slice of ``sensordata`` holding sensor ``name``."""
@@ -292,4 +308,5 @@ def build_scene(config: RobotConfig, scene: dict[str, Any] | None, floor_frictio
         foot_polygons=foot_polygons,
         mass=float(model.body_subtreemass[base]),
         base_body=config.base_body,
+        stand_qpos=Scene.stand_of(model, robot_body(config)),  # cached
     )

@@ -49,11 +49,12 @@ def start_qpos(scene: Scene, motion: Motion | None, start: str) -> np.ndarray:
     if motion is None:
         if start != "stand":
             raise InputError(f"--start {start} needs --scene MOTION.npz (the motion gives the pose)")
-        key = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_KEY, "stand")
-        if key < 0:
-            raise InputError("--start stand needs a 'stand' keyframe in the robot MJCF")
+        if scene.stand_qpos is None:
+            raise InputError(
+                "--start stand needs a 'stand' keyframe in the robot MJCF or a [retarget.joints] mapping"
+            )
         data = mujoco.MjData(scene.model)
-        return rest_on_floor(scene, data, scene.model.key_qpos[key].copy(), True).qpos
+        return rest_on_floor(scene, data, scene.stand_qpos.copy(), True).qpos
     if start == "seated" and not starts_seated(motion):
         raise InputError(
             "--start seated: the scene motion's first frame rests on no scene object (no seat); "

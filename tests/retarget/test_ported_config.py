@@ -3,14 +3,15 @@
 Menagerie's robotis_op3/op3.xml negates eleven of our OP3's joint axes. Ported the way a new user ports it
 (each ``[joints]`` range and servo sign flipped, the model's keyframes mirrored, ``[retarget.joints]`` copied
 unchanged), the config must plan and retarget exactly the motion of the shipped OP3, mirrored column by column:
-the mapping's signs follow from the MJCF's axes. The rest of Menagerie's build (joints without ranges, no sites,
-unnamed collision meshes instead of primitives, feet of two boxes) must still pass the dry-run."""
+the mapping's signs follow from the MJCF's axes. The rest of Menagerie's build (joints without ranges, no sites, no
+keyframes, unnamed collision meshes instead of primitives, feet of two boxes) must still pass the dry-run."""
 
 from __future__ import annotations
 
 import re
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -19,8 +20,10 @@ from keyrobot.planning.scenario import load_scenario
 from keyrobot.planning.synthesize import synthesize
 from keyrobot.retarget import RetargetOptions, retarget
 from keyrobot.retarget.config import load_retarget_config
+from keyrobot.robot_body import mapped_neutral_qpos, robot_body
 from keyrobot.robot_config import RobotConfig, load_robot_config
 from keyrobot.safety import dry_run
+from keyrobot.safety.scene import build_scene
 
 MENAGERIE_NEGATED = ("head_tilt", "l_sho_roll", "r_sho_pitch", "r_sho_roll", "l_hip_yaw", "l_hip_roll",
                      "l_ank_pitch", "r_hip_yaw", "r_hip_roll", "r_hip_pitch", "r_knee")  # fmt: skip
@@ -122,13 +125,15 @@ def _mesh_vertices(kind: str, tag: str) -> np.ndarray:
 
 
 def port_to_menagerie_build(folder: Path) -> RobotConfig:
-    """:func:`port_to_mirrored_axes`, then Menagerie's build: no joint ranges, no sites, every collision
-    primitive but the feet an unnamed inline mesh, each foot two boxes (a long narrow one, a short wide one)."""
+    """:func:`port_to_mirrored_axes`, then Menagerie's build: no joint ranges, no sites, no keyframes, every
+    collision primitive but the feet an unnamed inline mesh, each foot two boxes (long and narrow, short and
+    wide)."""
     config = port_to_mirrored_axes(folder)
     xml = config.mjcf_path.read_text()
     xml = re.sub(r' range="[^"]*"', "", xml).replace(' limited="true"', "")
     xml = xml.replace('inheritrange="1"', 'ctrlrange="-3.141592 3.141592"')
     xml = re.sub(r'\s*<site name="[^"]+"[^>]*/>', "", xml)
+    xml = re.sub(r"<keyframe>.*?</keyframe>", "", xml, flags=re.S)
     meshes = []
 
     def to_mesh(match: re.Match[str]) -> str:
@@ -159,9 +164,33 @@ def test_the_menagerie_build_of_the_op3_sits_down_and_passes_the_dry_run(tmp_pat
     config = port_to_menagerie_build(tmp_path)
     xml = config.mjcf_path.read_text()
     assert "<site name" not in xml and " range=" not in xml and 'name="l_foot_collision"' not in xml
+    assert "<key " not in xml  # the neutral posture is the joint mapping's (robot_body.mapped_neutral_qpos)
     assert xml.count('type="mesh"') == 14  # every collision primitive but the feet
     character = synthesize(load_scenario("op3/chair_sit"), robot=str(config.path)).motion
     motion, _ = retarget(character, config, RetargetOptions())
     path = save_motion(motion, tmp_path / "robot_motion.npz")
     verdict = dry_run(path, config)
     assert verdict["verdict"] == "pass", verdict["failed"]
+
+
+def test_the_mapped_neutral_posture_of_the_op3_is_its_stand_crouch() -> None:
+    """Without a keyframe the neutral posture is the mapping's (every joint at its offset): on the shipped OP3
+    its legs are exactly the "stand" keyframe's crouch."""
+    op3 = load_robot_config("op3")
+    model = mujoco.MjModel.from_xml_path(str(op3.mjcf_path))
+    qpos = mapped_neutral_qpos(model, op3, robot_body(op3).joints)
+    stand = model.key("stand").qpos
+    legs = [j for j in op3.joint_names if j[2:5] in ("hip", "kne", "ank")]
+    for name in legs:
+        adr = model.jnt_qposadr[model.joint(name).id]
+        assert qpos[adr] == pytest.approx(stand[adr], abs=1e-12), name
+
+
+def test_without_keyframes_the_dry_run_and_twin_stand_in_the_mapped_neutral_posture(tmp_path: Path) -> None:
+    config = port_to_menagerie_build(tmp_path)
+    scene = build_scene(config, None)
+    assert scene.stand_qpos is not None
+    expected = robot_body(config).stand_joint_positions
+    assert expected is not None and expected["r_knee"] == pytest.approx(-0.8)  # Menagerie's axis: negated
+    for name, angle in expected.items():
+        assert scene.stand_qpos[scene.model.jnt_qposadr[scene.model.joint(name).id]] == pytest.approx(angle)

@@ -235,7 +235,10 @@ def test_parser_and_package_import_do_not_load_mujoco():
     assert out.strip() == "False"
 
 
-def test_stand_start_without_stand_keyframe_is_bad_input(op3, saved, capsys, tmp_path):
+def test_stand_start_without_stand_keyframe_stands_in_the_mapped_neutral_posture(
+    op3, saved, capsys, tmp_path
+):
+    """A model without keyframes (MuJoCo Menagerie's OP3) stands in the joint mapping's neutral posture."""
     import re
 
     xml = op3.mjcf_path.read_text()
@@ -247,6 +250,9 @@ def test_stand_start_without_stand_keyframe_is_bad_input(op3, saved, capsys, tmp
     motion.provenance = {"tool_version": "test", "robot_config": str(config)}
     motion.metadata["robot"]["config_sha256"] = sha256_file(config)
     path = save_motion(motion, tmp_path / "stand.npz")
-    code = main(["simulate", str(path), "--start", "stand", "--report", str(tmp_path / "r.json")])
-    assert code == 2
-    assert "--start stand needs a 'stand' keyframe in the robot MJCF; it has: none" in capsys.readouterr().err
+    code = main(
+        ["simulate", str(path), "--start", "stand", "--robust", "0", "--report", str(tmp_path / "r.json")]
+    )
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "keyframe" not in err
