@@ -211,7 +211,8 @@ def run(quick: bool = False) -> dict[str, Any]:
             robot_motion, report = pipeline.retarget(motion, robot)
         finally:
             pipeline.time_scale = original
-        (args, kwargs, timed, seconds) = calls[0]
+        # the last call: after the CoM check of the output frames, with the limits it tightened (if any)
+        (args, kwargs, timed, seconds) = calls[-1]
         times, qpos, columns, v_max, a_max, fps = args
         speed = kwargs.get("path_speed")
         own = topp_reference(times, qpos, columns, v_max, a_max, speed, FINE)

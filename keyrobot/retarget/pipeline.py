@@ -129,6 +129,39 @@ def match_widths(
     return out
 
 
+COM_CHECK_PASSES = 3
+"""Re-timings at most that bring the output frames' CoM acceleration within ``COM_CHECK_SLACK`` of its bound."""
+COM_CHECK_SLACK = 1.2
+"""The output frames' CoM (of the interpolated poses) may exceed the acceleration bound the retiming puts on the
+CoM through the IK frames by this factor before those stretches are re-timed: the two differed by up to 21 % on
+op3/box_step_up, and a swing lifted right after its lift-off (``OWN_BODY_SWING_REACH``) made it 58 %."""
+
+
+def _com_within_bound(kin, config, times, path, columns, v_max, a_max, fps, timed):  # fmt: skip
+    """``timed``, re-timed where the CoM of its output frames accelerates faster than ``COM_CHECK_SLACK`` times
+    its bound (``com_acceleration_limit``): the CoM columns' limit is tightened by the excess at the IK frames
+    around each such output frame (the path is unchanged; the motion only gets slower there)."""
+    for _ in range(COM_CHECK_PASSES):
+        com = com_path(kin, timed.qpos[:, : kin.nq])
+        dt = np.diff(timed.times)
+        if len(dt) < 2:
+            return timed
+        velocity = np.diff(com[:, :2], axis=0) / dt[:, None]
+        acceleration = np.abs(np.diff(velocity, axis=0) / dt[1:, None]).max(axis=1)
+        ratio = acceleration / (COM_CHECK_SLACK * com_acceleration_limit(com[1:-1, 2], config.com_margin))
+        over = np.flatnonzero(ratio > 1.0)
+        if over.size == 0:
+            return timed
+        tighten = np.ones(len(times))
+        for i in over:
+            for frame in (timed.source_before[i + 1], timed.source_after[i + 1]):
+                tighten[frame] = min(tighten[frame], 1.0 / float(ratio[i]))
+        a_max = a_max.copy()
+        a_max[:, -2:] *= tighten[:, None]
+        timed = time_scale(times, path, columns, v_max, a_max, fps)
+    return timed
+
+
 def own_body_config(config: RetargetConfig) -> RetargetConfig:
     """The retarget settings for a motion planned on the robot's own body: scale 1, and none of the
     corrections a scaled human needs (the stand crouch is already in the plan, the feet, hips and seat
@@ -223,6 +256,7 @@ def retarget(
         a_max = np.hstack([a_max, np.column_stack([a_com, a_com])])
     timed = time_scale(motion.times, path, joint_columns, v_max, a_max, fps)
     if options.time_scaling:
+        timed = _com_within_bound(kin, config, motion.times, path, joint_columns, v_max, a_max, fps, timed)
         timed = timed._replace(qpos=timed.qpos[:, :-2])
     commanded = None
     if sag is not None:

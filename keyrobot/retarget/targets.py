@@ -221,6 +221,15 @@ def clear_of_scene(
     return out
 
 
+OWN_BODY_SWING_REACH = 2.0
+"""On a motion planned on the robot's own body, a swing sole is lifted wherever it comes within this many
+swing clearances of a geom's footprint, at lift-off and touchdown too (elsewhere the reach is the clearance,
+fading out near a contact). Such a plan's stances are followed exactly, with no stance clearance: the OP3's
+trailing foot on op3/box_step_up stands 8.6 mm from the box and rose 13 mm from its face, where a robust
+variant tilted 0.03 rad hit it. With 2: op3/box_step_up's seeded variations pass 3 of 20 (0 with 1), kr2's 5 of
+6 robust variants (4); a human-scale box_step_up, whose stances are cleared of the box, fell to 3 of 6 with it."""
+
+
 def swing_lift(
     p: np.ndarray,
     R: np.ndarray,
@@ -232,6 +241,7 @@ def swing_lift(
     times: np.ndarray,
     lead: float = 0.3,
     step_top: np.ndarray | None = None,
+    reach: float | None = None,
 ) -> np.ndarray:
     """(T,) upward shift [m] of a swing target so its sole (``patch`` in the site's x-y plane, sampled
     along its edges) passes ``clearance`` above every scene geom it crosses (a box edge).
@@ -241,7 +251,8 @@ def swing_lift(
     below ``top + clearance`` of the geoms whose footprint (grown by ``clearance``) is under it; the
     clearance fades out with ``near_contact`` (T,) in [0, 1] (1 at a touchdown, so the foot still
     lands). The lift is the need's running maximum over ``lead`` [s] either side, smoothed, and zero
-    in contact. ``step_top`` (T,) [m]: geoms whose top is higher are not stepped over (ignored)."""
+    in contact. ``step_top`` (T,) [m]: geoms whose top is higher are not stepped over (ignored). ``reach``
+    [m]: the footprint growth instead, the same at lift-off and touchdown (``OWN_BODY_SWING_REACH``)."""
     T = p.shape[0]
     lift = np.zeros(T)
     if clearance < 0 or len(patch) < 2 or contact.all():
@@ -268,7 +279,8 @@ def swing_lift(
     c = clearance * (1.0 - near_contact[free])
     need_free = np.zeros(free.shape[0])
     for normals, offsets, top in obstacles:
-        over = np.max(soles[:, :, :2] @ normals.T - offsets, axis=2) <= c[:, None]  # (F, 18)
+        grown = c[:, None] if reach is None else reach
+        over = np.max(soles[:, :, :2] @ normals.T - offsets, axis=2) <= grown  # (F, 18)
         if step_top is not None:
             over &= ~(top > step_top[free])[:, None]
         lowest = np.min(np.where(over, soles[:, :, 2], np.inf), axis=1)
@@ -394,6 +406,7 @@ def effector_targets(
             scene,
             motion.times,
             step_top=step_top,
+            reach=OWN_BODY_SWING_REACH * swing_clearance if exact else None,
         )
         p[:, 2] += np.where(bar_swing, 0.0, lift)
     weight = mapping.weight + (mapping.contact_weight - mapping.weight) * contact_ramp(

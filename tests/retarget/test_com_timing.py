@@ -12,6 +12,7 @@ from keyrobot.motion import load_motion
 from keyrobot.retarget.com_timing import GRAVITY, ZMP_SHARE, com_acceleration_limit
 from keyrobot.retarget.compliance import MIN_SHARE, support_shares
 from keyrobot.retarget.config import load_retarget_config
+from keyrobot.retarget.pipeline import COM_CHECK_SLACK
 from keyrobot.robot_config import load_robot_config
 
 
@@ -75,10 +76,10 @@ def test_the_retimed_step_up_accelerates_its_com_within_the_bound(shipped_pipeli
     acceleration = np.abs(np.diff(velocity, axis=0) / dt[1:, None]).max(axis=1)  # per axis, as bounded
     bound = com_acceleration_limit(com[1:-1, 2], load_retarget_config(config).com_margin)
     worst = int(np.argmax(acceleration / bound))
-    # the retiming bounds the PCHIP through the IK frames' CoM; the CoM of the PCHIP-interpolated pose, measured
-    # here, differs from it between the frames: by up to ~20 % on the plan of the third session of 2026-12-17,
-    # 27 % (0.65 against 0.52 m/s^2 at 17.6 s) once the planner's hip angles became the OP3's own (yaw, roll,
-    # pitch) in the fourth
-    assert acceleration[worst] <= 1.3 * bound[worst], (
+    # the retiming bounds the PCHIP through the IK frames' CoM, then re-times the stretches where the output
+    # frames' CoM (of the interpolated poses, measured here) exceeds that bound by more than COM_CHECK_SLACK
+    # (pipeline._com_within_bound): they differed by up to 21 %, and by 58 % once a plan on the robot's own body
+    # lifted its trailing swing from lift-off (OWN_BODY_SWING_REACH)
+    assert acceleration[worst] <= 1.01 * COM_CHECK_SLACK * bound[worst], (
         f"{acceleration[worst]:.2f} m/s^2 at {motion.times[worst + 1]:.2f} s (bound {bound[worst]:.2f})"
     )

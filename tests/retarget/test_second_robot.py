@@ -153,3 +153,24 @@ def test_kr2_squat_passes_the_dry_run(kr2: tuple, tmp_path: Path) -> None:
     assert report["verdict"] == "pass", failed
     balance = next(c for c in report["checks"] if c["name"] == "balance")
     assert balance["worst"] > 0.005  # CoM and CoP inside the hull of both boxes of both feet
+
+
+@pytest.mark.slow(seconds=15)
+def test_kr2_steps_up_the_robot_scale_box_and_passes_the_dry_run_robustly(tmp_path: Path) -> None:
+    """A second robot, built differently (longer legs, mirrored right axes, two-box feet under the ankles), plans
+    op3/box_step_up on its own body and passes the dry-run with its default robust sweep, from MJCF + config.
+    op3/chair_sit and op3/chair_stand it cannot reach: its 0.125 m thighs put its knees above the 0.115 m stool,
+    and synth refuses them, naming the hip flexion."""
+    from keyrobot.motion import save_motion
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.planning.synthesize import synthesize
+    from keyrobot.retarget import RetargetOptions
+    from keyrobot.retarget.misses import contact_misses
+    from keyrobot.safety import dry_run
+
+    robot = load_robot_config(KR2)
+    character = synthesize(load_scenario("op3/box_step_up"), robot=str(KR2)).motion
+    motion, report = retarget(character, robot, RetargetOptions())
+    assert contact_misses(report) == []
+    verdict = dry_run(save_motion(motion, tmp_path / "kr2_box.npz"), robot)
+    assert verdict["verdict"] == "pass", (verdict["failed"], verdict.get("robust", {}).get("pass_rate"))

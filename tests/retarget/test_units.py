@@ -149,3 +149,30 @@ def test_new_retarget_keys_are_validated() -> None:
             parse_retarget_section(bad)
     with pytest.raises(ConfigError, match="contact_lead"):
         parse_retarget_section({"effectors": {"pelvis": {"site": "sit", "contact_lead": 1.0}}})
+
+
+def test_a_sole_rising_beside_a_box_face_is_lifted_within_the_reach_from_lift_off() -> None:
+    """A trailing sole 13 mm in front of a box face rises straight up (a plan on the robot's own body, stances
+    followed exactly): with the clearance fading near its lift-off it is not lifted at all; with a reach of
+    two clearances it is, from the first free frames, while its toe is still below the box top."""
+    from keyrobot.retarget.targets import OWN_BODY_SWING_REACH, swing_lift
+
+    box = {"objects": [{"name": "box", "geoms": [
+        {"name": "box/body", "type": "box", "pos": [0.0, 0.0, 0.02], "size": [0.1, 0.12, 0.02]},
+    ]}]}  # fmt: skip
+    times = np.arange(0.0, 1.0, 0.01)
+    T, patch, clearance = len(times), (0.0635, 0.039), 0.01
+    p = np.zeros((T, 3))
+    p[:, 0] = -0.1 - 0.013 - patch[0]  # the toe 13 mm from the face at x = -0.1
+    p[:, 2] = np.clip(
+        (times - 0.2) * 0.1, 0.0, None
+    )  # lift-off at 0.2 s, 10 mm per 0.1 s, still below the top
+    R = np.tile(np.eye(3), (T, 1, 1))
+    contact = times < 0.2
+    near = np.clip(1.0 - (times - 0.2) / 0.25, 0.0, 1.0) * ~contact + contact
+    faded = swing_lift(p, R, contact, near, patch, clearance, box, times)
+    reached = swing_lift(
+        p, R, contact, near, patch, clearance, box, times, reach=OWN_BODY_SWING_REACH * clearance
+    )
+    assert np.all(faded[(times > 0.2) & (times < 0.5)] < 1e-4)
+    assert np.all(reached[contact] == 0.0) and reached[(times > 0.25) & (times < 0.5)].min() > 1e-3
