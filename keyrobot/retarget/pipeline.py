@@ -31,7 +31,7 @@ from keyrobot.retarget.report import build_report, joint_rows
 from keyrobot.retarget.scaling import leg_length_scale, scale_positions, scale_scene
 from keyrobot.retarget.sequence import SequenceInputs, solve_sequence
 from keyrobot.retarget.targets import EffectorFrames, contact_intervals, effector_targets, posture_targets
-from keyrobot.retarget.timescale import time_scale
+from keyrobot.retarget.timescale import TimeScaled, time_scale
 from keyrobot.robot_config import RobotConfig
 
 SEAT_EFFECTOR = "pelvis"  # the effector whose contacts are the seat's
@@ -137,7 +137,17 @@ CoM through the IK frames by this factor before those stretches are re-timed: th
 op3/box_step_up, and a swing lifted right after its lift-off (``OWN_BODY_SWING_REACH``) made it 58 %."""
 
 
-def _com_within_bound(kin, config, times, path, columns, v_max, a_max, fps, timed):  # fmt: skip
+def _com_within_bound(
+    kin: RobotKinematics,
+    config: RetargetConfig,
+    times: np.ndarray,
+    path: np.ndarray,
+    columns: np.ndarray,
+    v_max: np.ndarray,
+    a_max: np.ndarray,
+    fps: float,
+    timed: TimeScaled,
+) -> TimeScaled:
     """``timed``, re-timed where the CoM of its output frames accelerates faster than ``COM_CHECK_SLACK`` times
     its bound (``com_acceleration_limit``): the CoM columns' limit is tightened by the excess at the IK frames
     around each such output frame (the path is unchanged; the motion only gets slower there)."""
