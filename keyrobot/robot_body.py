@@ -190,6 +190,7 @@ class RobotBody:
     # neither
     com_stand: np.ndarray | None  # (3,) base frame
     stand_keyframe: str | None
+    stand_qpos: np.ndarray | None  # (nq,) its configuration, the base where the keyframe or qpos0 has it
     stand_joint_positions: dict[str, float] | None  # its joint angles [rad]
     stand_pelvis_height: float | None  # pelvis above the lower sole
     joint_margin: float
@@ -787,7 +788,10 @@ def mapped_neutral_qpos(
             continue
         geometry = joints[name]
         _, offset = mapping_for_axis(
-            geometry.axis_base, str(entry["source"]), float(entry.get("sign", 1.0)), float(entry.get("offset", 0.0))
+            geometry.axis_base,
+            str(entry["source"]),
+            float(entry.get("sign", 1.0)),
+            float(entry.get("offset", 0.0)),
         )
         j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
         qpos[model.jnt_qposadr[j]] = float(np.clip(offset, geometry.lower, geometry.upper))
@@ -893,6 +897,7 @@ def _measure_body(config: RobotConfig) -> RobotBody:
         com_zero=com_zero,
         com_stand=com_stand,
         stand_keyframe=keyframe if key >= 0 else None,  # type: ignore[arg-type]
+        stand_qpos=stand,
         stand_joint_positions=stand_q,
         stand_pelvis_height=stand_pelvis,
         joint_margin=float(margin),

@@ -15,7 +15,6 @@ import numpy as np
 
 from keyrobot.errors import ConfigError
 from keyrobot.retarget.config import RetargetConfig, validate_against_model
-from keyrobot.robot_body import DEFAULT_NEUTRAL_KEYFRAME as STAND_KEYFRAME
 from keyrobot.robot_body import robot_body
 from keyrobot.robot_config import RobotConfig
 
@@ -94,19 +93,13 @@ def _compile(robot: RobotConfig, config: RetargetConfig, scene: dict | None, flo
         raise ConfigError(f"{robot.mjcf_path}: MuJoCo cannot load the model: {error}") from None
 
 
+def neutral_qpos(model: mujoco.MjModel, robot: RobotConfig) -> np.ndarray:
+    """The neutral configuration (IK start, posture of unmapped joints, stand crouch): the robot body's stand
+    (``RobotBody.stand_qpos``: the neutral keyframe, else the joint mapping's image of the character's neutral
+    pose, the one the planning character stands in), else qpos0."""
+    stand = robot_body(robot).stand_qpos
+    return model.qpos0.copy() if stand is None else stand.copy()
 
-def neutral_qpos(model: mujoco.MjModel, robot: RobotConfig, config: RetargetConfig) -> np.ndarray:
-    """The neutral configuration (IK start, posture of unmapped joints, stand crouch): the keyframe the config
-    names, else the MJCF's "stand" keyframe, else the joint mapping's image of the character's neutral pose
-    (``robot_body.mapped_neutral_qpos``, the one the planning character stands in), else qpos0."""
-    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, config.neutral_keyframe or STAND_KEYFRAME)
-    if key >= 0:
-        return model.key_qpos[key].copy()
-    stand = robot_body(robot).stand_joint_positions
-    qpos = model.qpos0.copy()
-    for name, angle in (stand or {}).items():
-        qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)]] = angle
-    return qpos
 
 class RobotKinematics:
     """MuJoCo model of a floating-base robot plus the indices retargeting needs.
@@ -173,7 +166,7 @@ class RobotKinematics:
             if m.geom_bodyid[g] == 0 and name.startswith(SCENE_PREFIX):
                 owner = name[len(SCENE_PREFIX) :].split("/", 1)[0]
                 self.geom_object[g] = self.scene_objects.index(owner) if owner in self.scene_objects else 0
-        self.neutral_qpos = neutral_qpos(m, robot, config)
+        self.neutral_qpos = neutral_qpos(m, robot)
         self._jacp = np.zeros((3, m.nv))
         self._jacr = np.zeros((3, m.nv))
 

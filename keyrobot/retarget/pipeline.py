@@ -163,9 +163,8 @@ def _com_within_bound(
         if over.size == 0:
             return timed
         tighten = np.ones(len(times))
-        for i in over:
-            for frame in (timed.source_before[i + 1], timed.source_after[i + 1]):
-                tighten[frame] = min(tighten[frame], 1.0 / float(ratio[i]))
+        for sources in (timed.source_before, timed.source_after):
+            np.minimum.at(tighten, sources[over + 1], 1.0 / ratio[over])
         a_max = a_max.copy()
         a_max[:, -2:] *= tighten[:, None]
         timed = time_scale(times, path, columns, v_max, a_max, fps)

@@ -88,20 +88,15 @@ class Scene:
     base_body: str = ""
     stand_qpos: np.ndarray | None = None
 
-    @classmethod
-    def stand_of(cls, model: mujoco.MjModel, body: RobotBody) -> np.ndarray | None:
+    @staticmethod
+    def stand_of(model: mujoco.MjModel, body: RobotBody) -> np.ndarray | None:
         """qpos of the robot standing (``--start stand``): the MJCF's "stand" keyframe, else the robot body's
-        neutral posture (``robot_body.mapped_neutral_qpos`` on a model without keyframes) at qpos0's base;
-        None with neither."""
+        neutral posture (``RobotBody.stand_qpos``: on a model without keyframes the joint mapping's); None with
+        neither."""
         key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "stand")
         if key >= 0:
             return model.key_qpos[key].copy()
-        if body.stand_joint_positions is None:
-            return None
-        qpos = model.qpos0.copy()
-        for name, angle in body.stand_joint_positions.items():
-            qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)]] = angle
-        return qpos
+        return None if body.stand_qpos is None else body.stand_qpos.copy()
 
     def columns(self, name: str) -> slice:
         """Slice of ``sensordata`` holding sensor ``name``."""
