@@ -25,8 +25,9 @@ Rules (documented in docs/retarget.md, "The robot's body"):
 * Seat: with each hip flexed 90 degrees (thigh forward, about the hip joint whose axis is most
   lateral, clipped into the joint's config range) and everything else at zero, the collision geoms
   of the base and of the bodies between the base and the knees; the seat plane is their lowest
-  point, the seat patch the convex hull of their points within ``_FACE_TOLERANCE`` of it, and the
-  seat point the centre of that patch's bounding rectangle. All seat values are in the base frame of
+  point, the underside the convex hull of their points within ``_FACE_TOLERANCE`` of it, the seat
+  patch the strip of the underside within ``2 x SEAT_STRIP_HALF_LENGTH`` of its rear end (the
+  thighs' ends at the hips), and the seat point the centre of that strip's bounding rectangle. All seat values are in the base frame of
   that sitting pose (the torso upright).
 """
 
@@ -45,6 +46,11 @@ from keyrobot.statics.hull import convex_hull
 
 _AXIS_TOLERANCE = 0.1  # x limb extent: joint axes this close to one point form one joint centre
 _FACE_TOLERANCE = 0.001  # m: points this close to the lowest point belong to the lowest face
+# m: the seat patch is the strip of the thighs' underside this far (x2) ahead of its rear end. A planned seat point
+# is fixed to the pelvis while the robot sits on its thighs, so it drops a * lean below them for a point a ahead of the
+# hip axes; the rear end has the smallest a, and seated thighs that slope down to the knees rest on it. op3/chair_sit
+# hovered 5 mm over the stool with the underside's centre (56.5 mm ahead) and passes with this strip (31 mm ahead).
+SEAT_STRIP_HALF_LENGTH = 0.006
 _RIM_SAMPLES = 32  # points per circle where a cylinder's rim or a round shape is sampled
 DEFAULT_JOINT_MARGIN = 0.05  # rad, as in keyrobot.retarget.config (the [retarget] joint_margin default)
 DEFAULT_NEUTRAL_KEYFRAME = "stand"
@@ -303,6 +309,19 @@ def _lowest_face(
     depth = points @ down_world
     lowest = float(depth.max())
     return points[depth >= lowest - _FACE_TOLERANCE], lowest
+
+
+def _clip_ahead(polygon: np.ndarray, x_cut: float) -> np.ndarray:
+    """The part of a convex counter-clockwise polygon (M, 2) with x <= ``x_cut`` (one Sutherland-Hodgman pass)."""
+    out = []
+    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
+        a_in, b_in = a[0] <= x_cut, b[0] <= x_cut
+        if a_in:
+            out.append(a)
+        if a_in != b_in:
+            t = (x_cut - a[0]) / (b[0] - a[0])
+            out.append(a + t * (b - a))
+    return np.array(out) if len(out) >= 3 else polygon
 
 
 def _bounding_rectangle(polygon: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -688,7 +707,9 @@ def _seat(measurer: _Measurer, legs: dict[str, Leg], pelvis: np.ndarray) -> Seat
     finally:
         measurer.set_qpos(m.qpos0)
     seat_z = float(face[:, 2].min())
-    patch_base = convex_hull(face[:, :2])
+    underside = convex_hull(face[:, :2])
+    rear = float(underside[:, 0].min())
+    patch_base = _clip_ahead(underside, rear + 2.0 * SEAT_STRIP_HALF_LENGTH)
     centre, half_length, half_width = _bounding_rectangle(patch_base)
     point = np.array([centre[0], centre[1], seat_z])
     return Seat(

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from keyrobot.errors import ConfigError
-from keyrobot.robot_body import RobotBody, robot_body
+from keyrobot.robot_body import SEAT_STRIP_HALF_LENGTH, RobotBody, robot_body
 from keyrobot.robot_config import load_robot_config
 
 OP3_TOML = Path(load_robot_config("op3").path)
@@ -105,10 +105,13 @@ def test_seat_is_under_the_thighs_flexed_90_degrees(op3: RobotBody) -> None:
         "l_hip_pitch_link",
         "r_hip_pitch_link",
     }
-    # thigh capsules (radius 0.021, from 0.025 to 0.088 along the thigh) lie forward: their contact lines
-    np.testing.assert_allclose(seat.point, [(0.025 + 0.088) / 2, 0.0, -0.0285 - 0.021], atol=1e-9)
-    assert seat.half_length == pytest.approx((0.088 - 0.025) / 2, abs=1e-9)
+    # thigh capsules (radius 0.021, from 0.025 to 0.088 along the thigh) lie forward: the seat is the strip of
+    # their contact lines within 2 x SEAT_STRIP_HALF_LENGTH of the rear end (at the hips)
+    strip = SEAT_STRIP_HALF_LENGTH
+    np.testing.assert_allclose(seat.point, [0.025 + strip, 0.0, -0.0285 - 0.021], atol=1e-9)
+    assert seat.half_length == pytest.approx(strip, abs=1e-9)
     assert seat.half_width == pytest.approx(0.035, abs=1e-9)
+    np.testing.assert_allclose(np.abs(seat.patch), [[strip, 0.035]] * 4, atol=1e-9)
 
 
 MIRRORED = ("r_hip_pitch", "r_knee", "r_ank_pitch", "r_sho_pitch")
@@ -168,7 +171,7 @@ def test_mirrored_axes_two_box_feet_and_no_sites(tmp_path: Path) -> None:
         "l_hip_pitch": pytest.approx(-np.pi / 2),
         "r_hip_pitch": pytest.approx(np.pi / 2),
     }
-    np.testing.assert_allclose(body.seat.point, [0.0565, 0.0, -0.0495], atol=1e-9)
+    np.testing.assert_allclose(body.seat.point, [0.025 + SEAT_STRIP_HALF_LENGTH, 0.0, -0.0495], atol=1e-9)
 
 
 def test_a_foot_without_collision_geoms_is_named(tmp_path: Path) -> None:
@@ -229,8 +232,8 @@ def test_second_robot_arms_seat_and_sites(kr2: RobotBody) -> None:
         "l_hip_pitch": pytest.approx(-np.pi / 2),
         "r_hip_pitch": pytest.approx(np.pi / 2),
     }
-    np.testing.assert_allclose(kr2.seat.point, [(0.026 + 0.1) / 2, 0.0, -0.03 - 0.022], atol=1e-9)
-    assert (kr2.seat.half_length, kr2.seat.half_width) == pytest.approx(((0.1 - 0.026) / 2, 0.04))
+    np.testing.assert_allclose(kr2.seat.point, [0.026 + SEAT_STRIP_HALF_LENGTH, 0.0, -0.03 - 0.022], atol=1e-9)
+    assert (kr2.seat.half_length, kr2.seat.half_width) == pytest.approx((SEAT_STRIP_HALF_LENGTH, 0.04))
     assert kr2.stand_pelvis_height == pytest.approx(0.2897270 - 0.03, abs=1e-6)
 
 

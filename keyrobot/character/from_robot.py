@@ -250,9 +250,9 @@ def robot_character_body(config: RobotConfig) -> CharacterBody:
 def _build_character_body(config: RobotConfig) -> CharacterBody:
     body = robot_body(config)
     model = mujoco.MjModel.from_xml_path(str(config.mjcf_path))
-    # the measured seat point and patch (body.seat), not the config's hand-tuned [retarget] sit site: with the
-    # config's, both op3/ chair scenes failed (the retarget missed the seat by 13 mm, feet slipped 5.9 mm);
-    # so the OP3 sits 28.5 mm ahead of its plan (docs/scenarios.md)
+    # the measured seat (body.seat: the rear strip of the thighs' underside), not the config's [retarget] sit site,
+    # which is tuned for scaled-human plans; the retargeting of an own-body plan holds the same measured seat
+    # (RetargetConfig.measured_effectors), so plan and robot sit on one geometry
     seat_point = body.seat.from_pelvis
     seat = (float(body.seat.half_length), float(body.seat.half_width))
     dims = _dimensions(body, seat_point)

@@ -216,6 +216,9 @@ class RetargetConfig:
     root_horizontal_weight: float = 3.0
     root_orientation_weight: float = 0.5
     effectors: tuple[EffectorMap, ...] = ()
+    # the effectors whose site or support patch the table overrides, as measured on the robot's body: a motion
+    # planned on that body (own_body) is held on the geometry the planner used
+    measured_effectors: tuple[EffectorMap, ...] = ()
     joints: tuple[JointMap, ...] = field(default_factory=tuple)
     extra_sites: tuple[ExtraSite, ...] = ()
 
@@ -290,10 +293,15 @@ def _check_new_robot_settings(
         )
 
 
-def _derived_effector(name: str, item: dict[str, Any], body: RobotBody, explicit: set[str]) -> None:
-    """Fill ``item`` (one effector) with what follows from the robot's body where the table is silent."""
+def _derived_effector(
+    name: str, item: dict[str, Any], body: RobotBody, explicit: set[str], site_names: dict[str, str] | None = None
+) -> None:
+    """Fill ``item`` (one effector) with what follows from the robot's body where the table is silent;
+    ``site_names`` renames derived sites (a configured site of the same name shadows them)."""
     conventional = EFFECTOR_SITES.get(name)
     derived_site = body.sites[conventional].name if conventional else None
+    if derived_site is not None and site_names:
+        derived_site = site_names.get(derived_site, derived_site)
     if "site" not in explicit and derived_site is not None:
         item["site"] = derived_site
     item.setdefault("bodies", body.contact_bodies(name))
@@ -391,7 +399,13 @@ def parse_retarget_section(
             values["root_horizontal_weight"] = _number(root, "root.", "horizontal_weight", 0.0, 1e4, source)
         if "orientation_weight" in root:
             values["root_orientation_weight"] = _number(root, "root.", "orientation_weight", 0.0, 1e4, source)
-    effectors = []
+    effectors, measured = [], []
+    configured_sites = set(table.get("sites", {})) if isinstance(table.get("sites", {}), dict) else set()
+    shadowed = {
+        site.name: f"{site.name}_measured"
+        for site in (body.sites.values() if body is not None else ())
+        if not site.in_mjcf and site.name in configured_sites
+    }
     effector_tables = table.get("effectors", {})
     if body is not None and "effectors" not in table:
         effector_tables = DEFAULT_EFFECTORS
@@ -434,8 +448,14 @@ def parse_retarget_section(
             item["support_patch"] = (float(patch[0]), float(patch[1]))
         if body is not None:
             _derived_effector(name, item, body, set(entry))
+            geometric = {"site", "support_patch", "match_forward", "forward_offset"}
+            if geometric & set(entry):
+                measured_item = {k: v for k, v in item.items() if k not in geometric | {"support_polygon"}}
+                _derived_effector(name, measured_item, body, set(entry) - geometric, shadowed)
+                measured.append(EffectorMap(**measured_item))
         effectors.append(EffectorMap(**item))
     values["effectors"] = tuple(effectors)
+    values["measured_effectors"] = tuple(measured)
     joints = []
     for name, entry in _check_keys(
         table.get("joints", {}), "joints.", set(table.get("joints", {})), source
@@ -478,9 +498,9 @@ def parse_retarget_section(
     if body is not None:
         configured = {site.name for site in sites}
         sites += [
-            ExtraSite(site.name, site.body, site.pos, site.quat, derived=True)
+            ExtraSite(shadowed.get(site.name, site.name), site.body, site.pos, site.quat, derived=True)
             for site in body.sites.values()
-            if not site.in_mjcf and site.name not in configured
+            if not site.in_mjcf and (site.name not in configured or site.name in shadowed)
         ]
         if "site" not in table.get("root", {}):
             values["root_site"] = body.sites["pelvis"].name

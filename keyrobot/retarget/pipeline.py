@@ -176,8 +176,9 @@ def own_body_config(config: RetargetConfig) -> RetargetConfig:
     corrections a scaled human needs (the stand crouch is already in the plan, the feet, hips and seat
     point are the robot's own, so no width matching, no forward perch and no forward matching); the swing
     clearance is ``own_body_swing_clearance`` when set: the planner already lifted the robot's own foot."""
+    measured = {e.effector: e for e in config.measured_effectors}
     effectors = tuple(
-        replace(e, match_width=False, forward_offset=0.0, match_forward=False,
+        replace(measured.get(e.effector, e), match_width=False, forward_offset=0.0, match_forward=False,
                 orientation=e.orientation or e.effector == SEAT_EFFECTOR,
                 orientation_weight=e.orientation_weight if e.orientation else 0.3)
         for e in config.effectors

@@ -27,10 +27,9 @@ from keyrobot.safety import dry_run
 pytestmark = pytest.mark.slow(seconds=25)
 
 BICYCLE_DRY_RUN = (
-    "dry-run (nominal, robust 0) fails (measured with the saddle 50 mm back): the left ankle link hits the bicycle as the foot swings to its pedal "
-    "(unplanned_contact 108 N at 4.2 s, l_ank_roll_link/bicycle), the left knee saturates (5 N m at 3.8 s) and lags "
-    "0.67 rad, the torso tilts 0.38 rad at 5.1 s, the thighs slip 38 mm on the saddle (no sag compensation while a "
-    "hand or the seat shares the load: the whole motion)"
+    "dry-run (nominal, robust 0) fails: as the right foot lifts off the floor (3.3 s) the robot, seated 20 mm ahead "
+    "of its plan on the saddle, rolls towards it and pitches forward onto the forearms (fall_tilt 0.43 rad at 4.9 s, "
+    "the right ankle hits the bicycle with 26 N at 4.7 s), and l_hip_yaw saturates at 4.7 N m at 8.8 s"
 )
 
 
@@ -47,13 +46,6 @@ def bicycle(tmp_path_factory: pytest.TempPathFactory) -> dict:
     return {"synthesis": synthesis, "robot_motion": robot_motion, "report": report, "robot_path": robot_path}
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the plan seats the OP3's measured seat point (56.5 mm ahead of the hips) where the retarget puts op3.toml's "
-    "hand-tuned sit site (28 mm ahead): the robot sits 28.5 mm forward of its plan and the pelvis misses the saddle "
-    "by 25 mm (the forearm tips and soles hold). Planning on the configured seat fixed the bicycle (every contact "
-    "within 4.2 mm) but failed both op3/ chair scenes; one seat geometry for both is not done yet",
-)
 def test_bicycle_retarget_keeps_every_contact_within_10_mm(bicycle: dict) -> None:
     report = bicycle["report"]
     assert contact_misses(report) == []

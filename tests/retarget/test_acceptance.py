@@ -216,11 +216,7 @@ def test_every_frame_holds_with_torque_limits(name: str, shipped: dict, op3: Rob
 @pytest.mark.parametrize(
     "name",
     [
-        "op3/chair_sit", "op3/chair_stand", "op3/box_step_up",
-        pytest.param("op3/bicycle_mount", marks=pytest.mark.xfail(strict=True, reason=(
-            "the frames hold as measured (every contact within reach), but the retarget's own equilibrium test "
-            "fails 18 frames: it tests the planned contacts, and the pelvis is 25 mm off the saddle "
-            "(tests/integration/test_op3_hand_scenes.py)"))),
+        "op3/chair_sit", "op3/chair_stand", "op3/box_step_up", "op3/bicycle_mount",
     ],
 )  # fmt: skip
 def test_every_frame_of_the_robot_scale_scenes_holds_with_torque_limits(name: str, shipped_pipeline, op3: RobotConfig) -> None:

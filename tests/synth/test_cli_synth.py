@@ -142,8 +142,9 @@ def test_handlebars_10_cm_above_the_robots_reach_fail_in_synth_naming_the_hand(t
 
 
 def test_a_stool_too_low_for_the_robots_hips_fails_in_synth_naming_the_joint(tmp_path, capsys):
-    """op3/chair_sit on a stool 10 % lower (0.104 m) with the feet where they were: sitting there would flex the OP3's
-    hips past their range in every lean the planner tries; synth says so (exit 2, nothing written) instead of leaving
+    """op3/chair_sit on a stool 10 % lower (0.104 m) with the feet where they were: sitting there would take an OP3
+    joint past its range in every lean the planner tries (the hips' flexion with the underside's centre as the seat
+    point, the ankles' inversion with the rear strip); synth says so (exit 2, nothing written) instead of leaving
     the retargeting to slide the pelvis off its seat point (it missed by 11-25 mm in such variations)."""
     text = scenario_path("op3/chair_sit").read_text()
     assert "seat_height = 0.115" in text
@@ -151,4 +152,6 @@ def test_a_stool_too_low_for_the_robots_hips_fails_in_synth_naming_the_joint(tmp
     assert code == 2 and files == [], err
     message = err.split("error: ", 1)[1]
     assert message.startswith("pelvis: chair.seat cannot be held at the goal key-pose: "), message
-    assert re.search(r"[lr]_hip_flex would need -1\.\d\d rad, 0\.\d\d rad past its range \[-1\.68, 0\.42\] rad", message)
+    assert re.search(
+        r"[lr]_(hip_flex|ank_inv) would need -\d\.\d\d rad, 0\.\d\d rad past its range \[-\d\.\d\d, 0\.\d\d\] rad", message
+    ), message
