@@ -82,22 +82,35 @@ def _rotation_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * K + (1 - c) * (K @ K)
 
 
-def _forearm_radius(model: mujoco.MjModel, body: RobotBody) -> float | None:
-    """[m] radius of the hand body's collision geom at the hand point (capsule, cylinder or sphere
-    radius, a box's smallest half size): how far the hand point stays from what the forearm presses."""
-    radii = []
+def _hand_depth(model: mujoco.MjModel, body: RobotBody) -> float:
+    """[m] how deep the hand point lies inside its body's collision geoms (capsule, sphere, cylinder, box): how far
+    the hand point stays from what the forearm presses. The derived hand point, and the OP3's ``l_hand`` site, are
+    the forearm capsule's tip, on its surface: 0. (With the capsule's radius, 12 mm, the OP3's forearms hovered
+    10 mm over the handlebars in op3/bicycle_mount, and the robot fell forward onto them.)"""
+    depths = [0.0]
     for arm in body.arms.values():
         b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, arm.hand_body)
+        point = np.asarray(arm.hand_pos_body, float)
         for g in range(model.ngeom):
             if model.geom_bodyid[g] != b or not (model.geom_contype[g] or model.geom_conaffinity[g]):
                 continue
+            R = np.zeros(9)
+            mujoco.mju_quat2Mat(R, model.geom_quat[g])
+            local = R.reshape(3, 3).T @ (point - model.geom_pos[g])  # the point in the geom's frame
             kind, size = int(model.geom_type[g]), model.geom_size[g]
-            round_kinds = (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE)
-            if kind in (int(k) for k in round_kinds):
-                radii.append(float(size[0]))
+            if kind == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+                depth = size[0] - np.linalg.norm(local)
+            elif kind == int(mujoco.mjtGeom.mjGEOM_CAPSULE):
+                axial = np.clip(local[2], -size[1], size[1])
+                depth = size[0] - np.linalg.norm(local - [0.0, 0.0, axial])
+            elif kind == int(mujoco.mjtGeom.mjGEOM_CYLINDER):
+                depth = min(size[0] - np.hypot(local[0], local[1]), size[1] - abs(local[2]))
             elif kind == int(mujoco.mjtGeom.mjGEOM_BOX):
-                radii.append(float(np.min(size)))
-    return max(radii) if radii else None
+                depth = float(np.min(size[:3] - np.abs(local)))
+            else:
+                continue
+            depths.append(float(depth))
+    return max(depths)
 
 
 def _body_coms(model: mujoco.MjModel, body: RobotBody) -> dict[str, np.ndarray]:
@@ -265,7 +278,7 @@ def _build_character_body(config: RobotConfig) -> CharacterBody:
         leg_reach = min(1.0, (body.stand_pelvis_height - leg.ankle_height) / (leg.thigh_length + leg.shank_length))
     planning_only = tuple(d for d in FREE_WITHOUT_ROBOT_JOINT if d in dofs)
     return CharacterBody(dims, masses, coms, limits, fixed, config.name, str(config.path), sha256_file(config.path),
-                         leg_reach, seat, _forearm_radius(model, body), planning_only,
+                         leg_reach, seat, _hand_depth(model, body), planning_only,
                          hip_sequence(body, config))  # fmt: skip
 
 

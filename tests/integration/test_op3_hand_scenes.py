@@ -27,9 +27,11 @@ from keyrobot.safety import dry_run
 pytestmark = pytest.mark.slow(seconds=25)
 
 BICYCLE_DRY_RUN = (
-    "dry-run (nominal, robust 0) fails: as the right foot lifts off the floor (3.3 s) the robot, seated 20 mm ahead "
-    "of its plan on the saddle, rolls towards it and pitches forward onto the forearms (fall_tilt 0.43 rad at 4.9 s, "
-    "the right ankle hits the bicycle with 26 N at 4.7 s), and l_hip_yaw saturates at 4.7 N m at 8.8 s"
+    "dry-run (nominal, robust 0) fails: the saddle (50 mm wide) is narrower than the thighs' contact lines (70 mm "
+    "apart), so the seated thighs rest on its edges 2.5 mm above where the plan puts them; the robot sits 20 mm ahead "
+    "of its plan (the thighs rub the saddle's edges from the first frame, 0.6 mm away standing astride), the feet "
+    "lose the floor (planned 8.5 N each), the right foot reaches its pedal early (r_knee saturates at 4.6 s) and "
+    "the left ankle hits the bicycle (106 N at 7.8 s); it does not fall"
 )
 
 

@@ -140,3 +140,24 @@ def robot_body_of_foot(config) -> str:
     from keyrobot.robot_body import robot_body
 
     return robot_body(config).legs["l"].foot_bodies[0]
+
+
+def test_the_palm_gap_is_how_deep_the_hand_point_lies_in_the_forearm(op3_body, tmp_path) -> None:
+    """The OP3's l_hand/r_hand sites are its forearm capsules' tips (on the surface): no gap, so a forearm planned on
+    a handlebar rests on it; a hand site at the tip's sphere centre lies one radius (12 mm) deep."""
+    import shutil
+
+    assert op3_body.palm_gap == pytest.approx(0.0, abs=1e-9)
+    config = load_robot_config("op3")
+    folder = tmp_path / "op3"
+    shutil.copytree(config.mjcf_path.parent, folder)
+    xml = (folder / config.mjcf_path.name).read_text()
+    for side in ("l", "r"):
+        sign = "" if side == "l" else "-"
+        assert f'<site name="{side}_hand" pos="0 {sign}0.13 0"/>' in xml
+        xml = xml.replace(f'<site name="{side}_hand" pos="0 {sign}0.13 0"/>', f'<site name="{side}_hand" pos="0 {sign}0.118 0"/>')
+    (folder / config.mjcf_path.name).write_text(xml)
+    toml = config.path.read_text()
+    mjcf_line = next(line for line in toml.splitlines() if line.startswith("mjcf"))
+    (folder / "robot.toml").write_text(toml.replace(mjcf_line, f'mjcf = "{config.mjcf_path.name}"'))
+    assert robot_character_body(load_robot_config(folder / "robot.toml")).palm_gap == pytest.approx(0.012, abs=1e-9)
