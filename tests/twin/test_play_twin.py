@@ -96,9 +96,13 @@ def chair_sit(tmp_path_factory, op3_no_watchdog) -> Path:
 
 def test_chair_sit_on_the_twin_completes_upright_in_its_final_pose_with_the_gap_printed(chair_sit, op3_no_watchdog,
                                                                                          capsys):  # fmt: skip
-    code = main(["play", str(chair_sit), "--robot", str(op3_no_watchdog.path), "--twin", "--yes", "--quiet"])
-    out = capsys.readouterr().out
-    assert code == 0, out
+    # 25 failed cycles before a comm-loss stop, as in the robot-scale test below: in a full suite run on 2 cores
+    # (2026-12-18) this play ended with exit 4 beside CPU-bound tests and passed alone
+    code = main(["play", str(chair_sit), "--robot", str(op3_no_watchdog.path), "--twin", "--yes", "--quiet",
+                 "--max-comm-failures", "25"])  # fmt: skip
+    captured = capsys.readouterr()
+    out = captured.out
+    assert code == 0, out + captured.err
     log = load_playlog(chair_sit.with_name("robot_motion.playlog.npz"))
     gap, twin = log["meta"]["sim_gap"], log["meta"]["twin"]
     assert "twin: upright" in out and not twin["fell"] and twin["pose"]["tilt_rad"] < 0.3
