@@ -11,12 +11,15 @@ the DOF's (an elbow bending in another plane at the zero pose) keep the config's
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from keyrobot.character.anthropometry import dimensions
 from keyrobot.character.segments import build_segments
+from keyrobot.errors import ConfigError
+from keyrobot.robot_config import RobotConfig
 
 ALIGNED = 0.9
 """|cos| between the joint axis and the DOF axis above which the direction is read from the model."""
@@ -46,3 +49,31 @@ def mapping_for_axis(axis_base: Sequence[float], dof: str, sign: float, offset: 
     if direction is None or np.sign(sign) == direction:
         return sign, offset
     return -sign, -offset
+
+
+def configured_mappings(config: RobotConfig) -> dict[str, tuple[str, float, float]]:
+    """Robot joint -> (character DOF, sign, offset) of every ``[retarget.joints]`` entry with a source, as written
+    (before :func:`mapping_for_axis`); ConfigError naming the file and key of an entry that is not a table, a
+    source that is not a name, or a sign or offset that is not a number (the ranges are checked by
+    ``keyrobot.retarget.config``). The planning character and the robot's neutral posture read the table here."""
+    table = config.section("retarget").get("joints", {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"{config.path}: key 'retarget.joints': must be a table")
+    out: dict[str, tuple[str, float, float]] = {}
+    for joint, entry in table.items():
+        key = f"retarget.joints.{joint}"
+        if not isinstance(entry, dict):
+            raise ConfigError(f"{config.path}: key '{key}': must be a table")
+        dof = entry.get("source")
+        if dof is None:
+            continue
+        if not isinstance(dof, str) or not dof:
+            raise ConfigError(f"{config.path}: key '{key}.source': is {dof!r}, must be a non-empty string")
+        values = []
+        for name, default in (("sign", 1.0), ("offset", 0.0)):
+            value = entry.get(name, default)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ConfigError(f"{config.path}: key '{key}.{name}': is {value!r}, allowed: a number")
+            values.append(float(value))
+        out[str(joint)] = (dof, values[0], values[1])
+    return out

@@ -40,7 +40,7 @@ import mujoco
 import numpy as np
 
 from keyrobot.errors import ConfigError
-from keyrobot.joint_mapping import mapping_for_axis
+from keyrobot.joint_mapping import configured_mappings, mapping_for_axis
 from keyrobot.robot_config import RobotConfig
 from keyrobot.statics.hull import convex_hull
 
@@ -802,18 +802,12 @@ def mapped_neutral_qpos(
     the image of the character's neutral pose under ``[retarget.joints]``, each mapped joint at its ``offset``
     (mirrored with its axis, ``keyrobot.joint_mapping``) inside its range less the joint margin, the rest at
     qpos0; None when the config maps no joint."""
-    table = config.section("retarget").get("joints", {})
     qpos, mapped = model.qpos0.copy(), 0
-    for name, entry in table.items():
-        if not isinstance(entry, dict) or entry.get("source") is None or name not in joints:
+    for name, (dof, sign, offset) in configured_mappings(config).items():
+        if name not in joints:
             continue
         geometry = joints[name]
-        _, offset = mapping_for_axis(
-            geometry.axis_base,
-            str(entry["source"]),
-            float(entry.get("sign", 1.0)),
-            float(entry.get("offset", 0.0)),
-        )
+        _, offset = mapping_for_axis(geometry.axis_base, dof, sign, offset)
         j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
         qpos[model.jnt_qposadr[j]] = float(np.clip(offset, geometry.lower, geometry.upper))
         mapped += 1

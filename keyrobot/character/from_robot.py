@@ -34,7 +34,7 @@ from keyrobot.character.anthropometry import Dimensions
 from keyrobot.character.body import CharacterBody
 from keyrobot.character.segments import build_segments
 from keyrobot.errors import ConfigError
-from keyrobot.joint_mapping import mapping_for_axis
+from keyrobot.joint_mapping import configured_mappings, mapping_for_axis
 from keyrobot.motion import sha256_file
 from keyrobot.robot_body import RobotBody, file_state, robot_body
 from keyrobot.robot_config import RobotConfig
@@ -51,19 +51,13 @@ FREE_WITHOUT_ROBOT_JOINT = ("l_sho_rot", "r_sho_rot")
 def _joint_map(config: RobotConfig, body: RobotBody | None = None) -> dict[str, tuple[str, float]]:
     """Character DOF -> (robot joint, sign) from ``[retarget.joints]``, the sign mirrored where the model's
     axis points the other way (``keyrobot.joint_mapping``, given the ``body``); ConfigError naming a bad entry."""
-    table = config.sections.get("retarget", {}).get("joints", {})
     out: dict[str, tuple[str, float]] = {}
-    for joint, entry in table.items():
-        if not isinstance(entry, dict):
-            raise ConfigError(f"{config.path}: key 'retarget.joints.{joint}': must be a table")
-        source, sign = entry.get("source"), entry.get("sign", 1.0)
-        if source is None:
-            continue
-        if not isinstance(sign, int | float) or isinstance(sign, bool) or abs(abs(float(sign)) - 1.0) > 1e-9:
+    for joint, (source, sign, _) in configured_mappings(config).items():
+        if abs(abs(sign) - 1.0) > 1e-9:
             raise ConfigError(f"{config.path}: key 'retarget.joints.{joint}.sign': is {sign!r}, allowed: 1 or -1")
         if body is not None and joint in body.joints:
-            sign, _ = mapping_for_axis(body.joints[joint].axis_base, str(source), float(sign), 0.0)
-        out[str(source)] = (str(joint), float(sign))
+            sign, _ = mapping_for_axis(body.joints[joint].axis_base, source, sign, 0.0)
+        out[source] = (joint, sign)
     return out
 
 

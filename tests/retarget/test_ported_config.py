@@ -194,3 +194,18 @@ def test_without_keyframes_the_dry_run_and_twin_stand_in_the_mapped_neutral_post
     assert expected is not None and expected["r_knee"] == pytest.approx(-0.8)  # Menagerie's axis: negated
     for name, angle in expected.items():
         assert scene.stand_qpos[scene.model.jnt_qposadr[scene.model.joint(name).id]] == pytest.approx(angle)
+
+
+def test_without_keyframes_a_malformed_joint_mapping_is_named_not_a_crash(tmp_path: Path) -> None:
+    """The neutral posture of a model without keyframes is read from [retarget.joints] before the retarget config
+    checks it: a non-numeric offset there must still be a ConfigError naming the file and key (exit 2), not a
+    ValueError from deep inside the robot body."""
+    from keyrobot.errors import ConfigError
+
+    config = port_to_menagerie_build(tmp_path)
+    text = config.path.read_text()
+    assert 'l_knee = { source = "l_knee", offset = 0.8 }' in text
+    config.path.write_text(text.replace('l_knee = { source = "l_knee", offset = 0.8 }',
+                                        'l_knee = { source = "l_knee", offset = "x" }'))  # fmt: skip
+    with pytest.raises(ConfigError, match=r"op3_mirrored\.toml: key 'retarget\.joints\.l_knee\.offset': is 'x', allowed: a number"):
+        robot_body(load_robot_config(config.path))
