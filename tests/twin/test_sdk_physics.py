@@ -41,11 +41,16 @@ class Client:
         raise AssertionError(f"{call.__name__}{args}: {self.packets.getTxRxResult(result)}")
 
     def read(self, sid: int, address: int, size: int) -> int:
-        call = {1: self.packets.read1ByteTxRx, 2: self.packets.read2ByteTxRx, 4: self.packets.read4ByteTxRx}[
-            size
-        ]
-        raw = self._retry(call, sid, address)
-        return raw - (1 << (8 * size)) if raw >= 1 << (8 * size - 1) else raw  # signed registers
+        # readTxRx, not readNByteTxRx: a reply that arrived late for the previous read is taken as this one's
+        # with the wrong length, and the SDK's read4ByteTxRx then fails with an IndexError (a full CI run on
+        # 2 cores, 2026-12-18); such a reply counts as a failed attempt and the port is cleared
+        for _ in range(5):
+            data, result, _error = self.packets.readTxRx(self.port, sid, address, size)
+            if result == sdk.COMM_SUCCESS and len(data) == size:
+                raw = int.from_bytes(bytes(data), "little")
+                return raw - (1 << (8 * size)) if raw >= 1 << (8 * size - 1) else raw  # signed registers
+            self.port.clearPort()
+        raise AssertionError(f"read{(sid, address, size)}: {self.packets.getTxRxResult(result)}, {len(data)} bytes")
 
     def write(self, sid: int, address: int, size: int, value: int) -> None:
         call = {1: self.packets.write1ByteTxRx, 4: self.packets.write4ByteTxRx}[size]
