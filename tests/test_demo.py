@@ -38,11 +38,25 @@ def record_twin_video(
 
 @pytest.fixture(scope="module")
 def demo_folder(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
+    """The demo of chair_stand with op3.toml under a 500 ms bus watchdog: in a fresh-clone CI run on 2 cores
+    (2026-12-18) the twin's play beside CPU-bound tests went 100 ms without a write and the watchdog stopped it;
+    the watchdog's trip has its own tests (tests/playback, tests/twin)."""
+    from keyrobot.resources import robot_config_path
+    from keyrobot.robot_config import load_robot_config
+
     out = tmp_path_factory.mktemp("demo")
+    text = robot_config_path("op3").read_text()
+    mjcf = load_robot_config("op3").mjcf_path
+    config = text.replace('mjcf = "../../sim/robots/op3/op3.xml"', f'mjcf = "{mjcf}"').replace(
+        "watchdog_ms = 100", "watchdog_ms = 500"
+    )
+    assert str(mjcf) in config and "watchdog_ms = 500" in config
+    path = tmp_path_factory.mktemp("config") / "op3.toml"
+    path.write_text(config)
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr("keyrobot.safety.video.write_video", record_video)
         patch.setattr("keyrobot.twin.video.write_twin_video", record_twin_video)
-        code = main(["demo", "--scenario", "chair_stand", "--out", str(out)])
+        code = main(["demo", "--scenario", "chair_stand", "--out", str(out), "--robot", str(path)])
     return out, code
 
 
