@@ -6,8 +6,13 @@ and shifts every foot placement given on the ground by up to 1 cm. A variation p
 verdict is "pass" with op3.toml's default robust sweep, which is what ``play`` requires. A stage that
 refuses (synth exit 2, retarget misses) counts as a failure with its reason.
 
-Usage: ``python benchmarks/bench_variations.py [--quick] [--count N] [--seed S] [--only op3/chair_sit,...]``.
+Usage: ``python benchmarks/bench_variations.py [--quick] [--count N] [--seed S] [--only op3/chair_sit,...]
+[--scene NAME=PATH ...] [--until synth|retarget|simulate]``.
 The goal (issue 13): at least 90 % of the variations pass. Runs one process per core.
+
+Screening a scene redesign: ``--scene op3/chair_sit=my_chair.toml --until synth`` draws op3/chair_sit's
+variations (the same seeds) of the file instead and stops each after synth, so 20 variations take seconds;
+``--until simulate`` (the default) is the full verdict.
 """
 
 from __future__ import annotations
@@ -56,9 +61,15 @@ def scenes() -> list[str]:
     return [name for name in shipped_scenarios() if name.startswith("op3/")]
 
 
-def vary(name: str, rng: np.random.Generator) -> tuple[dict[str, Any], str]:
-    """A seeded variation of scene ``name``: the parsed TOML document and a one-line label."""
-    data = copy.deepcopy(tomllib.loads(scenario_path(name).read_text(encoding="utf-8")))
+STAGES = ("synth", "retarget", "simulate")
+"""The stages a variation goes through; ``--until`` stops after one of them."""
+
+
+def vary(name: str, rng: np.random.Generator, path: Path | None = None) -> tuple[dict[str, Any], str]:
+    """A seeded variation of scene ``name`` (read from ``path`` when given, else the shipped file): the
+    parsed TOML document and a one-line label."""
+    source = path if path is not None else scenario_path(name)
+    data = copy.deepcopy(tomllib.loads(source.read_text(encoding="utf-8")))
     notes = []
     for obj in data.get("objects", []):
         x, y, z = obj.get("position", [0.0, 0.0, 0.0])
@@ -93,8 +104,9 @@ def vary(name: str, rng: np.random.Generator) -> tuple[dict[str, Any], str]:
     return data, f"{name}: " + ", ".join(notes)
 
 
-def run_one(name: str, data: dict[str, Any], label: str) -> dict[str, Any]:
-    """synth -> retarget -> dry-run of one variation in a fresh folder; the outcome and its reason."""
+def run_one(name: str, data: dict[str, Any], label: str, until: str = "simulate") -> dict[str, Any]:
+    """synth -> retarget -> dry-run of one variation in a fresh folder, stopping after stage ``until``;
+    the outcome and its reason."""
     from keyrobot.errors import KeyrobotError
     from keyrobot.motion import load_motion, save_motion
     from keyrobot.planning.scenario import parse_scenario
@@ -111,6 +123,8 @@ def run_one(name: str, data: dict[str, Any], label: str) -> dict[str, Any]:
             result = synthesize(parse_scenario(data, label, name.replace("/", "_")))
         except KeyrobotError as error:
             return {**outcome, "passed": False, "stage": "synth", "reason": str(error)}
+        if until == "synth":
+            return {**outcome, "passed": True, "stage": "synth", "reason": ""}
         character = save_motion(result.motion, Path(folder) / "motion.npz")
         robot = load_robot_config("op3")
         try:
@@ -122,6 +136,8 @@ def run_one(name: str, data: dict[str, Any], label: str) -> dict[str, Any]:
         misses = contact_misses(report)
         if misses:
             return {**outcome, "passed": False, "stage": "retarget", "reason": "; ".join(misses)}
+        if until == "retarget":
+            return {**outcome, "passed": True, "stage": "retarget", "reason": ""}
         path = save_motion(robot_motion, Path(folder) / "robot_motion.npz")
         verdict = dry_run(path, robot)
     failed = list(verdict["failed"])
@@ -132,27 +148,45 @@ def run_one(name: str, data: dict[str, Any], label: str) -> dict[str, Any]:
 
 
 def run(
-    quick: bool = False, count: int | None = None, seed: int = SEED, only: list[str] | None = None
+    quick: bool = False,
+    count: int | None = None,
+    seed: int = SEED,
+    only: list[str] | None = None,
+    files: dict[str, Path] | None = None,
+    until: str = "simulate",
+    workers: int | None = None,
 ) -> dict[str, Any]:
-    """Every variation of every op3/ scene (``count`` each; 2 with ``quick``, else 20)."""
+    """Every variation of every op3/ scene (``count`` each; 2 with ``quick``, else 20); ``files``: scene
+    name -> a TOML file varied in its place (with that scene's seeds), ``until``: the last stage run;
+    ``workers``: processes (default one per core; 1 runs in this process)."""
+    if until not in STAGES:
+        raise ValueError(f"until '{until}' is unknown; allowed: {', '.join(STAGES)}")
     count = count or (2 if quick else 20)
+    files = files or {}
     jobs = []
     for name in only or scenes():
         rng = scene_rng(seed, name)
-        jobs += [(name, *vary(name, rng)) for _ in range(count)]
-    with ProcessPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
-        results = list(pool.map(run_one, *zip(*jobs, strict=True)))
+        jobs += [(name, *vary(name, rng, files.get(name)), until) for _ in range(count)]
+    workers = workers or max(1, min(len(jobs), os.cpu_count() or 1))
+    if workers == 1:
+        results = [run_one(*job) for job in jobs]
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(run_one, *zip(*jobs, strict=True)))
     figures, rows = [], {}
     for name in only or scenes():
         mine = [r for r in results if r["scene"] == name]
         rate = sum(r["passed"] for r in mine) / len(mine)
         rows[name] = {"variations": len(mine), "passed": sum(r["passed"] for r in mine), "pass_rate": rate}
-        figures.append({"name": f"{name} end to end, {len(mine)} seeded variations", "value": round(100 * rate),
+        what = "end to end" if until == "simulate" else f"through {until}"
+        figures.append({"name": f"{name} {what}, {len(mine)} seeded variations", "value": round(100 * rate),
                         "unit": "% pass", "reference": f"goal >= {100 * GOAL_PASS_RATE:.0f} %"})  # fmt: skip
     total = sum(r["passed"] for r in results) / len(results)
-    figures.append({"name": f"op3/ scenes end to end, {len(results)} variations", "value": round(100 * total),
+    what = "end to end" if until == "simulate" else f"through {until}"
+    figures.append({"name": f"op3/ scenes {what}, {len(results)} variations", "value": round(100 * total),
                     "unit": "% pass", "reference": f"goal >= {100 * GOAL_PASS_RATE:.0f} %"})  # fmt: skip
-    return {"figures": figures, "scenes": rows, "variations": results, "seed": seed}
+    return {"figures": figures, "scenes": rows, "variations": results, "seed": seed, "until": until,
+            "files": {name: str(path) for name, path in files.items()}}  # fmt: skip
 
 
 def main() -> int:
@@ -162,9 +196,30 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=SEED)
     parser.add_argument("--only", help="comma-separated scene names, e.g. op3/chair_sit")
     parser.add_argument("--json", type=Path, help="write every variation's outcome here")
+    parser.add_argument(
+        "--scene",
+        action="append",
+        default=[],
+        metavar="NAME=PATH",
+        help="vary the scenario file PATH with scene NAME's seeds (repeatable; implies --only NAME)",
+    )
+    parser.add_argument(
+        "--until",
+        choices=STAGES,
+        default="simulate",
+        help="last stage run per variation (default simulate: the full verdict)",
+    )
     args = parser.parse_args()
-    only = [s.strip() for s in args.only.split(",")] if args.only else None
-    out = run(args.quick, args.count, args.seed, only)
+    files: dict[str, Path] = {}
+    for item in args.scene:
+        name, sep, path = item.partition("=")
+        if not sep or name not in scenes():
+            parser.error(f"--scene {item!r}: expected NAME=PATH with NAME one of {', '.join(scenes())}")
+        if not Path(path).is_file():
+            parser.error(f"--scene {item!r}: no file {path}")
+        files[name] = Path(path)
+    only = [s.strip() for s in args.only.split(",")] if args.only else (list(files) or None)
+    out = run(args.quick, args.count, args.seed, only, files, args.until)
     for row in out["variations"]:
         state = "pass" if row["passed"] else f"FAIL at {row['stage']}: {row['reason'][:150]}"
         print(f"{row['label'][:110]:110s} {state}")
