@@ -336,6 +336,24 @@ def level_on_soles(scene: Scene, data: mujoco.MjData, qpos: np.ndarray, feet: li
     return out
 
 
+def expected_first_pose(motion: Motion) -> np.ndarray:
+    """(J,) [rad] the joints the robot holds at the first frame, in ``motion.joint_names`` order: with sag
+    compensation the pose its load bends the commanded goals into (the retarget's plan), else the goals.
+
+    The robot starts there, standing on its planned stance. Placed in the commanded (pre-bent) pose
+    instead, its unloaded legs put the soles where that pose reaches and kept them there when the weight
+    came on: op3/chair_sit stood 7.3 mm narrower and 2.6 mm further forward than planned on every frame,
+    and a foot shifted toward the chair's front leg touched it before the motion began."""
+    sag = motion.metadata.get("sag_compensation") or {}
+    planned = sag.get("planned_joint_positions")
+    if planned is None:
+        return np.asarray(motion.joint_positions[0], float)
+    first = np.asarray(planned[0], float)
+    if first.shape != motion.joint_positions[0].shape or not np.all(np.isfinite(first)):
+        return np.asarray(motion.joint_positions[0], float)
+    return first
+
+
 def initial_qpos(scene: Scene, motion: Motion, start: str) -> Start:
     """Where the robot starts: at the first frame (``first_frame``) or the ``stand`` key frame (``stand``)."""
     order = [motion.joint_names.index(n) for n in scene.joint_names]
@@ -344,7 +362,7 @@ def initial_qpos(scene: Scene, motion: Motion, start: str) -> Start:
     targets = np.asarray(motion.contact_targets)
     on_floor = bool(np.any(targets[0] == ground)) or targets.shape[1] == 0
     root_pos, root_quat = motion.root_position[0], motion.root_orientation[0]
-    planned = _first_frame_qpos(scene, motion.joint_positions[0, order], root_pos, root_quat)
+    planned = _first_frame_qpos(scene, expected_first_pose(motion)[order], root_pos, root_quat)
     first = rest_on_floor(
         scene, data, level_on_soles(scene, data, planned, _grounded_feet(scene, motion)), on_floor,
         planned_supports(scene, motion),
@@ -352,8 +370,8 @@ def initial_qpos(scene: Scene, motion: Motion, start: str) -> Start:
     base = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, scene.base_body)
     zadr = scene.model.jnt_qposadr[scene.model.body_jntadr[base]] + 2
     z_offset = float(first.qpos[zadr] - first.lift - root_pos[2])
-    if start == "first_frame":
-        return Start(first.qpos, z_offset, first.qpos[scene.qpos_adr].copy(), first)
+    if start == "first_frame":  # placed in the pose the load gives, commanded the first frame's goals
+        return Start(first.qpos, z_offset, motion.joint_positions[0, order].copy(), first)
     if start != "stand":
         raise InputError(f"start '{start}' is unknown; allowed: {', '.join(STARTS)}")
     if scene.stand_qpos is None:
