@@ -38,6 +38,9 @@ from keyrobot.joint_mapping import mapping_for_axis
 from keyrobot.robot_body import EFFECTOR_SITES, RobotBody, robot_body
 from keyrobot.robot_config import RobotConfig
 
+SEAT_EFFECTOR = "pelvis"
+"""The effector whose contacts are the seat's (the planner's buttocks, the robot's pelvis and thighs)."""
+
 _TOP_KEYS = {
     "scale",
     "leg_sites",

@@ -56,6 +56,7 @@ class FrameTask:
     weight: float | np.ndarray
     orientation_weight: float
     hard: bool = False  # a supporting contact: equality rows (kept unless even the softened QP is infeasible)
+    hard_orientation: bool = True  # with ``hard``: its orientation rows are equalities too (else weighted)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -412,7 +413,7 @@ class FrameSolver:
             if is_oriented:
                 mujoco.mju_mat2Quat(q_targets[k], t.R_target_world.reshape(9))
                 oriented.append((error[k, 3:], site_xmat[t.site], q_targets[k]))
-            pattern.append((bool(t.hard), bool(is_oriented)))
+            pattern.append((bool(t.hard), bool(is_oriented and t.hard_orientation)))
         hard_rows = self._hard_rows(tuple(pattern))
         any_hard = hard_rows is not None
         q_site, q_error = self._q_site, self._q_error
@@ -557,8 +558,8 @@ class FrameSolver:
 
     def _hard_rows(self, pattern: tuple[tuple[bool, bool], ...]) -> np.ndarray | None:
         """Indices into the 6 S task rows of those that are equalities (a supporting task's position
-        rows, and its orientation rows if it is oriented) for ``pattern`` (supporting, oriented) per
-        task, or None without a supporting task; cached per pattern."""
+        rows, and its orientation rows if it is oriented and they are hard) for ``pattern`` (supporting,
+        orientation held exactly) per task, or None without a supporting task; cached per pattern."""
         if pattern not in self._hard_masks:
             rows = None
             if any(hard for hard, _ in pattern):

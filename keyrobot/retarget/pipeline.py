@@ -25,16 +25,16 @@ from keyrobot.retarget.balance import (
     support_surfaces,
 )
 from keyrobot.retarget.com_timing import com_acceleration_limit, com_path
-from keyrobot.retarget.config import RetargetConfig, load_retarget_config
-from keyrobot.retarget.kinematics import RobotKinematics
+from keyrobot.retarget.config import SEAT_EFFECTOR, RetargetConfig, load_retarget_config
+from keyrobot.retarget.kinematics import RobotKinematics, load_model
 from keyrobot.retarget.report import build_report, joint_rows
 from keyrobot.retarget.scaling import leg_length_scale, scale_positions, scale_scene
+from keyrobot.retarget.seat_contact import seat_shifts, shifted_inputs
 from keyrobot.retarget.sequence import SequenceInputs, solve_sequence
 from keyrobot.retarget.targets import EffectorFrames, contact_intervals, effector_targets, posture_targets
 from keyrobot.retarget.timescale import TimeScaled, time_scale
 from keyrobot.robot_config import RobotConfig
 
-SEAT_EFFECTOR = "pelvis"  # the effector whose contacts are the seat's
 QUASI_STATIC_ACCELERATION_FRACTION = 0.5  # of the joints' acceleration limits, in quasi-static frames
 # [s] of character time over which a landed foot's sag compensation takes its share of the load (compliance.
 # support_shares). op3/box_step_up, robust 6: 0.15 -> 3/6, 0.3 -> 4/6, 0.6 -> 5/6, 1.0 -> 3/6 (the slip is gone
@@ -233,6 +233,13 @@ def retarget(
 
     velocity_limit = config.ik_velocity_factor * robot_config.max_velocity if options.time_scaling else None
     solved = solve_sequence(kin, config, inputs, motion.times, motion.target_names, velocity_limit)
+    seat_stances: list[dict] = []
+    if config.own_body:  # the seat held at its depth on the robot's geoms (keyrobot.retarget.seat_contact)
+        model = load_model(robot_config, config, scene)
+        shift, seat_stances = seat_shifts(model, inputs, motion.times, solved.qpos, motion.target_names)
+        if np.any(shift):
+            inputs = shifted_inputs(inputs, shift)
+            solved = solve_sequence(kin, config, inputs, motion.times, motion.target_names, velocity_limit)
     ik_seconds, ik_cpu_seconds = time.perf_counter() - started, time.process_time() - started_cpu
     fps = float(options.fps or motion.fps)
     path, joint_columns = solved.qpos, kin.joint_qpos
@@ -287,6 +294,8 @@ def retarget(
             for start, end, index in contact_intervals(ik_contacts[:, c])
         ]
     report = build_report(kin, config, robot_config, planned, inputs, timed, scale, scene)
+    if seat_stances:
+        report["seat_contact"] = seat_stances
     # the equilibrium test's force per contact and frame [N], for the dry-run's "planned support is real"
     forces = report.pop("_planned_forces")
     robot_motion.metadata["planned_forces"] = {

@@ -27,7 +27,7 @@ from keyrobot.retarget.balance import (
     statics_contacts,
     surface_frames,
 )
-from keyrobot.retarget.config import RetargetConfig
+from keyrobot.retarget.config import SEAT_EFFECTOR, RetargetConfig
 from keyrobot.retarget.ik import FrameSolver, FrameTask
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.retarget.targets import EffectorTargets
@@ -157,8 +157,8 @@ def _polygon(
 
 
 def held_exactly(effector: EffectorTargets, config: RetargetConfig) -> bool:
-    """True when the effector's contacts are equality rows of the IK (a stance): a foot's or the seat's
-    (a support patch) always; on a motion planned on this robot's body (``own_body``) every contact, the
+    """True when the effector's contacts are equality rows of the IK (a stance; the seat's position rows
+    only, its orientation stays a weighted task): a foot's or the seat's (a support patch) always; on a motion planned on this robot's body (``own_body``) every contact, the
     hands pushing on bars too. A supporting hand that only had a task weight gave way to the CoM pull: with
     the legs and the base held by their stances, swinging an arm was the cheapest way to move the CoM
     (op3/bicycle_mount: the right forearm left the handlebar by 57 mm right after sitting down), and a
@@ -273,6 +273,12 @@ def solve_sequence(
                     e.weight[t],
                     e.orientation_weight[t],
                     stance,
+                    # a seat holds the pelvis in place, its lean is a weighted task: with both soles held in
+                    # position and orientation, a seat held in both too left the legs and the base no freedom
+                    # (18 rows, 18 DOF), and on op3/chair_sit with the toes turned out 25 degrees that one
+                    # pose was past a joint range: every seated frame fell back to the soft QP and the seat
+                    # drifted 3.3 mm off its target
+                    e.mapping.effector != SEAT_EFFECTOR,
                 )
             )
         extra = max(0.0, config.single_support_margin - config.com_margin)

@@ -1,0 +1,101 @@
+"""The seat held on the robot's geoms (keyrobot.retarget.seat_contact) and its orientation as a weighted task.
+
+The case: op3/chair_sit with the toes turned out 25 degrees and the feet 20 mm wider. With the seat's
+orientation held exactly too, every seated frame fell back to the soft QP (the seat drifted 3.3 mm off its
+target) and the hip blocks stayed 3.5 mm above the seat. With the orientation weighted, the seat point is
+reached and the hip blocks rest on the seat without pressing it (0.1 mm above): 2 mm shallower than on the
+shipped chair, whose seat carries its planned load in the dry-run."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from keyrobot.motion import load_motion, save_motion
+from keyrobot.planning.scenario import parse_scenario
+from keyrobot.planning.synthesize import synthesize
+from keyrobot.resources import scenario_path
+from keyrobot.retarget import RetargetOptions, retarget
+from keyrobot.retarget.config import SEAT_EFFECTOR, load_retarget_config
+from keyrobot.retarget.kinematics import load_model
+from keyrobot.retarget.pipeline import own_body_config
+from keyrobot.retarget.seat_contact import SEAT_PRESS, SEAT_TOLERANCE, seat_depths, seat_geoms
+from keyrobot.robot_config import load_robot_config
+
+
+def _toes_out(text: str) -> str:
+    for side in ("", "-"):
+        text = text.replace(
+            f"at = [0.092, {side}0.09] }}", f"at = [0.095, {side}0.11], yaw_deg = {side}25 }}"
+        )
+    return text
+
+
+@pytest.fixture(scope="module")
+def toes_out(tmp_path_factory):
+    text = scenario_path("op3/chair_sit").read_text(encoding="utf-8")
+    changed = _toes_out(text)
+    assert changed.count("yaw_deg = 25") == 2 and changed.count("yaw_deg = -25") == 2
+    scenario = parse_scenario(tomllib.loads(changed), "toes out", "toes_out")
+    path = save_motion(synthesize(scenario).motion, tmp_path_factory.mktemp("seat") / "toes_out.npz")
+    robot = load_robot_config("op3")
+    motion, report = retarget(load_motion(path), robot, RetargetOptions(input_path=path))
+    return motion, report, robot
+
+
+def _last_frame_depth(motion, robot) -> float:
+    """[m] the seat effector's depth in the seat at the motion's last (seated) frame, in the planned pose."""
+    config = own_body_config(load_retarget_config(robot))
+    model = load_model(robot, config, motion.metadata["scene"])
+    seat = next(e for e in config.effectors if e.effector == SEAT_EFFECTOR)
+    robot_geoms, scene_geoms = seat_geoms(model, seat.bodies, "chair.seat")
+    qpos = model.qpos0.copy()
+    qpos[:3] = motion.root_position[-1]
+    qpos[3:7] = motion.root_orientation[-1]
+    planned = np.asarray(motion.metadata["sag_compensation"]["planned_joint_positions"][-1])
+    for name, value in zip(motion.joint_names, planned, strict=True):
+        qpos[model.jnt_qposadr[model.joint(name).id]] = value
+    return float(seat_depths(model, qpos[None], robot_geoms, scene_geoms)[0])
+
+
+def test_a_hovering_seat_is_lowered_to_its_press_depth(toes_out):
+    motion, report, robot = toes_out
+    (stance,) = report["seat_contact"]
+    assert stance["target"] == "chair.seat"
+    short = 1e3 * SEAT_PRESS - stance["mean_depth_mm"]  # [mm] the first pass's depth short of the press
+    assert short > 1e3 * SEAT_TOLERANCE
+    assert stance["shift_mm"] == pytest.approx(-short)  # so the seat and root targets went down as far
+    assert abs(-_last_frame_depth(motion, robot) - SEAT_PRESS) <= SEAT_TOLERANCE
+    pelvis = next(c for c in report["contacts"] if c["effector"] == SEAT_EFFECTOR)
+    assert pelvis["position_error_mm"] <= 2.0  # the IK reached the lowered target
+
+
+def test_the_seated_frames_keep_their_stances(toes_out):
+    _, report, _ = toes_out
+    pelvis = next(c for c in report["contacts"] if c["effector"] == SEAT_EFFECTOR)
+    assert pelvis["t_start"] > 0
+    assert report["performance"]["qp_fallback_frames"] == []
+
+
+def test_the_shipped_chair_keeps_its_seat_targets(shipped_pipeline):
+    _, _, report = shipped_pipeline("op3/chair_sit")
+    (stance,) = report["seat_contact"]
+    assert stance["shift_mm"] == 0.0
+    assert abs(stance["mean_depth_mm"] - 1e3 * SEAT_PRESS) <= 1e3 * SEAT_TOLERANCE
+
+
+def test_the_seat_is_the_geom_named_like_its_target():
+    robot = load_robot_config("op3")
+    config = own_body_config(load_retarget_config(robot))
+    scene = {"objects": [{"name": "chair", "geoms": [
+        {"name": "chair/seat", "type": "box", "pos": [0, 0, 0.1], "size": [0.05, 0.04, 0.006]},
+        {"name": "chair/leg0", "type": "cylinder", "pos": [0.04, 0.03, 0.05], "size": [0.005, 0.05]},
+    ]}]}  # fmt: skip
+    model = load_model(robot, config, scene)
+    seat = next(e for e in config.effectors if e.effector == SEAT_EFFECTOR)
+    robot_geoms, seat_only = seat_geoms(model, seat.bodies, "chair.seat")
+    assert robot_geoms and [model.geom(g).name for g in seat_only] == ["scene/chair/seat"]
+    _, whole = seat_geoms(model, seat.bodies, "chair.top")  # no geom of that name: the whole object
+    assert sorted(model.geom(g).name for g in whole) == ["scene/chair/leg0", "scene/chair/seat"]
