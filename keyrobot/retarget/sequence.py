@@ -14,7 +14,7 @@ region at once. No frame and no effector is exempt. The CoM never moves faster t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import mujoco
@@ -164,6 +164,15 @@ def held_exactly(effector: EffectorTargets, config: RetargetConfig) -> bool:
     (op3/bicycle_mount: the right forearm left the handlebar by 57 mm right after sitting down), and a
     support that moves invalidates the very region the CoM is held in."""
     return bool(effector.mapping.support_patch) or config.own_body
+
+
+def held_tasks(tasks: list[FrameTask], inputs: SequenceInputs, exact: list[bool]) -> list[FrameTask]:
+    """The first frame's ``tasks`` (the root's, then one per effector) with every contact held exactly
+    (``held_exactly``) marked as a stance."""
+    held = [tasks[0]]
+    for task, effector, is_exact in zip(tasks[1:], inputs.effectors, exact, strict=True):
+        held.append(replace(task, hard=bool(effector.contact[0]) and is_exact))
+    return held
 
 
 def initial_qpos(kin: RobotKinematics, config: RetargetConfig, p_root: np.ndarray) -> np.ndarray:
@@ -325,6 +334,12 @@ def solve_sequence(
             protected_of(t),
             kinematics_current=t > 0,  # set just above for the CoM
         )
+        if t == 0 and any(task.hard for task in held_tasks(tasks, inputs, exact)):
+            # from the neutral pose the first frame is solved with its stances weighted (equality rows that
+            # far off conflict with the trust region), which left them a few mm off (op3/chair_stand's seat
+            # 2.3 mm, 5 mm with the toes out, and the dry-run starts there); then once more with them exact
+            q = solver.solve(q, held_tasks(tasks, inputs, exact), inputs.q_posture[0], inputs.posture_weights,
+                             polygons, box, config.iterations, ignore, q_step, protected_of(0))  # fmt: skip
         out[t] = q
         if solver.qp_fallbacks > fallbacks:
             fallback_frames.append(t)
