@@ -30,30 +30,43 @@ def test_a_scene_file_is_varied_with_the_shipped_scenes_seeds(bench, tmp_path):
     assert other[1] != shipped[1]
 
 
+SHIPPED_FEET = ("at = [0.095, 0.11], yaw_deg = 25 }", "at = [0.095, -0.11], yaw_deg = -25 }")
+
+
+def _feet(text: str, left: str, right: str) -> str:
+    assert text.count(SHIPPED_FEET[0]) == 2 and text.count(SHIPPED_FEET[1]) == 2
+    return text.replace(SHIPPED_FEET[0], left).replace(SHIPPED_FEET[1], right)
+
+
 def test_until_synth_counts_what_synth_refuses(bench, tmp_path):
     text = scenario_path(SCENE).read_text(encoding="utf-8")
-    assert text.count("at = [0.092, 0.09]") == 2 and text.count("at = [0.092, -0.09]") == 2
     # feet 0.4 m apart: no seated key-pose keeps the ankles in range, for any of the 1 cm foot shifts
     wide = tmp_path / "wide.toml"
-    wide.write_text(text.replace("[0.092, 0.09]", "[0.092, 0.2]").replace("[0.092, -0.09]", "[0.092, -0.2]"))
+    wide.write_text(_feet(text, "at = [0.095, 0.2] }", "at = [0.095, -0.2] }"))
     out = bench.run(count=2, only=[SCENE], files={SCENE: wide}, until="synth", workers=1)
     assert [row["stage"] for row in out["variations"]] == ["synth", "synth"]
     assert not any(row["passed"] for row in out["variations"])
     assert all(row["reason"] for row in out["variations"])
     assert out["scenes"][SCENE]["pass_rate"] == 0.0
     assert "through synth" in out["figures"][0]["name"]
-    shipped = bench.run(count=2, only=[SCENE], until="synth", workers=1)
-    assert [row["passed"] for row in shipped["variations"]] == [False, True]  # a seated joint past its range
-    # toes turned out 15 degrees and the feet 18 mm further from the chair (its front legs): synth plans both
-    turned = tmp_path / "turned.toml"
-    turned.write_text(
-        text.replace("at = [0.092, 0.09] }", "at = [0.11, 0.09], yaw_deg = 15 }").replace(
-            "at = [0.092, -0.09] }", "at = [0.11, -0.09], yaw_deg = -15 }"
-        )
+
+
+def test_the_shipped_chair_plans_variations_the_straight_stance_did_not(bench, tmp_path):
+    """The stance op3/chair_sit had until 2026-12-18 (toes straight, feet 0.18 m apart, a 0.115 m stool): synth
+    refused the first of these two variations (an ankle or hip past its range); the shipped stance plans both."""
+    text = scenario_path(SCENE).read_text(encoding="utf-8")
+    straight = tmp_path / "straight.toml"
+    old = _feet(text, "at = [0.092, 0.09] }", "at = [0.092, -0.09] }").replace(
+        "seat_height = 0.12,", "seat_height = 0.115,"
     )
-    out = bench.run(count=2, only=[SCENE], files={SCENE: turned}, until="synth", workers=1)
-    assert [row["passed"] for row in out["variations"]] == [True, True]
-    assert np.isclose(out["scenes"][SCENE]["pass_rate"], 1.0)
+    assert "seat_height = 0.115," in old
+    straight.write_text(old)
+    before = bench.run(count=2, only=[SCENE], files={SCENE: straight}, until="synth", workers=1)
+    assert [row["passed"] for row in before["variations"]] == [False, True]
+    assert "past its range" in before["variations"][0]["reason"]
+    shipped = bench.run(count=2, only=[SCENE], until="synth", workers=1)
+    assert [row["passed"] for row in shipped["variations"]] == [True, True]
+    assert np.isclose(shipped["scenes"][SCENE]["pass_rate"], 1.0)
 
 
 def test_an_unknown_stage_is_refused(bench):

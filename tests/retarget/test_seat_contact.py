@@ -1,10 +1,10 @@
 """The seat held on the robot's geoms (keyrobot.retarget.seat_contact) and its orientation as a weighted task.
 
-The case: op3/chair_sit with the toes turned out 25 degrees and the feet 20 mm wider. With the seat's
-orientation held exactly too, every seated frame fell back to the soft QP (the seat drifted 3.3 mm off its
-target) and the hip blocks stayed 3.5 mm above the seat. With the orientation weighted, the seat point is
-reached and the hip blocks rest on the seat without pressing it (0.1 mm above): 2 mm shallower than on the
-shipped chair, whose seat carries its planned load in the dry-run."""
+The case: the shipped op3/chair_sit, toes turned out 25 degrees. With the seat's orientation held exactly
+too, every seated frame fell back to the soft QP (the seat drifted 3.3 mm off its target) and the hip blocks
+stayed 3.5 mm above the seat. With the orientation weighted, the seat point is reached and the hip blocks rest
+on the seat without pressing it: about 2 mm shallower than with the toes straight (its stance until
+2026-12-18), where the dry-run's seat carried its planned load."""
 
 from __future__ import annotations
 
@@ -25,24 +25,19 @@ from keyrobot.retarget.seat_contact import SEAT_PRESS, SEAT_TOLERANCE, seat_dept
 from keyrobot.robot_config import load_robot_config
 
 
-def _toes_out(text: str) -> str:
+def _toes_straight(text: str) -> str:
+    """op3/chair_sit's stance until 2026-12-18: toes straight, feet 0.18 m apart, on a 0.115 m stool."""
     for side in ("", "-"):
         text = text.replace(
-            f"at = [0.092, {side}0.09] }}", f"at = [0.095, {side}0.11], yaw_deg = {side}25 }}"
+            f"at = [0.095, {side}0.11], yaw_deg = {side}25 }}", f"at = [0.092, {side}0.09] }}"
         )
-    return text
+    return text.replace("seat_height = 0.12,", "seat_height = 0.115,")
 
 
 @pytest.fixture(scope="module")
-def toes_out(tmp_path_factory):
-    text = scenario_path("op3/chair_sit").read_text(encoding="utf-8")
-    changed = _toes_out(text)
-    assert changed.count("yaw_deg = 25") == 2 and changed.count("yaw_deg = -25") == 2
-    scenario = parse_scenario(tomllib.loads(changed), "toes out", "toes_out")
-    path = save_motion(synthesize(scenario).motion, tmp_path_factory.mktemp("seat") / "toes_out.npz")
-    robot = load_robot_config("op3")
-    motion, report = retarget(load_motion(path), robot, RetargetOptions(input_path=path))
-    return motion, report, robot
+def toes_out(shipped_pipeline):
+    _, robot_path, report = shipped_pipeline("op3/chair_sit")
+    return load_motion(robot_path, kind="robot"), report, load_robot_config("op3")
 
 
 def _last_frame_depth(motion, robot) -> float:
@@ -79,8 +74,12 @@ def test_the_seated_frames_keep_their_stances(toes_out):
     assert report["performance"]["qp_fallback_frames"] == []
 
 
-def test_the_shipped_chair_keeps_its_seat_targets(shipped_pipeline):
-    _, _, report = shipped_pipeline("op3/chair_sit")
+def test_a_seat_at_its_press_depth_keeps_its_targets(tmp_path):
+    text = _toes_straight(scenario_path("op3/chair_sit").read_text(encoding="utf-8"))
+    assert "yaw_deg = 25" not in text and "seat_height = 0.115," in text
+    path = save_motion(synthesize(parse_scenario(tomllib.loads(text), "straight", "straight")).motion,
+                       tmp_path / "straight.npz")  # fmt: skip
+    _, report = retarget(load_motion(path), load_robot_config("op3"), RetargetOptions(input_path=path))
     (stance,) = report["seat_contact"]
     assert stance["shift_mm"] == 0.0
     assert abs(stance["mean_depth_mm"] - 1e3 * SEAT_PRESS) <= 1e3 * SEAT_TOLERANCE

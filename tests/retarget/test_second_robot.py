@@ -158,9 +158,7 @@ def test_kr2_squat_passes_the_dry_run(kr2: tuple, tmp_path: Path) -> None:
 @pytest.mark.slow(seconds=15)
 def test_kr2_steps_up_the_robot_scale_box_and_passes_the_dry_run_robustly(tmp_path: Path) -> None:
     """A second robot, built differently (longer legs, mirrored right axes, two-box feet under the ankles), plans
-    op3/box_step_up on its own body and passes the dry-run with its default robust sweep, from MJCF + config.
-    op3/chair_sit and op3/chair_stand it cannot reach: its 0.125 m thighs put its knees above the 0.115 m stool,
-    and synth refuses them, naming the hip flexion."""
+    op3/box_step_up on its own body and passes the dry-run with its default robust sweep, from MJCF + config."""
     from keyrobot.motion import save_motion
     from keyrobot.planning.scenario import load_scenario
     from keyrobot.planning.synthesize import synthesize
@@ -173,4 +171,25 @@ def test_kr2_steps_up_the_robot_scale_box_and_passes_the_dry_run_robustly(tmp_pa
     motion, report = retarget(character, robot, RetargetOptions())
     assert contact_misses(report) == []
     verdict = dry_run(save_motion(motion, tmp_path / "kr2_box.npz"), robot)
+    assert verdict["verdict"] == "pass", (verdict["failed"], verdict.get("robust", {}).get("pass_rate"))
+
+
+@pytest.mark.slow(seconds=15)
+@pytest.mark.parametrize("scene", ["op3/chair_sit", "op3/chair_stand"])
+def test_kr2_sits_on_and_stands_from_the_robot_scale_stool(scene: str, tmp_path: Path) -> None:
+    """The second robot on the OP3's stool (0.12 m, feet 0.22 m apart, toes out 25 degrees), from MJCF + config:
+    every contact reached and a passing dry-run with its default robust sweep. On the stool's earlier stance
+    (0.115 m, toes straight, 0.18 m apart) synth refused both: its 0.125 m thighs needed hip flexion past range."""
+    from keyrobot.motion import save_motion
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.planning.synthesize import synthesize
+    from keyrobot.retarget import RetargetOptions
+    from keyrobot.retarget.misses import contact_misses
+    from keyrobot.safety import dry_run
+
+    robot = load_robot_config(KR2)
+    character = synthesize(load_scenario(scene), robot=str(KR2)).motion
+    motion, report = retarget(character, robot, RetargetOptions())
+    assert contact_misses(report) == []
+    verdict = dry_run(save_motion(motion, tmp_path / "kr2_chair.npz"), robot)
     assert verdict["verdict"] == "pass", (verdict["failed"], verdict.get("robust", {}).get("pass_rate"))

@@ -142,13 +142,13 @@ def test_handlebars_10_cm_above_the_robots_reach_fail_in_synth_naming_the_hand(t
 
 
 def test_a_stool_too_low_for_the_robots_hips_fails_in_synth_naming_the_joint(tmp_path, capsys):
-    """op3/chair_sit on a stool 10 % lower (0.104 m) with the feet where they were: sitting there would take an OP3
-    joint past its range in every lean the planner tries (the hips' flexion with the underside's centre as the seat
-    point, the ankles' inversion with the rear strip); synth says so (exit 2, nothing written) instead of leaving
-    the retargeting to slide the pelvis off its seat point (it missed by 11-25 mm in such variations)."""
+    """op3/chair_sit on a stool 21 % lower (0.095 m) with the feet where they were: sitting there would take an OP3
+    joint past its range in every lean the planner tries (the hips' flexion, 0.24 rad past); synth says so (exit 2,
+    nothing written) instead of leaving the retargeting to slide the pelvis off its seat point (it missed by 11-25
+    mm in such variations). The shipped stance plans every stool within 10 % of its 0.12 m."""
     text = scenario_path("op3/chair_sit").read_text()
-    assert "seat_height = 0.115" in text
-    code, err, files = _run(tmp_path, text.replace("seat_height = 0.115", "seat_height = 0.104"), capsys)
+    assert "seat_height = 0.12," in text
+    code, err, files = _run(tmp_path, text.replace("seat_height = 0.12,", "seat_height = 0.095,"), capsys)
     assert code == 2 and files == [], err
     message = err.split("error: ", 1)[1]
     assert message.startswith("pelvis: chair.seat cannot be held at the goal key-pose: "), message
