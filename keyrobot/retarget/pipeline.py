@@ -135,6 +135,10 @@ COM_CHECK_SLACK = 1.2
 """The output frames' CoM (of the interpolated poses) may exceed the acceleration bound the retiming puts on the
 CoM through the IK frames by this factor before those stretches are re-timed: the two differed by up to 21 % on
 op3/box_step_up, and a swing lifted right after its lift-off (``OWN_BODY_SWING_REACH``) made it 58 %."""
+COM_CHECK_UNDERSHOOT = 0.95
+"""A re-timing tightens the CoM's limit to this share of what the excess asks: exactly that much converged
+slowly (op3/box_step_up at 18.4 s: 1.29, 1.02, 1.00, 1.05 times the bound over three re-timings; with 0.95:
+1.29, 1.02, 0.93, 0.03 s longer)."""
 
 
 def _com_within_bound(
@@ -164,7 +168,7 @@ def _com_within_bound(
             return timed
         tighten = np.ones(len(times))
         for sources in (timed.source_before, timed.source_after):
-            np.minimum.at(tighten, sources[over + 1], 1.0 / ratio[over])
+            np.minimum.at(tighten, sources[over + 1], COM_CHECK_UNDERSHOOT / ratio[over])
         a_max = a_max.copy()
         a_max[:, -2:] *= tighten[:, None]
         timed = time_scale(times, path, columns, v_max, a_max, fps)
