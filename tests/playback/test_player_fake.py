@@ -147,12 +147,14 @@ def test_config_playback_section_sets_the_thresholds(tmp_path):
 )
 def test_signals_stop_through_the_policy(setup, signum, reason, code):
     motion_path, config, bus = setup
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     bus.on_read = lambda i: os.kill(os.getpid(), signum) if i == 30 else None
     result = play(motion_path, config, bus, options(on_stop="relax"))
     assert result.stop_reason.value == reason and result.exit_code == code
     assert not bus.torque
     assert load_playlog(result.log_path)["stop_reason"] == reason
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # the handlers play found are back (SIG_IGN for SIGINT in a shell's background job, else Python's default)
+    assert {s: signal.getsignal(s) for s in before} == before
 
 
 def test_gate_runs_inside_play(setup):
