@@ -86,11 +86,11 @@ def seat_shifts(
             robot, scene = seat_geoms(model, effector.mapping.bodies, target_names[index])
             if not robot or not scene:
                 continue
-            depth = seat_depths(model, qpos[start:end], robot, scene)
-            needed = float(np.mean(depth)) + SEAT_PRESS  # > 0: the geoms hover, the targets go down
+            distance = float(np.mean(seat_depths(model, qpos[start:end], robot, scene)))
+            needed = distance + SEAT_PRESS  # > 0: the geoms hover, the targets go down
             stances.append({"target": target_names[index], "t_start": float(times[start]),
-                            "t_end": float(times[end - 1]), "mean_depth_mm": -1e3 * float(np.mean(depth)), "press_mm": 1e3 * SEAT_PRESS,
-                            "shift_mm": 0.0})  # fmt: skip
+                            "t_end": float(times[end - 1]), "mean_depth_mm": -1e3 * distance,
+                            "press_mm": 1e3 * SEAT_PRESS, "shift_mm": 0.0})  # fmt: skip
             if abs(needed) <= SEAT_TOLERANCE:
                 continue
             stances[-1]["shift_mm"] = -1e3 * needed

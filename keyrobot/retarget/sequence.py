@@ -158,8 +158,8 @@ def _polygon(
 
 def held_exactly(effector: EffectorTargets, config: RetargetConfig) -> bool:
     """True when the effector's contacts are equality rows of the IK (a stance; the seat's position rows
-    only, its orientation stays a weighted task): a foot's or the seat's (a support patch) always; on a motion planned on this robot's body (``own_body``) every contact, the
-    hands pushing on bars too. A supporting hand that only had a task weight gave way to the CoM pull: with
+    only, its orientation stays a weighted task): a foot's or the seat's (a support patch) always; on a
+    motion planned on this robot's body (``own_body``) every contact, the hands pushing on bars too. A supporting hand that only had a task weight gave way to the CoM pull: with
     the legs and the base held by their stances, swinging an arm was the cheapest way to move the CoM
     (op3/bicycle_mount: the right forearm left the handlebar by 57 mm right after sitting down), and a
     support that moves invalidates the very region the CoM is held in."""
@@ -334,12 +334,13 @@ def solve_sequence(
             protected_of(t),
             kinematics_current=t > 0,  # set just above for the CoM
         )
-        if t == 0 and any(task.hard for task in held_tasks(tasks, inputs, exact)):
+        first_stances = held_tasks(tasks, inputs, exact) if t == 0 else []
+        if any(task.hard for task in first_stances):
             # from the neutral pose the first frame is solved with its stances weighted (equality rows that
             # far off conflict with the trust region), which left them a few mm off (op3/chair_stand's seat
             # 2.3 mm, 5 mm with the toes out, and the dry-run starts there); then once more with them exact
-            q = solver.solve(q, held_tasks(tasks, inputs, exact), inputs.q_posture[0], inputs.posture_weights,
-                             polygons, box, config.iterations, ignore, q_step, protected_of(0))  # fmt: skip
+            q = solver.solve(q, first_stances, inputs.q_posture[0], inputs.posture_weights, polygons, box,
+                             config.iterations, ignore, q_step, protected_of(0))  # fmt: skip
         out[t] = q
         if solver.qp_fallbacks > fallbacks:
             fallback_frames.append(t)

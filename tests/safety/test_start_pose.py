@@ -11,7 +11,7 @@ import pytest
 
 from keyrobot.motion import load_motion
 from keyrobot.robot_config import load_robot_config
-from keyrobot.safety.runner import expected_first_pose, initial_qpos
+from keyrobot.safety.runner import _first_frame_qpos, expected_first_pose, initial_qpos
 from keyrobot.safety.scene import build_scene
 
 
@@ -31,23 +31,17 @@ def _soles(scene, qpos: np.ndarray) -> np.ndarray:
     return np.array([data.site_xpos[i][:2] for i in ids])
 
 
-def _pose_qpos(scene, motion, joints: np.ndarray, start_qpos: np.ndarray) -> np.ndarray:
-    qpos = start_qpos.copy()
+def _pose_qpos(scene, motion, joints: np.ndarray) -> np.ndarray:
     order = [motion.joint_names.index(n) for n in scene.joint_names]
-    base = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, scene.base_body)
-    adr = scene.model.jnt_qposadr[scene.model.body_jntadr[base]]
-    qpos[adr : adr + 3] = motion.root_position[0]
-    qpos[adr + 3 : adr + 7] = motion.root_orientation[0]
-    qpos[scene.qpos_adr] = joints[order]
-    return qpos
+    return _first_frame_qpos(scene, joints[order], motion.root_position[0], motion.root_orientation[0])
 
 
 def test_the_robot_starts_on_its_planned_stance_in_the_loaded_pose(chair_sit):
     motion, scene = chair_sit
     assert motion.metadata["sag_compensation"]["planned_joint_positions"]
     start = initial_qpos(scene, motion, "first_frame")
-    planned = _soles(scene, _pose_qpos(scene, motion, expected_first_pose(motion), start.qpos))
-    commanded = _soles(scene, _pose_qpos(scene, motion, motion.joint_positions[0], start.qpos))
+    planned = _soles(scene, _pose_qpos(scene, motion, expected_first_pose(motion)))
+    commanded = _soles(scene, _pose_qpos(scene, motion, motion.joint_positions[0]))
     placed = _soles(scene, start.qpos)
     # the placement only moves the base vertically: the soles are where the plan has them
     assert np.abs(placed - planned).max() < 5e-4
