@@ -109,6 +109,7 @@ WALL_CLOCK_MODULES = (
     "tests/safety/test_cli.py",
     "tests/hardware/test_hardware.py",
     "tests/playback/test_clock.py",
+    "tests/dynamixel/test_bus.py",  # its scan pings each id once: beside CPU-bound tests a reply came late (2026-12-18)
 )
 
 
