@@ -10,16 +10,15 @@ linearly, so the swing target does not jump at lift-off or touchdown.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from keyrobot.character.rotations import quat_to_matrix
 from keyrobot.errors import RetargetError
 from keyrobot.motion import Motion
 from keyrobot.retarget.config import EffectorMap, RetargetConfig
+from keyrobot.retarget.scene_geoms import scene_geom_points
+from keyrobot.retarget.swing import OWN_BODY_SWING_REACH, swing_lift, swing_retreat
 
 EffectorFrames = dict[str, tuple[np.ndarray, np.ndarray]]
 """Character effector name -> (p_world (T, 3) [m], R_world (T, 3, 3)), at robot scale."""
@@ -118,40 +117,6 @@ OBSTACLE_REACH = 0.03
 """m above a stance surface within which a scene geom counts as an obstacle for the sole patch."""
 
 
-def geom_hull_points(geom: dict) -> np.ndarray | None:
-    """(K, 3) world points whose convex hull contains a scene geom (box, cylinder, capsule), or None."""
-    pos = np.asarray(geom.get("pos", [0.0, 0.0, 0.0]), dtype=float)
-    R = quat_to_matrix(np.asarray(geom.get("quat", [1.0, 0.0, 0.0, 0.0]), float))
-    size = np.asarray(geom.get("size", []), dtype=float)
-    kind = geom.get("type")
-    if kind == "box" and size.shape[0] >= 3:
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size[:3]
-        return pos + corners @ R.T
-    if kind in ("cylinder", "capsule") and size.shape[0] >= 2:
-        radius, half = size[0], size[1]
-        angles = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
-        # a 16-gon circumscribing the circle (radius / cos(pi / 16))
-        ring = radius / np.cos(np.pi / 16) * np.stack([np.cos(angles), np.sin(angles), np.zeros(16)], axis=1)
-        extra = radius if kind == "capsule" else 0.0
-        points = []
-        for end in (-1.0, 1.0):
-            centre = np.array([0.0, 0.0, end * (half + extra)])
-            points.append(centre + ring)
-            points.append(centre + ring[:, [2, 0, 1]])
-            points.append(centre + ring[:, [0, 2, 1]])
-        return pos + np.concatenate(points) @ R.T
-    return None
-
-
-def scene_geom_points(scene: dict[str, Any]) -> Iterator[np.ndarray]:
-    """Corner points (N, 3) [m, world] of every geom of ``metadata["scene"]`` that has a hull."""
-    for obj in scene.get("objects", []):
-        for geom in obj.get("geoms", []):
-            points = geom_hull_points(geom)
-            if points is not None:
-                yield points
-
-
 def _separating_axes(rect: np.ndarray) -> np.ndarray:
     """(k + 4, 2): the edge normals of a convex polygon (k, 2) and the coordinate and diagonal
     directions, which bound any other hull conservatively (the separating-axis test below)."""
@@ -219,87 +184,6 @@ def clear_of_scene(
     out = p0.copy()
     out[:2] += shifts[int(np.argmax(clear))] * forward
     return out
-
-
-OWN_BODY_SWING_REACH = 2.0
-"""On a motion planned on the robot's own body, a swing sole is lifted wherever it comes within this many
-swing clearances of a geom's footprint, at lift-off and touchdown too (elsewhere the reach is the clearance,
-fading out near a contact). Such a plan's stances are followed exactly, with no stance clearance: the OP3's
-trailing foot on op3/box_step_up stands 8.6 mm from the box and rose 13 mm from its face, where a robust
-variant tilted 0.03 rad hit it. With 2: op3/box_step_up's seeded variations pass 3 of 20 (0 with 1), kr2's 5 of
-6 robust variants (4); a human-scale box_step_up, whose stances are cleared of the box, fell to 3 of 6 with it."""
-
-
-def swing_lift(
-    p: np.ndarray,
-    R: np.ndarray,
-    contact: np.ndarray,
-    near_contact: np.ndarray,
-    patch: tuple[float, ...],
-    clearance: float,
-    scene: dict,
-    times: np.ndarray,
-    lead: float = 0.3,
-    step_top: np.ndarray | None = None,
-    reach: float | None = None,
-) -> np.ndarray:
-    """(T,) upward shift [m] of a swing target so its sole (``patch`` in the site's x-y plane, sampled
-    along its edges) passes ``clearance`` above every scene geom it crosses (a box edge).
-
-    The robot's feet are longer than a scaled human's (the OP3's 1.8x), so a swing the character's
-    toe clears catches the box's edge. Per free frame the need is the depth of the lowest sole point
-    below ``top + clearance`` of the geoms whose footprint (grown by ``clearance``) is under it; the
-    clearance fades out with ``near_contact`` (T,) in [0, 1] (1 at a touchdown, so the foot still
-    lands). The lift is the need's running maximum over ``lead`` [s] either side, smoothed, and zero
-    in contact. ``step_top`` (T,) [m]: geoms whose top is higher are not stepped over (ignored). ``reach``
-    [m]: the footprint growth instead, the same at lift-off and touchdown (``OWN_BODY_SWING_REACH``)."""
-    T = p.shape[0]
-    lift = np.zeros(T)
-    if clearance < 0 or len(patch) < 2 or contact.all():
-        return lift
-    from keyrobot.statics.hull import convex_hull
-
-    obstacles = []
-    for points in scene_geom_points(scene):
-        hull = convex_hull(points[:, :2])
-        if len(hull) < 3:
-            continue
-        edges = np.roll(hull, -1, axis=0) - hull
-        normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        obstacles.append((normals, np.sum(normals * hull, axis=1), float(points[:, 2].max())))
-    if not obstacles:
-        return lift
-    hx, hy = patch[0], patch[1]
-    xs = np.linspace(-hx, hx, 9)
-    local = np.concatenate([np.stack([xs, np.full(9, side), np.zeros(9)], axis=1) for side in (-hy, hy)])
-    # every free frame at once: F frames x 18 sole points
-    free = np.flatnonzero(~contact)
-    soles = p[free, None, :] + local @ R[free].transpose(0, 2, 1)  # (F, 18, 3)
-    c = clearance * (1.0 - near_contact[free])
-    need_free = np.zeros(free.shape[0])
-    for normals, offsets, top in obstacles:
-        grown = c[:, None] if reach is None else reach
-        over = np.max(soles[:, :, :2] @ normals.T - offsets, axis=2) <= grown  # (F, 18)
-        if step_top is not None:
-            over &= ~(top > step_top[free])[:, None]
-        lowest = np.min(np.where(over, soles[:, :, 2], np.inf), axis=1)
-        need_free = np.maximum(need_free, np.where(over.any(axis=1), top + c - lowest, -np.inf))
-    need = np.zeros(T)
-    need[free] = need_free
-    if not need.any():
-        return lift
-    dt = float(np.median(np.diff(times))) if T > 1 else 1.0
-    half = max(1, round(lead / dt))
-    padded = np.pad(need, half)
-    window = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)
-    envelope = window.max(axis=1)
-    kernel = np.hanning(2 * half + 3)[1:-1]
-    kernel /= kernel.sum()
-    lift = np.convolve(np.pad(envelope, half, mode="edge"), kernel, mode="valid")
-    lift = np.maximum(lift, need) * (1.0 - near_contact)
-    lift[contact] = 0.0
-    return lift
 
 
 def effector_targets(
@@ -408,6 +292,13 @@ def effector_targets(
             step_top=step_top,
             reach=OWN_BODY_SWING_REACH * swing_clearance if exact else None,
         )
+        if exact:
+            # the plan lifts the robot's own foot straight up beside a box it stands close to: hold it back
+            retreat = swing_retreat(
+                p, R, contact, near, mapping.support_patch, OWN_BODY_SWING_REACH * swing_clearance, scene,
+                motion.times, step_top=step_top,
+            )  # fmt: skip
+            p[:, :2] += np.where(bar_swing[:, None], 0.0, retreat)
         p[:, 2] += np.where(bar_swing, 0.0, lift)
     weight = mapping.weight + (mapping.contact_weight - mapping.weight) * contact_ramp(
         motion.times, contact, ramp

@@ -155,7 +155,7 @@ def test_a_sole_rising_beside_a_box_face_is_lifted_within_the_reach_from_lift_of
     """A trailing sole 13 mm in front of a box face rises straight up (a plan on the robot's own body, stances
     followed exactly): with the clearance fading near its lift-off it is not lifted at all; with a reach of
     two clearances it is, from the first free frames, while its toe is still below the box top."""
-    from keyrobot.retarget.targets import OWN_BODY_SWING_REACH, swing_lift
+    from keyrobot.retarget.swing import OWN_BODY_SWING_REACH, swing_lift
 
     box = {"objects": [{"name": "box", "geoms": [
         {"name": "box/body", "type": "box", "pos": [0.0, 0.0, 0.02], "size": [0.1, 0.12, 0.02]},
@@ -176,3 +176,32 @@ def test_a_sole_rising_beside_a_box_face_is_lifted_within_the_reach_from_lift_of
     )
     assert np.all(faded[(times > 0.2) & (times < 0.5)] < 1e-4)
     assert np.all(reached[contact] == 0.0) and reached[(times > 0.25) & (times < 0.5)].min() > 1e-3
+
+
+def test_a_sole_rising_beside_a_box_face_is_held_back_from_it_until_above_its_top() -> None:
+    """A trailing sole 5 mm in front of a box face rises straight up: the retreat moves it away from the face
+    (along -x) once off the floor, by up to the standoff less the gap, and not at all while it stands or
+    once it is above the box top."""
+    from keyrobot.retarget.swing import swing_retreat
+
+    box = {"objects": [{"name": "box", "geoms": [
+        {"name": "box/body", "type": "box", "pos": [0.0, 0.0, 0.02], "size": [0.1, 0.12, 0.02]},
+    ]}]}  # fmt: skip
+    times = np.arange(0.0, 2.0, 0.01)
+    T, patch, standoff = len(times), (0.0635, 0.039), 0.02
+    p = np.zeros((T, 3))
+    p[:, 0] = -0.1 - 0.005 - patch[0]  # the toe 5 mm from the face at x = -0.1
+    p[:, 2] = np.clip((times - 0.2) * 0.1, 0.0, None)  # lift-off at 0.2 s, above the 0.04 m top at 0.6 s
+    R = np.tile(np.eye(3), (T, 1, 1))
+    contact = times < 0.2
+    near = np.clip(1.0 - (times - 0.2) / 0.25, 0.0, 1.0) * ~contact + contact
+    shift = swing_retreat(p, R, contact, near, patch, standoff, box, times, lead=0.1)
+    assert np.all(shift[contact] == 0.0)
+    assert np.all(np.abs(shift[:, 1]) < 1e-12)  # only along the face's normal
+    rising = (times > 0.45) & (times < 0.55)
+    assert np.all(shift[rising, 0] < -0.01) and np.all(shift[:, 0] >= -(standoff - 0.005) - 1e-9)
+    assert np.all(shift[times > 0.8] == 0.0)  # above the top (and past the smoothing) it is left alone
+    # a sole that starts farther than the standoff from the face is never moved
+    far = p.copy()
+    far[:, 0] -= 0.03
+    assert not swing_retreat(far, R, contact, near, patch, standoff, box, times, lead=0.1).any()

@@ -1,0 +1,180 @@
+"""Swing targets kept clear of scene geoms: lifted over a box edge, and held back from a box face.
+
+The robot's feet are longer than a scaled human's (the OP3's 1.8x), and a plan on the robot's own body
+lifts a trailing foot straight up a few millimetres in front of the box it steps onto. Both corrections
+work on the swing frames of one effector's targets and leave its stances alone.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from keyrobot.retarget.targets import scene_geom_points
+
+OWN_BODY_SWING_REACH = 2.0
+"""On a motion planned on the robot's own body, a swing sole is lifted wherever it comes within this many
+swing clearances of a geom's footprint, at lift-off and touchdown too (elsewhere the reach is the clearance,
+fading out near a contact). Such a plan's stances are followed exactly, with no stance clearance: the OP3's
+trailing foot on op3/box_step_up stands 8.6 mm from the box and rose 13 mm from its face, where a robust
+variant tilted 0.03 rad hit it. With 2: op3/box_step_up's seeded variations pass 3 of 20 (0 with 1), kr2's 5 of
+6 robust variants (4); a human-scale box_step_up, whose stances are cleared of the box, fell to 3 of 6 with it."""
+
+
+class Footprint(NamedTuple):
+    """A scene geom seen from above: its convex outline's outward edge normals (K, 2) and offsets (K,)
+    (a point x is inside where every ``normals @ x - offsets`` <= 0), and its top height [m]."""
+
+    normals: np.ndarray
+    offsets: np.ndarray
+    top: float
+
+
+def footprints(scene: dict[str, Any]) -> list[Footprint]:
+    """The footprint of every scene geom with a hull (``metadata["scene"]``)."""
+    from keyrobot.statics.hull import convex_hull
+
+    out = []
+    for points in scene_geom_points(scene):
+        hull = convex_hull(points[:, :2])
+        if len(hull) < 3:
+            continue
+        edges = np.roll(hull, -1, axis=0) - hull
+        normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        out.append(Footprint(normals, np.sum(normals * hull, axis=1), float(points[:, 2].max())))
+    return out
+
+
+def _sole_points(p: np.ndarray, R: np.ndarray, frames: np.ndarray, patch: tuple[float, ...]) -> np.ndarray:
+    """(F, 18, 3) world points along both long edges of the sole patch at ``frames``."""
+    hx, hy = patch[0], patch[1]
+    xs = np.linspace(-hx, hx, 9)
+    local = np.concatenate([np.stack([xs, np.full(9, side), np.zeros(9)], axis=1) for side in (-hy, hy)])
+    return p[frames, None, :] + local @ R[frames].transpose(0, 2, 1)
+
+
+def _envelope(need: np.ndarray, times: np.ndarray, lead: float) -> np.ndarray:
+    """(T,) the running maximum of ``need`` over ``lead`` [s] either side, smoothed (Hann), never below it."""
+    T = need.shape[0]
+    dt = float(np.median(np.diff(times))) if T > 1 else 1.0
+    half = max(1, round(lead / dt))
+    window = np.lib.stride_tricks.sliding_window_view(np.pad(need, half), 2 * half + 1)
+    kernel = np.hanning(2 * half + 3)[1:-1]
+    kernel /= kernel.sum()
+    smooth = np.convolve(np.pad(window.max(axis=1), half, mode="edge"), kernel, mode="valid")
+    return np.maximum(smooth, need)
+
+
+def swing_lift(
+    p: np.ndarray,
+    R: np.ndarray,
+    contact: np.ndarray,
+    near_contact: np.ndarray,
+    patch: tuple[float, ...],
+    clearance: float,
+    scene: dict,
+    times: np.ndarray,
+    lead: float = 0.3,
+    step_top: np.ndarray | None = None,
+    reach: float | None = None,
+) -> np.ndarray:
+    """(T,) upward shift [m] of a swing target so its sole (``patch`` in the site's x-y plane, sampled
+    along its edges) passes ``clearance`` above every scene geom it crosses (a box edge).
+
+    A swing the character's toe clears catches the box's edge with the robot's longer foot. Per free frame
+    the need is the depth of the lowest sole point below ``top + clearance`` of the geoms whose footprint
+    (grown by ``clearance``) is under it; the clearance fades out with ``near_contact`` (T,) in [0, 1] (1 at
+    a touchdown, so the foot still lands). The lift is the need's running maximum over ``lead`` [s] either
+    side, smoothed, and zero in contact. ``step_top`` (T,) [m]: geoms whose top is higher are not stepped
+    over (ignored). ``reach`` [m]: the footprint growth instead, the same at lift-off and touchdown
+    (``OWN_BODY_SWING_REACH``)."""
+    T = p.shape[0]
+    lift = np.zeros(T)
+    if clearance < 0 or len(patch) < 2 or contact.all():
+        return lift
+    obstacles = footprints(scene)
+    if not obstacles:
+        return lift
+    free = np.flatnonzero(~contact)
+    soles = _sole_points(p, R, free, patch)
+    c = clearance * (1.0 - near_contact[free])
+    need_free = np.zeros(free.shape[0])
+    for normals, offsets, top in obstacles:
+        grown = c[:, None] if reach is None else reach
+        over = np.max(soles[:, :, :2] @ normals.T - offsets, axis=2) <= grown  # (F, 18)
+        if step_top is not None:
+            over &= ~(top > step_top[free])[:, None]
+        lowest = np.min(np.where(over, soles[:, :, 2], np.inf), axis=1)
+        need_free = np.maximum(need_free, np.where(over.any(axis=1), top + c - lowest, -np.inf))
+    need = np.zeros(T)
+    need[free] = need_free
+    if not need.any():
+        return lift
+    lift = _envelope(need, times, lead) * (1.0 - near_contact)
+    lift[contact] = 0.0
+    return lift
+
+
+def swing_retreat(
+    p: np.ndarray,
+    R: np.ndarray,
+    contact: np.ndarray,
+    near_contact: np.ndarray,
+    patch: tuple[float, ...],
+    standoff: float,
+    scene: dict,
+    times: np.ndarray,
+    lead: float = 0.3,
+    step_top: np.ndarray | None = None,
+) -> np.ndarray:
+    """(T, 2) horizontal shift [m] of a swing target that keeps its sole ``standoff`` from the side of
+    every scene geom it is still below: a trailing foot lifting off in front of a box moves back from
+    the box's face as it rises, instead of rising straight up beside it.
+
+    Per free frame, each sole point below a geom's top and outside its footprint, but within
+    ``standoff`` of it, needs ``standoff`` less its distance, along the nearest face's outward normal.
+    The shift is the need's running maximum over ``lead`` [s] either side, smoothed, in the direction of
+    the largest need, faded out by ``near_contact`` (T,) in [0, 1] (a sole on the floor does not slide)
+    and zero in contact. ``step_top`` (T,) [m]: geoms whose top is higher are ignored, as in ``swing_lift``."""
+    T = p.shape[0]
+    shift = np.zeros((T, 2))
+    if standoff <= 0 or len(patch) < 2 or contact.all():
+        return shift
+    obstacles = footprints(scene)
+    if not obstacles:
+        return shift
+    free = np.flatnonzero(~contact)
+    soles = _sole_points(p, R, free, patch)
+    need_free = np.zeros(free.shape[0])
+    direction = np.zeros((free.shape[0], 2))
+    for normals, offsets, top in obstacles:
+        signed = soles[:, :, :2] @ normals.T - offsets  # (F, 18, K)
+        distance = signed.max(axis=2)  # > 0 outside the footprint
+        face = normals[signed.argmax(axis=2)]  # (F, 18, 2): the nearest face's outward normal
+        beside = (distance > 0) & (distance < standoff) & (soles[:, :, 2] < top)
+        if step_top is not None:
+            beside &= ~(top > step_top[free])[:, None]
+        need = np.where(beside, standoff - distance, 0.0)  # (F, 18)
+        worst = need.argmax(axis=1)
+        worst_need = need[np.arange(need.shape[0]), worst]
+        better = worst_need > need_free
+        need_free = np.where(better, worst_need, need_free)
+        direction[better] = face[np.flatnonzero(better), worst[better]]
+    if not need_free.any():
+        return shift
+    need = np.zeros(T)
+    need[free] = need_free
+    # the direction of the largest need within reach of each frame (one face per swing in practice)
+    heading = np.zeros((T, 2))
+    heading[free] = direction * need_free[:, None]
+    dt = float(np.median(np.diff(times))) if T > 1 else 1.0
+    half = max(1, round(lead / dt))
+    kernel = np.ones(2 * half + 1)
+    summed = np.stack([np.convolve(heading[:, k], kernel, mode="same") for k in range(2)], axis=1)
+    norm = np.linalg.norm(summed, axis=1, keepdims=True)
+    unit = np.divide(summed, norm, out=np.zeros_like(summed), where=norm > 0)
+    amount = _envelope(need, times, lead) * (1.0 - near_contact)
+    amount[contact] = 0.0
+    return unit * amount[:, None]
