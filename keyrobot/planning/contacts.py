@@ -138,3 +138,39 @@ def support_points(contact: Contact, skeleton: Skeleton, lift: float = 0.0) -> n
         local = np.array([[-ax, -ay], [-ax, ay], [ax, -ay], [ax, ay]])
         return contact.point[:2] + local @ R.T
     return contact.point[None, :2].copy()
+
+
+def sole_overlap(a: np.ndarray, b: np.ndarray) -> float:
+    """How far [m] two convex horizontal outlines (n, 2) and (m, 2) (corners in any order) overlap: the
+    least push along their edge normals that separates them (<= 0: apart by that much)."""
+    from keyrobot.statics.hull import convex_hull
+
+    depth = np.inf
+    for outline in (convex_hull(a), convex_hull(b)):
+        edges = np.roll(outline, -1, axis=0) - outline
+        axes = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+        pa, pb = a @ axes.T, b @ axes.T
+        push = np.minimum(pa.max(axis=0) - pb.min(axis=0), pb.max(axis=0) - pa.min(axis=0))
+        depth = min(depth, float(push.min()))
+    return depth
+
+
+def check_feet_apart(contacts: dict[str, Contact], skeleton: Skeleton, pose: str) -> None:
+    """Refuse a pose whose two flat feet stand on the same surface with their soles overlapping (a scene
+    error: the robot's feet would be inside each other), naming both feet and the overlap."""
+    feet = [
+        (e, c) for e, c in sorted(contacts.items())
+        if c.kind == "foot" and c.strip is None and not c.ref.endswith("_toe")
+    ]  # fmt: skip
+    for i, (name_a, a) in enumerate(feet):
+        for name_b, b in feet[i + 1 :]:
+            if abs(float(a.point[2]) - float(b.point[2])) > 1e-3:
+                continue
+            overlap = sole_overlap(support_points(a, skeleton), support_points(b, skeleton))
+            if overlap > 0.0:
+                raise PlanningError(
+                    f"the {pose} pose: {name_a} ({a.where}) and {name_b} ({b.where}) overlap by "
+                    f"{1e3 * overlap:.1f} mm (their soles, {1e3 * skeleton.dims.foot_breadth:.0f} mm wide, would be "
+                    f"inside each other); move them apart"
+                )

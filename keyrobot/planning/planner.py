@@ -26,7 +26,7 @@ from keyrobot.character.rotations import rot_y, slerp_matrix
 from keyrobot.character.skeleton import Skeleton
 from keyrobot.errors import PlanningError
 from keyrobot.planning.balance import margin
-from keyrobot.planning.contacts import Contact, resolve
+from keyrobot.planning.contacts import Contact, check_feet_apart, resolve
 from keyrobot.planning.keyposes import KeyPose, PoseBuilder, Swing
 from keyrobot.planning.rules import (
     beta_for_step,
@@ -92,6 +92,7 @@ class Planner:
     def static_pose(self, contacts: dict[str, Contact], facing: float, name: str, transition: int) -> KeyPose:
         """Initial or goal pose: every contact supports; the pelvis seated or standing over the feet."""
         builder, support = self.builder, tuple(contacts)
+        check_feet_apart(contacts, self.skeleton, name)
         if "pelvis" in contacts:
             seat = contacts["pelvis"]
             # the least forward lean that keeps the CoM balance_margin inside the feet and the seat patch (a

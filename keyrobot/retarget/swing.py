@@ -121,7 +121,6 @@ def swing_retreat(
     p: np.ndarray,
     R: np.ndarray,
     contact: np.ndarray,
-    near_contact: np.ndarray,
     patch: tuple[float, ...],
     standoff: float,
     scene: dict,
@@ -136,7 +135,7 @@ def swing_retreat(
     Per free frame, each sole point below a geom's top and outside its footprint, but within
     ``standoff`` of it, needs ``standoff`` less its distance, along the nearest face's outward normal.
     The shift is the need's running maximum over ``lead`` [s] either side, smoothed, in the direction of
-    the largest need, faded out by ``near_contact`` (T,) in [0, 1] (a sole on the floor does not slide)
+    the largest need, never more than the sole has risen from its stance (``_rise``: the fade in and out),
     and zero in contact. ``step_top`` (T,) [m]: geoms whose top is higher are ignored, as in ``swing_lift``."""
     T = p.shape[0]
     shift = np.zeros((T, 2))
@@ -175,6 +174,23 @@ def swing_retreat(
     summed = np.stack([np.convolve(heading[:, k], kernel, mode="same") for k in range(2)], axis=1)
     norm = np.linalg.norm(summed, axis=1, keepdims=True)
     unit = np.divide(summed, norm, out=np.zeros_like(summed), where=norm > 0)
-    amount = _envelope(need, times, lead) * (1.0 - near_contact)
+    amount = np.minimum(_envelope(need, times, lead), _rise(p, R, contact, patch))
     amount[contact] = 0.0
     return unit * amount[:, None]
+
+
+def _rise(p: np.ndarray, R: np.ndarray, contact: np.ndarray, patch: tuple[float, ...]) -> np.ndarray:
+    """(T,) how far [m] each free frame's lowest sole point is above the stance it left or the one it lands
+    on, whichever is nearer (a stance it is still below does not count): a sole leaves the floor and lands no
+    more steeply than 45 degrees, and does not slide while it touches."""
+    lowest = _sole_points(p, R, np.arange(p.shape[0]), patch)[:, :, 2].min(axis=1)
+    frames = np.arange(p.shape[0])
+    stance = np.where(contact, frames, -1)
+    before = np.maximum.accumulate(stance)  # the last stance frame at or before each frame (-1: none)
+    after = np.minimum.accumulate(np.where(contact, frames, p.shape[0])[::-1])[::-1]  # first at or after
+    rise = np.full(p.shape[0], np.inf)
+    for neighbour, exists in ((before, before >= 0), (after, after < p.shape[0])):
+        level = lowest[np.clip(neighbour, 0, p.shape[0] - 1)]
+        above = exists & (lowest >= level)
+        rise = np.where(above, np.minimum(rise, lowest - level), rise)
+    return np.where(contact, 0.0, rise)

@@ -292,14 +292,14 @@ def effector_targets(
             step_top=step_top,
             reach=OWN_BODY_SWING_REACH * swing_clearance if exact else None,
         )
+        p[:, 2] += np.where(bar_swing, 0.0, lift)
         if exact:
             # the plan lifts the robot's own foot straight up beside a box it stands close to: hold it back
             retreat = swing_retreat(
-                p, R, contact, near, mapping.support_patch, OWN_BODY_SWING_REACH * swing_clearance, scene,
+                p, R, contact, mapping.support_patch, OWN_BODY_SWING_REACH * swing_clearance, scene,
                 motion.times, step_top=step_top,
             )  # fmt: skip
             p[:, :2] += np.where(bar_swing[:, None], 0.0, retreat)
-        p[:, 2] += np.where(bar_swing, 0.0, lift)
     weight = mapping.weight + (mapping.contact_weight - mapping.weight) * contact_ramp(
         motion.times, contact, ramp
     )

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-FLOOR_FRACTION = 0.25  # of max_velocity: the slowest a torque budget makes a joint
+FLOOR_FRACTION = 0.1  # of max_velocity: the slowest a torque budget makes a joint (a quarter let a stance
+# knee holding 2.1 N m turn at 0.84 rad/s, whose damping took it to 3.24 of the 3.3 N m on op3/box_step_up)
 INERTIA_FRACTION = 0.5  # of armature x max_acceleration reserved (peak accelerations rarely meet peak speeds)
 # of the dry-run's max_torque: the robust variants scale gains by up to 1.2 and masses by 1.1
 BUDGET_FRACTION = 0.75

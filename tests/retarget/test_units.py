@@ -194,14 +194,15 @@ def test_a_sole_rising_beside_a_box_face_is_held_back_from_it_until_above_its_to
     p[:, 2] = np.clip((times - 0.2) * 0.1, 0.0, None)  # lift-off at 0.2 s, above the 0.04 m top at 0.6 s
     R = np.tile(np.eye(3), (T, 1, 1))
     contact = times < 0.2
-    near = np.clip(1.0 - (times - 0.2) / 0.25, 0.0, 1.0) * ~contact + contact
-    shift = swing_retreat(p, R, contact, near, patch, standoff, box, times, lead=0.1)
+    shift = swing_retreat(p, R, contact, patch, standoff, box, times, lead=0.1)
     assert np.all(shift[contact] == 0.0)
     assert np.all(np.abs(shift[:, 1]) < 1e-12)  # only along the face's normal
     rising = (times > 0.45) & (times < 0.55)
     assert np.all(shift[rising, 0] < -0.01) and np.all(shift[:, 0] >= -(standoff - 0.005) - 1e-9)
+    # no steeper than 45 degrees: never farther back than the sole has risen
+    assert np.all(-shift[:, 0] <= p[:, 2] + 1e-12)
     assert np.all(shift[times > 0.8] == 0.0)  # above the top (and past the smoothing) it is left alone
     # a sole that starts farther than the standoff from the face is never moved
     far = p.copy()
     far[:, 0] -= 0.03
-    assert not swing_retreat(far, R, contact, near, patch, standoff, box, times, lead=0.1).any()
+    assert not swing_retreat(far, R, contact, patch, standoff, box, times, lead=0.1).any()

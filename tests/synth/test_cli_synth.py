@@ -155,3 +155,19 @@ def test_a_stool_too_low_for_the_robots_hips_fails_in_synth_naming_the_joint(tmp
     assert re.search(
         r"[lr]_(hip_flex|ank_inv) would need -\d\.\d\d rad, 0\.\d\d rad past its range \[-\d\.\d\d, 0\.\d\d\] rad", message
     ), message
+
+
+def test_feet_whose_soles_overlap_fail_in_synth_naming_both(tmp_path, capsys):
+    """op3/box_step_up with the feet 60 mm apart, centre to centre: the OP3's 78 mm wide soles would be 18 mm
+    inside each other (a seeded variation of the box scene once drew such a stance, and the dry-run found it
+    as a self-collision). synth refuses the pose (exit 2, nothing written), naming both feet and the overlap."""
+    text = scenario_path("op3/box_step_up").read_text()
+    stance = re.findall(r'effector = "([lr])_foot", target = "ground", at = \[(-?[\d.]+), (-?[\d.]+)\]', text)
+    assert len(stance) == 2, stance
+    for side, x, y in stance:
+        text = text.replace(f"at = [{x}, {y}]", f"at = [{x}, {0.03 if side == 'l' else -0.03}]")
+    code, err, files = _run(tmp_path, text, capsys)
+    assert code == 2 and files == [], err
+    message = err.split("error: ", 1)[1]
+    assert message.startswith("the initial pose: l_foot (initial.contacts[0]) and r_foot (initial.contacts[1]) "
+                              "overlap by 18.0 mm"), message  # fmt: skip
