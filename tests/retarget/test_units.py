@@ -151,15 +151,19 @@ def test_new_retarget_keys_are_validated() -> None:
         parse_retarget_section({"effectors": {"pelvis": {"site": "sit", "contact_lead": 1.0}}})
 
 
+BOX_0_04 = {"objects": [{"name": "box", "geoms": [
+    {"name": "box/body", "type": "box", "pos": [0.0, 0.0, 0.02], "size": [0.1, 0.12, 0.02]},
+]}]}  # fmt: skip
+"""A scene of one 0.04 m box, its front face at x = -0.1 m."""
+
+
 def test_a_sole_rising_beside_a_box_face_is_lifted_within_the_reach_from_lift_off() -> None:
     """A trailing sole 13 mm in front of a box face rises straight up (a plan on the robot's own body, stances
     followed exactly): with the clearance fading near its lift-off it is not lifted at all; with a reach of
     two clearances it is, from the first free frames, while its toe is still below the box top."""
     from keyrobot.retarget.swing import OWN_BODY_SWING_REACH, swing_lift
 
-    box = {"objects": [{"name": "box", "geoms": [
-        {"name": "box/body", "type": "box", "pos": [0.0, 0.0, 0.02], "size": [0.1, 0.12, 0.02]},
-    ]}]}  # fmt: skip
+    box = BOX_0_04
     times = np.arange(0.0, 1.0, 0.01)
     T, patch, clearance = len(times), (0.0635, 0.039), 0.01
     p = np.zeros((T, 3))
@@ -184,9 +188,7 @@ def test_a_sole_rising_beside_a_box_face_is_held_back_from_it_until_above_its_to
     once it is above the box top."""
     from keyrobot.retarget.swing import swing_retreat
 
-    box = {"objects": [{"name": "box", "geoms": [
-        {"name": "box/body", "type": "box", "pos": [0.0, 0.0, 0.02], "size": [0.1, 0.12, 0.02]},
-    ]}]}  # fmt: skip
+    box = BOX_0_04
     times = np.arange(0.0, 2.0, 0.01)
     T, patch, standoff = len(times), (0.0635, 0.039), 0.02
     p = np.zeros((T, 3))
