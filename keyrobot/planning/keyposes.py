@@ -21,7 +21,6 @@ from keyrobot.planning.posture import (
     ArmGoal,
     LegGoal,
     PostureGoal,
-    default_pole,
     hip_offsets,
     root_rotation,
     solve_posture,
@@ -198,6 +197,15 @@ class PoseBuilder:
             self._ankles[key] = (c, self.ankle(c, self._lift_grid))
         return self._ankles[key][1]
 
+    def _planted_leg(self, c: Contact, lift: np.ndarray) -> LegGoal:
+        """Goal of a leg whose foot stands on contact ``c`` with heel lifts ``lift`` (N,) [rad]: the foot
+        rotation and, from the same rotation, its ankle (what :meth:`ankle` gives)."""
+        d = self.sk.dims
+        assert c.ball is not None  # a planted foot has its ball point
+        R_foot = rot_z(np.full(len(lift), c.yaw)) @ rot_y(lift)
+        ankle = np.asarray(c.ball, float) - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
+        return LegGoal(ankle, R_foot, -lift, np.zeros(len(lift), bool))
+
     # -------------------------------------------------------------- evaluation
     def evaluate(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],
                  support: tuple[str, ...], swing: dict[str, Swing] | None = None,
@@ -213,7 +221,7 @@ class PoseBuilder:
         tilt = self.tilt_share * leans
         R_root = root_rotation(yaws, tilt)
         offs = hip_offsets(sk, R_root)
-        goal = PostureGoal(roots, yaws, tilt, (1 - self.tilt_share) * leans)
+        goal = PostureGoal(roots, yaws, tilt, (1 - self.tilt_share) * leans, R_root=R_root, hip_offsets=offs)
         lifts: dict[str, np.ndarray] = {}
         for side in "lr":
             eff = f"{side}_foot"
@@ -234,8 +242,7 @@ class PoseBuilder:
                 if c.flat:
                     lift = np.zeros(N)
                 lifts[eff] = lift
-                R_foot = rot_z(np.full(N, c.yaw)) @ rot_y(lift)
-                goal.legs[side] = LegGoal(self.ankle(c, lift), R_foot, -lift, np.zeros(N, bool))
+                goal.legs[side] = self._planted_leg(c, lift)
             elif eff in swing:
                 sw = swing[eff]
                 goal.legs[side] = LegGoal(np.tile(sw.ankle, (N, 1)), np.tile(sw.R_foot, (N, 1, 1)), np.zeros(N),
@@ -247,7 +254,7 @@ class PoseBuilder:
             eff = f"{side}_hand"
             palm = contacts[eff].point if eff in contacts else hand_air.get(eff)
             if palm is not None:
-                goal.arms[side] = ArmGoal(np.tile(palm, (N, 1)), default_pole(R_root, side, leans))
+                goal.arms[side] = ArmGoal(np.tile(palm, (N, 1)))
         # Our rule: a planted foot whose ankle would dorsiflex past its limit lifts its heel (about the
         # ball) by the excess, the way a person rises on the toes rather than over-bend the ankle, when
         # that does not shrink the polygon the balance relies on: the foot is not in ``support``, the
@@ -274,8 +281,7 @@ class PoseBuilder:
                     )
                     lift = np.minimum(lifts[eff] + deficit, cap)
                     lifts[eff] = lift
-                    R_foot = rot_z(np.full(N, c.yaw)) @ rot_y(lift)
-                    goal.legs[side] = LegGoal(self.ankle(c, lift), R_foot, -lift, np.zeros(N, bool))
+                    goal.legs[side] = self._planted_leg(c, lift)
         res = solve_posture(sk, goal)
         com = res.com
         lift_now = {e: float(v[0]) for e, v in lifts.items()}

@@ -39,10 +39,10 @@ class LegGoal:
 
 @dataclass
 class ArmGoal:
-    """Goal of one arm over N poses: palm (N,3) [m] (NaN rows: free arm); pole (N,3) elbow direction."""
+    """Goal of one arm over N poses: palm (N,3) [m] (NaN rows: free arm); the elbow goes toward
+    :func:`default_pole`."""
 
     palm: np.ndarray
-    pole: np.ndarray
 
 
 @dataclass
@@ -55,6 +55,10 @@ class PostureGoal:
     lean: np.ndarray
     legs: dict[str, LegGoal] = field(default_factory=dict)
     arms: dict[str, ArmGoal] = field(default_factory=dict)
+    R_root: np.ndarray | None = None
+    """(N,3,3) ``root_rotation(yaw, tilt)`` when the caller already has it (it is not computed twice)."""
+    hip_offsets: dict[str, np.ndarray] | None = None
+    """``hip_offsets(skeleton, R_root)`` when the caller already has it."""
 
 
 @dataclass
@@ -89,18 +93,81 @@ def free_leg(skeleton: Skeleton, q: np.ndarray, side: str, rows: np.ndarray) -> 
 
 
 def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
-    """Joint positions realising ``goal`` (all N poses at once)."""
+    """Joint positions realising ``goal`` (all N poses at once); both legs, and both arms, go through their
+    IK as one batch of 2N rows (the per-call overhead of numpy on a few rows dominates the cost)."""
     sk, d = skeleton, skeleton.dims
     N = goal.root.shape[0]
     q = np.zeros((N, len(sk.joint_names)))
-    R_root = root_rotation(goal.yaw, goal.tilt)
+    R_root = root_rotation(goal.yaw, goal.tilt) if goal.R_root is None else goal.R_root
     lean = np.asarray(goal.lean, float)
     q[:, sk.joint_index("spine_flex")] = 0.5 * lean
     q[:, sk.joint_index("chest_flex")] = 0.5 * lean
     q[:, sk.joint_index("neck_flex")] = -0.5 * (lean + goal.tilt)
     excess: dict[str, np.ndarray] = {}
     comfort: dict[str, np.ndarray] = {}
-    offs = hip_offsets(sk, R_root)
+    offs = hip_offsets(sk, R_root) if goal.hip_offsets is None else goal.hip_offsets
+    _solve_legs(sk, goal, R_root, offs, q, excess)
+    # Arms need the thorax frame: forward kinematics of the trunk only (legs do not matter).
+    arm_rows = {s: goal.arms[s] for s in SIDES if s in goal.arms}
+    shoulder_flex = -np.clip(0.1 + 1.4 * (lean + goal.tilt), 0.0, 2.0)
+    for side in SIDES:
+        q[:, sk.joint_index(f"{side}_sho_flex")] = shoulder_flex
+        q[:, sk.joint_index(f"{side}_sho_abd")] = 0.12 if side == "l" else -0.12
+        q[:, sk.joint_index(f"{side}_elbow")] = -0.4
+    # Every arm goes through the same IK (a free arm to the palm point of its default angles), so
+    # the per-frame correction, which uses that IK, reproduces the key-poses exactly.
+    tf = sk.forward_kinematics(q, goal.root, R_root)
+    R_thorax = tf.rotations[:, sk.segment_index("thorax")]
+    palms = sk.effector_frames(q, goal.root, R_root, names=["l_hand", "r_hand"], transforms=tf)
+    # Centre of mass: every segment from this FK, the arm segments replaced after their IK below.
+    masses, com_local = sk.mass_fractions, sk.com_offsets
+    seg_com = tf.positions + np.einsum("nsij,sj->nsi", tf.rotations, com_local)
+    held, palm, shoulder = {}, {}, {}
+    for side in SIDES:
+        ag = arm_rows.get(side)
+        held[side] = np.zeros(N, bool) if ag is None else ~np.isnan(ag.palm[:, 0])
+        palm[side] = palms[f"{side}_hand"].position
+        if ag is not None:
+            palm[side] = np.where(held[side][:, None], ag.palm, palm[side])
+        shoulder[side] = tf.positions[:, sk.segment_index(f"{side}_upperarm")]
+    heading = pole_heading(R_root)
+    sol = planar_limb_ik(np.concatenate([R_thorax, R_thorax]), np.concatenate([shoulder["l"], shoulder["r"]]),
+                         np.concatenate([palm["l"], palm["r"]]), d.upper_arm, d.forearm + d.palm,
+                         np.concatenate([heading @ POLE_LOCAL["l"], heading @ POLE_LOCAL["r"]]), -1.0)  # fmt: skip
+    R_fa_both = sol.R_proximal @ rot_y(sol.angles[:, 3])
+    wrist_both = sol.p_middle + R_fa_both @ np.array([0.0, 0.0, -d.forearm])
+    reach_both = np.linalg.norm(np.concatenate([palm["l"] - shoulder["l"], palm["r"] - shoulder["r"]]), axis=1)
+    for k, side in enumerate(SIDES):
+        rows = slice(k * N, (k + 1) * N)
+        angles, R_prox, p_mid = sol.angles[rows], sol.R_proximal[rows], sol.p_middle[rows]
+        R_fa, wrist = R_fa_both[rows], wrist_both[rows]
+        a = sk.joint_index(f"{side}_sho_flex")
+        # a free arm of a body whose shoulder cannot rotate axially (a robot's) keeps its default angles,
+        # the ones the robot copies; the IK would turn it about its axis
+        solved = held[side] | ~sk.fixed_in_robot(f"{side}_sho_rot")
+        q[:, a : a + 4] = np.where(solved[:, None], angles, q[:, a : a + 4])
+        q[:, a + 4 : a + 6] = 0.0
+        excess[f"{side}_arm"] = np.where(held[side], sol.excess[rows], 0.0)
+        up, fa, hd = (sk.segment_index(f"{side}_{n}") for n in ("upperarm", "forearm", "hand"))
+        seg_com[:, up] = np.where(solved[:, None], shoulder[side] + R_prox @ com_local[up], seg_com[:, up])
+        seg_com[:, fa] = np.where(solved[:, None], p_mid + R_fa @ com_local[fa], seg_com[:, fa])
+        seg_com[:, hd] = np.where(solved[:, None], wrist + R_fa @ com_local[hd], seg_com[:, hd])
+        reach = reach_both[rows]
+        near, far = arm_band(sk, side)
+        comfort[f"{side}_arm"] = np.where(held[side], np.maximum(np.maximum(reach - far, near - reach), 0), 0)
+    q[:, sk.fixed] = 0.0  # the DOFs the body lacks (a robot's toes, spine, wrists) stay at zero
+    worst = np.max(np.stack(list(excess.values()), 0), 0) if excess else np.zeros(N)
+    com = np.einsum("nsi,s->ni", seg_com, masses) / masses.sum()
+    return PostureResult(q, R_root, worst, excess, comfort, com)
+
+
+def _solve_legs(sk: Skeleton, goal: PostureGoal, R_root: np.ndarray, offs: dict[str, np.ndarray], q: np.ndarray,
+                excess: dict[str, np.ndarray]) -> None:  # fmt: skip
+    """Write both legs' angles into q and their reach shortfalls into ``excess`` (in place); the legs still
+    to solve go through one 6-DOF IK call together."""
+    d = sk.dims
+    N = goal.root.shape[0]
+    legs = {}
     for side in SIDES:
         lg = goal.legs.get(side)
         if lg is None:
@@ -109,11 +176,17 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
         free = np.isnan(lg.ankle[:, 0])
         ankle = np.where(free[:, None], goal.root + offs[side] - np.array([0, 0, d.leg]), lg.ankle)
         hip = goal.root + offs[side]
-        six = (
-            lg.solution
-            if lg.solution is not None and not free.any()
-            else leg_ik_pose(R_root, hip, ankle, lg.R_foot, d.thigh, d.shank, sk.hip_sequence)
-        )
+        reuse = lg.solution is not None and not free.any()
+        legs[side] = (lg, free, ankle, hip, lg.solution if reuse else None)
+    todo = [side for side, leg in legs.items() if leg[4] is None]
+    if todo:
+        six = leg_ik_pose(np.concatenate([R_root] * len(todo)), np.concatenate([legs[s][3] for s in todo]),
+                          np.concatenate([legs[s][2] for s in todo]), np.concatenate([legs[s][0].R_foot for s in todo]),
+                          d.thigh, d.shank, sk.hip_sequence)  # fmt: skip
+        for k, side in enumerate(todo):
+            rows = slice(k * N, (k + 1) * N)
+            legs[side] = (*legs[side][:4], LimbSolution(six.angles[rows], six.excess[rows]))
+    for side, (lg, free, ankle, hip, six) in legs.items():
         angles, leg_excess = six.angles, six.excess
         if lg.planar.any():
             pole = lg.R_foot[:, :, 0] * np.array([1.0, 1.0, 0.0])
@@ -127,49 +200,6 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
         if free.any():
             free_leg(sk, q, side, free)
         excess[f"{side}_leg"] = np.where(free, 0.0, leg_excess)
-    # Arms need the thorax frame: forward kinematics of the trunk only (legs do not matter).
-    arm_rows = {s: goal.arms[s] for s in SIDES if s in goal.arms}
-    for side in SIDES:
-        q[:, sk.joint_index(f"{side}_sho_flex")] = -np.clip(0.1 + 1.4 * (lean + goal.tilt), 0.0, 2.0)
-        q[:, sk.joint_index(f"{side}_sho_abd")] = 0.12 if side == "l" else -0.12
-        q[:, sk.joint_index(f"{side}_elbow")] = -0.4
-    # Every arm goes through the same IK (a free arm to the palm point of its default angles), so
-    # the per-frame correction, which uses that IK, reproduces the key-poses exactly.
-    tf = sk.forward_kinematics(q, goal.root, R_root)
-    R_thorax = tf.rotations[:, sk.segment_index("thorax")]
-    palms = sk.effector_frames(q, goal.root, R_root, names=["l_hand", "r_hand"], transforms=tf)
-    # Centre of mass: every segment from this FK, the arm segments replaced after their IK below.
-    masses, com_local = sk.mass_fractions, sk.com_offsets
-    seg_com = tf.positions + np.einsum("nsij,sj->nsi", tf.rotations, com_local)
-    for side in SIDES:
-        ag = arm_rows.get(side)
-        held = np.zeros(N, bool) if ag is None else ~np.isnan(ag.palm[:, 0])
-        palm = palms[f"{side}_hand"].position
-        if ag is not None:
-            palm = np.where(held[:, None], ag.palm, palm)
-        shoulder = tf.positions[:, sk.segment_index(f"{side}_upperarm")]
-        sol = planar_limb_ik(R_thorax, shoulder, palm, d.upper_arm, d.forearm + d.palm,
-                             default_pole(R_root, side, lean), -1.0)  # fmt: skip
-        a = sk.joint_index(f"{side}_sho_flex")
-        # a free arm of a body whose shoulder cannot rotate axially (a robot's) keeps its default angles,
-        # the ones the robot copies; the IK would turn it about its axis
-        solved = held | ~sk.fixed_in_robot(f"{side}_sho_rot")
-        q[:, a : a + 4] = np.where(solved[:, None], sol.angles, q[:, a : a + 4])
-        q[:, a + 4 : a + 6] = 0.0
-        excess[f"{side}_arm"] = np.where(held, sol.excess, 0.0)
-        up, fa, hd = (sk.segment_index(f"{side}_{n}") for n in ("upperarm", "forearm", "hand"))
-        R_fa = sol.R_proximal @ rot_y(sol.angles[:, 3])
-        wrist = sol.p_middle + R_fa @ np.array([0.0, 0.0, -d.forearm])
-        seg_com[:, up] = np.where(solved[:, None], shoulder + sol.R_proximal @ com_local[up], seg_com[:, up])
-        seg_com[:, fa] = np.where(solved[:, None], sol.p_middle + R_fa @ com_local[fa], seg_com[:, fa])
-        seg_com[:, hd] = np.where(solved[:, None], wrist + R_fa @ com_local[hd], seg_com[:, hd])
-        reach = np.linalg.norm(palm - shoulder, axis=1)
-        near, far = arm_band(sk, side)
-        comfort[f"{side}_arm"] = np.where(held, np.maximum(np.maximum(reach - far, near - reach), 0), 0)
-    q[:, sk.fixed] = 0.0  # the DOFs the body lacks (a robot's toes, spine, wrists) stay at zero
-    worst = np.max(np.stack(list(excess.values()), 0), 0) if excess else np.zeros(N)
-    com = np.einsum("nsi,s->ni", seg_com, masses) / masses.sum()
-    return PostureResult(q, R_root, worst, excess, comfort, com)
 
 
 def arm_band(skeleton: Skeleton, side: str) -> tuple[float, float]:
@@ -190,8 +220,15 @@ def arm_band(skeleton: Skeleton, side: str) -> tuple[float, float]:
     return span(bend) + 0.001, span(straightest) - 0.001
 
 
+POLE_LOCAL = {"l": np.array([-0.6, 0.5, -1.0]), "r": np.array([-0.6, -0.5, -1.0])}
+"""Elbow pole per side in the pelvis heading frame: backward, outward and down."""
+
+
+def pole_heading(R_root: np.ndarray) -> np.ndarray:
+    """(N,3,3) rotation about z by the pelvis heading, the frame of POLE_LOCAL."""
+    return rot_z(np.arctan2(R_root[:, 1, 0], R_root[:, 0, 0]))
+
+
 def default_pole(R_root: np.ndarray, side: str, lean: np.ndarray) -> np.ndarray:
     """Elbow pole (N,3): backward, outward and down in the pelvis heading frame."""
-    s = 1.0 if side == "l" else -1.0
-    local = np.array([-0.6, 0.5 * s, -1.0])
-    return rot_z(np.arctan2(R_root[:, 1, 0], R_root[:, 0, 0])) @ local
+    return pole_heading(R_root) @ POLE_LOCAL[side]
