@@ -41,8 +41,18 @@ def _norm(v: np.ndarray) -> np.ndarray:
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)  # fmt: skip
+    return _columns(a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                    a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])  # fmt: skip
+
+
+def _columns(*parts: np.ndarray) -> np.ndarray:
+    """``np.stack(parts, axis=-1)`` without its argument checks (a few microseconds a call, called often)."""
+    return np.concatenate([part[..., None] for part in parts], axis=-1)
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.sum(a * b, -1, keepdims=True)`` (the same reduction, without the wrapper)."""
+    return np.add.reduce(a * b, -1, keepdims=True)
 
 
 def _clip(x, lo, hi):
@@ -135,18 +145,18 @@ def planar_limb_ik(
     d_raw = _norm(dvec)
     d = _clip(d_raw, abs(a - b) + 1e-6, (a + b) * (1 - 1e-9))
     n = _unit(dvec, np.array([0.0, 0.0, -1.0]))
-    pole_perp = _unit(pole - np.sum(pole * n, -1, keepdims=True) * n)
+    pole_perp = _unit(pole - _dot(pole, n) * n)
     cos_s = _clip((a * a + d * d - b * b) / (2 * a * d), -1.0, 1.0)
     sin_s = np.sqrt(1 - cos_s**2)
     p_mid = p_base + a * (cos_s[:, None] * n + sin_s[:, None] * pole_perp)
     target = p_base + n * d[:, None]
     z_p = -(p_mid - p_base) / a
     s_dir = _unit(target - p_mid)
-    s_perp = s_dir - np.sum(s_dir * z_p, -1, keepdims=True) * z_p
-    fallback = bend * _unit(pole_perp - np.sum(pole_perp * z_p, -1, keepdims=True) * z_p)
+    s_perp = s_dir - _dot(s_dir, z_p) * z_p
+    fallback = bend * _unit(pole_perp - _dot(pole_perp, z_p) * z_p)
     x_p = _unit(-bend * s_perp, fallback)
     y_p = _cross(z_p, x_p)
-    R_prox = np.stack([x_p, y_p, z_p], axis=-1)
+    R_prox = _columns(x_p, y_p, z_p)
     angles = proximal_angles(np.swapaxes(R_parent, -1, -2) @ R_prox, sequence)
     hinge = bend * knee_angle(a, b, d)
     return LimbSolution(

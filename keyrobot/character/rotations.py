@@ -76,7 +76,7 @@ def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
     b = np.arcsin(np.minimum(np.maximum(sign * R[..., i, k], -1.0), 1.0))
     a = np.arctan2(-sign * R[..., j, k], R[..., k, k])
     c = np.arctan2(-sign * R[..., i, j], R[..., i, i])
-    return np.stack([a, b, c], axis=-1)[..., : len(order)]
+    return np.concatenate([a[..., None], b[..., None], c[..., None]][: len(order)], axis=-1)
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:

@@ -28,18 +28,35 @@ def margin(hull: np.ndarray, points: np.ndarray) -> np.ndarray:
         return -np.linalg.norm(p - hull[0], axis=-1)
     if len(hull) == 2:
         return -_segment_distance(p, hull[0], hull[1])
-    a = hull
-    b = np.roll(hull, -1, axis=0)
-    edge = b - a
-    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / np.linalg.norm(edge, axis=1, keepdims=True)
+    a, edge, normal, edge_sq = _polygon_edges(hull)
     # The outward normal of a CCW polygon's edge is (ey, -ex); signed distance to each edge line.
-    signed = np.einsum("...mk,mk->...m", p[..., None, :] - a, normal)
-    inside = -np.max(signed, axis=-1)
     rel = p[..., None, :] - a  # (..., M, 2)
-    t = np.clip(np.einsum("...mk,mk->...m", rel, edge) / np.einsum("mk,mk->m", edge, edge), 0.0, 1.0)
+    signed = np.einsum("...mk,mk->...m", rel, normal)
+    inside = -np.maximum.reduce(signed, axis=-1)
+    t = np.minimum(np.maximum(np.einsum("...mk,mk->...m", rel, edge) / edge_sq, 0.0), 1.0)
     gap = rel - t[..., None] * edge
-    outside_dist = np.sqrt(np.min(np.einsum("...mk,...mk->...m", gap, gap), axis=-1))
+    outside_dist = np.sqrt(np.minimum.reduce(np.einsum("...mk,...mk->...m", gap, gap), axis=-1))
     return np.where(inside >= 0, inside, -outside_dist)
+
+
+_EDGES: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+"""Edge tables of the polygons already seen, by their vertices (a planner asks about few distinct ones,
+many times each)."""
+
+
+def _polygon_edges(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, edge vectors, unit outward normals, squared edge lengths) of a CCW polygon (M, 2), M >= 3."""
+    key = (hull.shape, hull.dtype.str, hull.tobytes())
+    hit = _EDGES.get(key)
+    if hit is None:
+        a = np.array(hull)
+        edge = np.roll(a, -1, axis=0) - a
+        normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / np.linalg.norm(edge, axis=1, keepdims=True)
+        hit = (a, edge, normal, np.einsum("mk,mk->m", edge, edge))
+        if len(_EDGES) > 1024:
+            _EDGES.clear()
+        _EDGES[key] = hit
+    return hit
 
 
 def centroid(hull: np.ndarray) -> np.ndarray:

@@ -206,6 +206,42 @@ class PoseBuilder:
         ankle = np.asarray(c.ball, float) - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
         return LegGoal(ankle, R_foot, -lift, np.zeros(len(lift), bool))
 
+    def _root_frames(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact]):
+        """(roots, yaws, tilts, pelvis rotations, hip offsets) of N candidates: a seated pelvis rolls about its
+        seat point, the pelvis tilt takes its share of the lean."""
+        yaws = np.full(len(roots), yaw)
+        if "pelvis" in contacts:  # seated: the pelvis rolls about the seat point
+            roots = self.seat_root(contacts["pelvis"], leans)
+        tilt = self.tilt_share * leans
+        R_root = root_rotation(yaws, tilt)
+        return roots, yaws, tilt, R_root, hip_offsets(self.sk, R_root)
+
+    def _reach_lift(self, c: Contact, hip: np.ndarray) -> np.ndarray:
+        """(N,) [rad] the least heel lift of the foot planted on ``c`` that brings its ankle within reach of the
+        hips (N,3) (0 for a sole kept flat); the ankle rule of :meth:`evaluate` may raise it further."""
+        N = len(hip)
+        ank = self._grid_ankles(c)  # (L,3)
+        diff = hip[:, None, :] - ank[None]
+        dist = np.sqrt(np.einsum("nlk,nlk->nl", diff, diff))
+        ok = dist <= self.reach * (1 + 1e-9)
+        first = np.where(ok.any(1), np.argmax(ok, 1), len(self._lift_grid) - 1)
+        lift = self._lift_grid[first]
+        # refine linearly between grid points so the lift is the smallest reaching one
+        prev = np.maximum(first - 1, 0)
+        d0, d1 = dist[np.arange(N), prev], dist[np.arange(N), first]
+        frac = np.minimum(np.maximum((d0 - self.reach) / np.maximum(d0 - d1, 1e-12), 0.0), 1.0)
+        lift = np.where(first > 0, self._lift_grid[prev] + frac * (lift - self._lift_grid[prev]), 0.0)
+        return np.zeros(N) if c.flat else lift
+
+    def least_lifts(self, roots: np.ndarray, yaw: float, leans: np.ndarray,
+                    contacts: dict[str, Contact]) -> dict[str, np.ndarray]:  # fmt: skip
+        """Per planted foot, the heel lifts (N,) [rad] :meth:`evaluate` starts from for these candidates (its
+        ankle rule only raises them): a search can drop the candidates that cannot keep a sole flat before
+        paying for their posture."""
+        roots, _, _, _, offs = self._root_frames(roots, yaw, leans, contacts)
+        return {f"{side}_foot": self._reach_lift(contacts[f"{side}_foot"], roots + offs[side])
+                for side in "lr" if f"{side}_foot" in contacts}  # fmt: skip
+
     # -------------------------------------------------------------- evaluation
     def evaluate(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],
                  support: tuple[str, ...], swing: dict[str, Swing] | None = None,
@@ -215,32 +251,14 @@ class PoseBuilder:
         swing = swing or {}
         hand_air = hand_air or {}
         N = len(roots)
-        yaws = np.full(N, yaw)
-        if "pelvis" in contacts:  # seated: the pelvis rolls about the seat point
-            roots = self.seat_root(contacts["pelvis"], leans)
-        tilt = self.tilt_share * leans
-        R_root = root_rotation(yaws, tilt)
-        offs = hip_offsets(sk, R_root)
+        roots, yaws, tilt, R_root, offs = self._root_frames(roots, yaw, leans, contacts)
         goal = PostureGoal(roots, yaws, tilt, (1 - self.tilt_share) * leans, R_root=R_root, hip_offsets=offs)
         lifts: dict[str, np.ndarray] = {}
         for side in "lr":
             eff = f"{side}_foot"
             if eff in contacts:
                 c = contacts[eff]
-                hip = roots + offs[side]
-                ank = self._grid_ankles(c)  # (L,3)
-                diff = hip[:, None, :] - ank[None]
-                dist = np.sqrt(np.einsum("nlk,nlk->nl", diff, diff))
-                ok = dist <= self.reach * (1 + 1e-9)
-                first = np.where(ok.any(1), np.argmax(ok, 1), len(self._lift_grid) - 1)
-                lift = self._lift_grid[first]
-                # refine linearly between grid points so the lift is the smallest reaching one
-                prev = np.maximum(first - 1, 0)
-                d0, d1 = dist[np.arange(N), prev], dist[np.arange(N), first]
-                frac = np.minimum(np.maximum((d0 - self.reach) / np.maximum(d0 - d1, 1e-12), 0.0), 1.0)
-                lift = np.where(first > 0, self._lift_grid[prev] + frac * (lift - self._lift_grid[prev]), 0.0)
-                if c.flat:
-                    lift = np.zeros(N)
+                lift = self._reach_lift(c, roots + offs[side])
                 lifts[eff] = lift
                 goal.legs[side] = self._planted_leg(c, lift)
             elif eff in swing:
