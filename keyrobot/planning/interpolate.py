@@ -109,13 +109,18 @@ def rotation_progress(t: np.ndarray, t0: float, t1: float, lag: float, lead: flo
     return x * x * (3 - 2 * x)
 
 
-def _frames(intervals) -> tuple[np.ndarray, list]:
-    idx, owner = [], []
-    for f0, f1, c in intervals:
-        rng = np.arange(f0, f1 + 1)
-        idx.append(rng)
-        owner.extend([c] * len(rng))
-    return (np.concatenate(idx) if idx else np.zeros(0, int)), owner
+class _Held:
+    """The frames of some support intervals, and a per-frame view of their contacts."""
+
+    def __init__(self, intervals) -> None:
+        self.contacts = [c for _, _, c in intervals]
+        self.counts = [f1 - f0 + 1 for f0, f1, _ in intervals]
+        ranges = [np.arange(f0, f1 + 1) for f0, f1, _ in intervals]
+        self.frames = np.concatenate(ranges) if ranges else np.zeros(0, int)
+
+    def per_frame(self, values: list) -> np.ndarray:
+        """One row per frame from one value per interval (the same rows as stacking it frame by frame)."""
+        return np.repeat(np.stack(values), self.counts, axis=0)
 
 
 def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
@@ -148,12 +153,13 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
     quat = quat_slerp(quat_k[seg], quat_k[seg + 1], np.clip(u - seg, 0.0, 1.0))
     R_root = quat_to_matrix(quat)
 
+    intervals = {eff: _intervals(keyposes, key_frames, eff) for eff in CONTACT_ORDER}
     # Seated pelvis: roll about the seat point.
-    frames, owners = _frames(_intervals(keyposes, key_frames, "pelvis"))
-    if len(frames):
+    held = _Held(intervals["pelvis"])
+    if len(held.frames):
         seat = sk.effector_point("pelvis")[1]
-        pts = np.stack([c.point for c in owners])
-        root[frames] = pts - R_root[frames] @ seat
+        pts = held.per_frame([c.point for c in held.contacts])
+        root[held.frames] = pts - R_root[held.frames] @ seat
 
     # Legs.
     offs = hip_offsets(sk, R_root)
@@ -165,10 +171,11 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
         eff = f"{side}_foot"
         a = sk.joint_index(f"{side}_hip_flex")
         lifts = lift_t[side]
-        frames, owners = _frames(_intervals(keyposes, key_frames, eff))
+        held = _Held(intervals[eff])
+        frames = held.frames
         if len(frames):
-            balls = np.stack([c.ball for c in owners])
-            yaws = np.array([c.yaw for c in owners])
+            balls = held.per_frame([c.ball for c in held.contacts])
+            yaws = held.per_frame([c.yaw for c in held.contacts])
             lift = np.maximum(lifts[frames], 0.0)
             R_foot = rot_z(yaws) @ rot_y(lift)
             ankle = balls - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
@@ -187,7 +194,10 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             first = fr <= f1
             u = np.where(first, rotation_progress(times[fr], times[f0], times[f1], lag=0.15, lead=0.0),
                          rotation_progress(times[fr], times[f1], times[f2], lag=0.0, lead=0.3))  # fmt: skip
-            R_foot = np.where(first[:, None, None], slerp_matrix(Rk[0], Rk[1], u), slerp_matrix(Rk[1], Rk[2], u))
+            R_foot = np.empty((len(fr), 3, 3))  # each half slerps between its own key rotations only
+            for half, (R0, R1) in ((first, Rk[:2]), (~first, Rk[1:])):
+                if half.any():
+                    R_foot[half] = slerp_matrix(R0, R1, u[half])
             sol = leg_ik_pose(R_root[fr], root[fr] + offs[side][fr], bezier(P, s), R_foot, d.thigh, d.shank,
                               sk.hip_sequence)  # fmt: skip
             q[fr, a : a + 6] = sol.angles
@@ -205,9 +215,9 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
         a = sk.joint_index(f"{side}_sho_flex")
         shoulder = shoulders[side]
         palms = np.full((n, 3), np.nan)
-        frames, owners = _frames(_intervals(keyposes, key_frames, eff))
-        if len(frames):
-            palms[frames] = np.stack([c.point for c in owners])
+        holds = _Held(intervals[eff])
+        if len(holds.frames):
+            palms[holds.frames] = holds.per_frame([c.point for c in holds.contacts])
         for f0, f1, f2, P, s_ext in _swings(keyposes, key_frames, eff):
             fr = np.arange(f0, f2 + 1)
             palms[fr] = bezier(P, swing_parameter(times[[f0, f1, f2]], s_ext, times[fr]))
@@ -237,7 +247,7 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
     table = np.full((n, len(names)), -1, np.int32)
     index = {t: i for i, t in enumerate(target_names)}
     for j, eff in enumerate(names):
-        for f0, f1, c in _intervals(keyposes, key_frames, eff):
+        for f0, f1, c in intervals[eff]:
             table[f0 : f1 + 1, j] = index[c.target]
         for k, kp in enumerate(keyposes):
             if eff in kp.contacts:

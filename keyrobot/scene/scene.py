@@ -30,6 +30,7 @@ class Scene:
         for o in self.objects:
             self.targets.update(o.targets())
         self._geoms: list[Geom] = [g for o in self.objects for g in o.geoms()]
+        self._bounding: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def target_names(self) -> tuple[str, ...]:
@@ -61,13 +62,28 @@ class Scene:
         return list(self._geoms)
 
     def penetration(self, points: np.ndarray, include_ground: bool = True) -> np.ndarray:
-        """Depth [m] of points (..., 3) inside the ground or any geom (0 when outside)."""
+        """Depth [m] of points (..., 3) inside the ground or any geom (0 when outside). A geom whose bounding
+        sphere holds none of the points adds nothing and is skipped (the planner's swing-curve checks have
+        a ladder's rungs or a bicycle's parts around, and few near the foot)."""
         pts = np.asarray(points, float)
         flat = pts.reshape(-1, 3)
         depth = np.maximum(-flat[:, 2], 0.0) if include_ground else np.zeros(len(flat))
-        for g in self._geoms:
-            depth = np.maximum(depth, _geom_depth(g, flat))
+        if self._geoms:
+            centres, radii = self._bounds()
+            gap = flat[:, None, :] - centres
+            near = ~np.all(np.einsum("mgk,mgk->mg", gap, gap) > radii * radii, axis=0)
+            for g, close in zip(self._geoms, near, strict=True):
+                if close:
+                    depth = np.maximum(depth, _geom_depth(g, flat))
         return depth.reshape(pts.shape[:-1])
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centres (G, 3) and radii (G,) [m] of spheres holding each geom, a little enlarged (built once)."""
+        if self._bounding is None:
+            centres = np.array([np.asarray(g.pos, float) for g in self._geoms]).reshape(-1, 3)
+            radii = np.array([_bounding_radius(g) for g in self._geoms])
+            self._bounding = (centres, radii * (1 + 1e-6) + 1e-6)
+        return self._bounding
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance-like clearance [m] of points (N, 3) above geoms (negative = inside), ground excluded."""
@@ -127,6 +143,14 @@ def _geom_signed(g: Geom, pts: np.ndarray) -> np.ndarray:
     outside = np.hypot(np.maximum(radial, 0), np.maximum(axial, 0))
     inside = np.minimum(np.maximum(radial, axial), 0.0)
     return -(outside + inside)
+
+
+def _bounding_radius(g: Geom) -> float:
+    """[m] radius about ``g.pos`` of a sphere holding the geom (the shapes of :func:`_geom_signed`)."""
+    if g.type == "box":
+        return float(np.linalg.norm(np.asarray(g.size, float)))
+    r, h = g.size
+    return float(r + h) if g.type == "capsule" else float(np.hypot(r, h))
 
 
 def _geom_depth(g: Geom, pts: np.ndarray) -> np.ndarray:
