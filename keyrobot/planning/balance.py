@@ -6,7 +6,7 @@ import numpy as np
 
 from keyrobot.statics.hull import convex_hull
 
-__all__ = ["balance_target", "centroid", "convex_hull", "margin"]
+__all__ = ["balance_target", "centroid", "convex_hull", "margin", "margin_bound"]
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -37,6 +37,19 @@ def margin(hull: np.ndarray, points: np.ndarray) -> np.ndarray:
     gap = rel - t[..., None] * edge
     outside_dist = np.sqrt(np.minimum.reduce(np.einsum("...mk,...mk->...m", gap, gap), axis=-1))
     return np.where(inside >= 0, inside, -outside_dist)
+
+
+def margin_bound(hull: np.ndarray) -> float:
+    """An upper bound [m] of ``margin(hull, p)`` over every point p: half the polygon's least width (a circle
+    inside the polygon fits between each edge's line and the vertex farthest from it); -inf for no polygon,
+    0 for a degenerate one. A search can skip candidates that would need more."""
+    if len(hull) == 0:
+        return -np.inf
+    if len(hull) < 3:
+        return 0.0
+    a, _, normal, _ = _polygon_edges(hull)
+    widths = np.einsum("mk,mk->m", a, normal) - np.min(normal @ a.T, axis=1)
+    return 0.5 * float(np.min(widths))
 
 
 _EDGES: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}

@@ -15,7 +15,7 @@ from keyrobot.character.ik import leg_ik_pose
 from keyrobot.character.rotations import rot_y, rot_z
 from keyrobot.character.skeleton import Skeleton
 from keyrobot.errors import PlanningError
-from keyrobot.planning.balance import balance_target, margin
+from keyrobot.planning.balance import balance_target, margin, margin_bound
 from keyrobot.planning.contacts import Contact
 from keyrobot.planning.posture import (
     ArmGoal,
@@ -150,6 +150,8 @@ class PoseBuilder:
         )  # fmt: skip
         self._hulls: dict = {}
         self._ankles: dict = {}
+        self._fixed_ankles: dict = {}
+        self._level_offsets: dict = {}
 
     # -------------------------------------------------------------- geometry helpers
     def ankle(self, c: Contact, lift: float | np.ndarray) -> np.ndarray:
@@ -166,12 +168,25 @@ class PoseBuilder:
     def foot_limit(self, c: Contact, root_xy: np.ndarray, yaw: float, mode: str) -> np.ndarray:
         """Appendix A's y_F [m] for candidate root positions (N,2): ``heel`` (flat) or ``toe``
         (tip-toe allowed: the larger of the flat and the full tip-toe value)."""
-        side = c.effector[0]
-        off = hip_offsets(self.sk, root_rotation(np.array([yaw]), np.zeros(1)))[side][0]
-        y = max_pelvis_height(root_xy, off, self.ankle(c, 0.0), self.reach)
+        off = self._level_hip_offset(c.effector[0], yaw)
+        y = max_pelvis_height(root_xy, off, self._fixed_ankle(c, 0.0), self.reach)
         if mode == "toe":
-            y = np.maximum(y, max_pelvis_height(root_xy, off, self.ankle(c, self.s.tiptoe_max), self.reach))
+            y = np.maximum(y, max_pelvis_height(root_xy, off, self._fixed_ankle(c, self.s.tiptoe_max), self.reach))
         return y
+
+    def _level_hip_offset(self, side: str, yaw: float) -> np.ndarray:
+        """(3,) hip centre relative to an untilted pelvis root facing ``yaw`` (cached: few headings recur)."""
+        key = (side, float(yaw))
+        if key not in self._level_offsets:
+            self._level_offsets[key] = hip_offsets(self.sk, root_rotation(np.array([yaw]), np.zeros(1)))[side][0]
+        return self._level_offsets[key]
+
+    def _fixed_ankle(self, c: Contact, lift: float) -> np.ndarray:
+        """:meth:`ankle` for one heel lift, cached per contact (the Appendix A limits ask for it many times)."""
+        key = (id(c), float(lift))
+        if key not in self._fixed_ankles:
+            self._fixed_ankles[key] = (c, self.ankle(c, lift))  # the contact keeps its id alive
+        return self._fixed_ankles[key][1]
 
     def appendix_a(self, root_xy: np.ndarray, yaw: float, y_prev: float, y_goal: float,
                    feet: dict[str, tuple[Contact, str]]) -> np.ndarray:  # fmt: skip
@@ -461,6 +476,15 @@ class PoseBuilder:
         q = ev.q[:, cols]
         return np.all((q >= sk.lower[cols] - LIMIT_TOL) & (q <= sk.upper[cols] + LIMIT_TOL), axis=1)
 
+    def _cannot_balance(self, contacts: dict[str, Contact], support: tuple[str, ...]) -> bool:
+        """True when no candidate with these contacts can have its CoM ``balance_margin`` inside the support
+        polygon, whatever its posture: every supporting foot keeps its sole flat (no heel lift changes the
+        polygon :meth:`evaluate` builds) and that polygon is too narrow for the margin anywhere."""
+        if any(e in contacts and contacts[e].kind == "foot" and not contacts[e].flat for e in support):
+            return False
+        bound = margin_bound(self.hull(contacts, support, {}))
+        return bound * (1 + 1e-9) + 1e-12 < self.s.balance_margin
+
     def _flat_ankle_placement(self, ev: Evaluation, ok: np.ndarray, flat: list[str], xy0: np.ndarray, yaw: float,
                               lean: float, contacts, support, height_fn, swing, hand_air) -> tuple[Evaluation, int] | None:  # fmt: skip
         """A balanced placement whose flat-soled feet (on a rung or a pedal, ``flat``) keep their ankles in range:
@@ -470,6 +494,8 @@ class PoseBuilder:
         good = ok & self._flat_ok(ev, flat)
         if good.any():
             return ev, int(np.argmax(good))
+        if self._cannot_balance(contacts, support):
+            return None
         over = np.mean([self.ankle(contacts[e], 0.0)[:2] for e in flat], axis=0)
         ts = np.linspace(0.0, 1.5, 16)
         xy = xy0 + ts[:, None] * (over - xy0[0])

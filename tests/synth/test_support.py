@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from keyrobot.character.skeleton import Skeleton
-from keyrobot.planning.balance import convex_hull, margin
+from keyrobot.planning.balance import convex_hull, margin, margin_bound
 from keyrobot.planning.contacts import Contact, support_points
 from keyrobot.planning.support import FRICTION_MARGIN, SCENE_FRICTION, support_polygon
 from keyrobot.statics import effective_friction, point_contact, support_region
@@ -48,3 +48,17 @@ def test_a_hand_on_a_bar_uses_the_equilibrium_region() -> None:
                             tolerance=0.002)  # fmt: skip
     for probe in (ahead, np.array([[0.1, 0.05]]), np.array([[-0.3, 0.0]])):
         assert abs(margin(up, probe)[0] - margin(direct.vertices, probe)[0]) < 1e-9
+
+
+def test_margin_bound_is_never_below_a_margin() -> None:
+    """No point of a polygon is deeper inside it than margin_bound, and the bound is tight for a square
+    (its centre); degenerate polygons bound at 0, no polygon at -inf."""
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        hull = convex_hull(rng.normal(size=(8, 2)) * rng.uniform(0.01, 0.5, size=2))
+        points = rng.uniform(hull.min(0), hull.max(0), size=(400, 2))
+        assert np.max(margin(hull, points)) <= margin_bound(hull)
+    square = convex_hull(np.array([[0.0, 0.0], [0.2, 0.0], [0.2, 0.2], [0.0, 0.2]]))
+    assert abs(margin_bound(square) - float(margin(square, np.array([0.1, 0.1])))) < 1e-12
+    assert margin_bound(np.zeros((2, 2))) == 0.0
+    assert margin_bound(np.zeros((0, 2))) == -np.inf
