@@ -80,10 +80,30 @@ def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4) w-first -> rotation matrices (..., 3, 3) (scipy; normalised first)."""
+    """Unit quaternions (..., 4) w-first -> rotation matrices (..., 3, 3), normalised first.
+
+    The arithmetic of scipy's ``Rotation.from_quat(q, scalar_first=True).as_matrix()`` (1.17), operation for
+    operation, so the matrices are bit-identical to it; without its ~0.15 ms of overhead per call, which
+    the planner's many small calls paid. Like scipy, a quaternion of zero (or NaN) norm is a ValueError."""
     q = np.asarray(q, dtype=float)
-    flat = q.reshape(-1, 4)
-    return Rotation.from_quat(flat, scalar_first=True).as_matrix().reshape(*q.shape[:-1], 3, 3)
+    w, x, y, z = (q[..., k] for k in range(4))
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    if not np.all(norm > 0):
+        raise ValueError("Found zero norm quaternions in `quat`.")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    out = np.empty((*q.shape[:-1], 3, 3))
+    out[..., 0, 0] = x2 - y2 - z2 + w2
+    out[..., 1, 0] = 2 * (xy + zw)
+    out[..., 2, 0] = 2 * (xz - yw)
+    out[..., 0, 1] = 2 * (xy - zw)
+    out[..., 1, 1] = -x2 + y2 - z2 + w2
+    out[..., 2, 1] = 2 * (yz + xw)
+    out[..., 0, 2] = 2 * (xz + yw)
+    out[..., 1, 2] = 2 * (yz - xw)
+    out[..., 2, 2] = -x2 - y2 + z2 + w2
+    return out
 
 
 def matrix_to_quat(R: np.ndarray, orthonormal: bool = False) -> np.ndarray:

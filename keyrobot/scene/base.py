@@ -203,16 +203,19 @@ class SceneObject:
             )
         return out
 
-    def to_dict(self) -> dict[str, Any]:
-        """The object entry of ``metadata["scene"]`` (docs/interfaces.md)."""
+    def to_dict(self, geoms: list[Geom] | None = None, targets: dict[str, Target] | None = None) -> dict[str, Any]:
+        """The object entry of ``metadata["scene"]`` (docs/interfaces.md); ``geoms`` and ``targets``: this
+        object's own :meth:`geoms` and :meth:`targets` when the caller has them already (a Scene does)."""
+        geoms = self.geoms() if geoms is None else geoms
+        targets = self.targets() if targets is None else targets
         return {
             "name": self.name,
             "kind": self.kind,
             "params": dict(self.params),
             "position": [float(v) for v in self.position],
             "yaw": self.yaw,
-            "geoms": [g.to_dict() for g in self.geoms()],
-            "targets": {k: t.to_dict() for k, t in self.targets().items()},
+            "geoms": [g.to_dict() for g in geoms],
+            "targets": {k: t.to_dict() for k, t in targets.items()},
         }
 
     @property

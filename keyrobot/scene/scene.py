@@ -26,10 +26,11 @@ class Scene:
         if "ground" in names:
             raise InputError("'ground' is reserved for the floor; give the object another name")
         self.objects: tuple[SceneObject, ...] = (Ground("ground"), *objs)
+        self._parts = [(o, o.geoms(), o.targets()) for o in self.objects]  # built once: to_dict reuses them
         self.targets: dict[str, Target] = {}
-        for o in self.objects:
-            self.targets.update(o.targets())
-        self._geoms: list[Geom] = [g for o in self.objects for g in o.geoms()]
+        for _, _, targets in self._parts:
+            self.targets.update(targets)
+        self._geoms: list[Geom] = [g for _, geoms, _ in self._parts for g in geoms]
         self._bounding: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -95,7 +96,7 @@ class Scene:
 
     def to_dict(self) -> dict[str, Any]:
         """``metadata["scene"]`` (docs/interfaces.md)."""
-        return {"objects": [o.to_dict() for o in self.objects]}
+        return {"objects": [o.to_dict(geoms, targets) for o, geoms, targets in self._parts]}
 
     def scale(self, s: float) -> Scene:
         """A copy scaled uniformly by ``s`` about the world origin."""

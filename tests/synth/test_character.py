@@ -150,6 +150,20 @@ def test_planar_arm_ik_reaches_and_bends_toward_the_pole():
     assert elbow[0] < tf.positions[0, i("l_upperarm"), 0] + 0.35  # elbow stays behind the hand
 
 
+def test_quat_to_matrix_is_scipys_arithmetic():
+    """quat_to_matrix reproduces scipy's Rotation.from_quat(...).as_matrix() bit for bit (the planner's
+    outputs were computed with it), normalising first and refusing a zero quaternion as it does."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(11)
+    q = rng.normal(size=(5000, 4))
+    expected = Rotation.from_quat(q, scalar_first=True).as_matrix()
+    assert np.array_equal(quat_to_matrix(q), expected)
+    assert np.array_equal(quat_to_matrix(q[0]), expected[0])
+    with pytest.raises(ValueError):
+        quat_to_matrix(np.zeros(4))
+
+
 def test_rotation_helpers_round_trip():
     rng = np.random.default_rng(3)
     for order in ("yxz", "xyz", "zxy", "yx", "y"):
