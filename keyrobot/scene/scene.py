@@ -31,7 +31,7 @@ class Scene:
         for _, _, targets in self._parts:
             self.targets.update(targets)
         self._geoms: list[Geom] = [g for _, geoms, _ in self._parts for g in geoms]
-        self._bounding: tuple[np.ndarray, np.ndarray] | None = None
+        self._groups: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] | None = None
 
     @property
     def target_names(self) -> tuple[str, ...]:
@@ -63,28 +63,27 @@ class Scene:
         return list(self._geoms)
 
     def penetration(self, points: np.ndarray, include_ground: bool = True) -> np.ndarray:
-        """Depth [m] of points (..., 3) inside the ground or any geom (0 when outside). A geom whose bounding
-        sphere holds none of the points adds nothing and is skipped (the planner's swing-curve checks have
-        a ladder's rungs or a bicycle's parts around, and few near the foot)."""
+        """Depth [m] of points (..., 3) inside the ground or any geom (0 when outside). The geoms of one type
+        are measured together (the same arithmetic per geom and point; the planner's swing-curve checks ask
+        about a ladder's rungs or a bicycle's parts many times)."""
         pts = np.asarray(points, float)
         flat = pts.reshape(-1, 3)
         depth = np.maximum(-flat[:, 2], 0.0) if include_ground else np.zeros(len(flat))
-        if self._geoms:
-            centres, radii = self._bounds()
-            gap = flat[:, None, :] - centres
-            near = ~np.all(np.einsum("mgk,mgk->mg", gap, gap) > radii * radii, axis=0)
-            for g, close in zip(self._geoms, near, strict=True):
-                if close:
-                    depth = np.maximum(depth, _geom_depth(g, flat))
+        for kind, pos, rotation, size in self._geom_groups():
+            signed = _shape_signed(kind, (flat[None] - pos[:, None, :]) @ rotation, size)
+            depth = np.maximum(depth, np.maximum.reduce(np.maximum(signed, 0.0), axis=0))
         return depth.reshape(pts.shape[:-1])
 
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Centres (G, 3) and radii (G,) [m] of spheres holding each geom, a little enlarged (built once)."""
-        if self._bounding is None:
-            centres = np.array([np.asarray(g.pos, float) for g in self._geoms]).reshape(-1, 3)
-            radii = np.array([_bounding_radius(g) for g in self._geoms])
-            self._bounding = (centres, radii * (1 + 1e-6) + 1e-6)
-        return self._bounding
+    def _geom_groups(self) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+        """Per geom type: (type, positions (G,3), rotations (G,3,3), sizes (G,k)) of its geoms (built once)."""
+        if self._groups is None:
+            self._groups = []
+            for kind in sorted({g.type for g in self._geoms}):
+                geoms = [g for g in self._geoms if g.type == kind]
+                self._groups.append((kind, np.array([np.asarray(g.pos, float) for g in geoms]),
+                                     np.array([g.rotation for g in geoms]),
+                                     np.array([np.asarray(g.size, float) for g in geoms])))  # fmt: skip
+        return self._groups
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance-like clearance [m] of points (N, 3) above geoms (negative = inside), ground excluded."""
@@ -128,31 +127,24 @@ def _local(g: Geom, pts: np.ndarray) -> np.ndarray:
 
 def _geom_signed(g: Geom, pts: np.ndarray) -> np.ndarray:
     """Penetration depth (> 0 inside) or minus the distance (< 0 outside), approximately for boxes."""
-    p = _local(g, pts)
-    if g.type == "box":
-        q = np.abs(p) - np.asarray(g.size)
-        outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
-        inside = np.minimum(np.max(q, axis=1), 0.0)
+    return _shape_signed(g.type, _local(g, pts)[None], np.asarray(g.size, float)[None])[0]
+
+
+def _shape_signed(kind: str, p: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """:func:`_geom_signed` of G geoms of one type: points p (G, M, 3) in each geom's frame, sizes (G, k) ->
+    (G, M)."""
+    if kind == "box":
+        q = np.abs(p) - size[:, None, :]
+        outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
+        inside = np.minimum(np.max(q, axis=-1), 0.0)
         return -(outside + inside)
-    r, h = g.size
-    if g.type == "capsule":
-        zc = np.clip(p[:, 2], -h, h)
-        d = np.sqrt(p[:, 0] ** 2 + p[:, 1] ** 2 + (p[:, 2] - zc) ** 2)
+    r, h = size[:, 0:1], size[:, 1:2]
+    if kind == "capsule":
+        zc = np.clip(p[..., 2], -h, h)
+        d = np.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2 + (p[..., 2] - zc) ** 2)
         return r - d
-    radial = np.hypot(p[:, 0], p[:, 1]) - r
-    axial = np.abs(p[:, 2]) - h
+    radial = np.hypot(p[..., 0], p[..., 1]) - r
+    axial = np.abs(p[..., 2]) - h
     outside = np.hypot(np.maximum(radial, 0), np.maximum(axial, 0))
     inside = np.minimum(np.maximum(radial, axial), 0.0)
     return -(outside + inside)
-
-
-def _bounding_radius(g: Geom) -> float:
-    """[m] radius about ``g.pos`` of a sphere holding the geom (the shapes of :func:`_geom_signed`)."""
-    if g.type == "box":
-        return float(np.linalg.norm(np.asarray(g.size, float)))
-    r, h = g.size
-    return float(r + h) if g.type == "capsule" else float(np.hypot(r, h))
-
-
-def _geom_depth(g: Geom, pts: np.ndarray) -> np.ndarray:
-    return np.maximum(_geom_signed(g, pts), 0.0)

@@ -81,6 +81,23 @@ def test_penetration_of_points():
     np.testing.assert_allclose(depth, [0.01, 0.0, 0.01], atol=1e-12)
 
 
+def test_penetration_is_the_deepest_geom_for_every_point():
+    """penetration measures the geoms of a type together: the result is, bit for bit, the deepest of the
+    geoms one at a time (and of the ground), on scenes with boxes, capsules and cylinders."""
+    from keyrobot.scene.scene import _geom_signed
+
+    rng = np.random.default_rng(4)
+    for s in (Scene([Ladder("ladder", (0.4, 0.0, 0.0), 0.3)]), Scene([Bicycle("bike", (0.5, 0.2, 0.0), -0.4)]),
+              Scene([Chair("chair", (0.3, 0.0, 0.0), 0.5), Box("box", (-0.5, 0.1, 0.0), 0.2)])):  # fmt: skip
+        points = rng.uniform([-1.0, -1.0, -0.05], [1.5, 1.0, 2.0], size=(2000, 3))
+        expected = np.maximum(-points[:, 2], 0.0)
+        for g in s.geoms():
+            expected = np.maximum(expected, np.maximum(_geom_signed(g, points), 0.0))
+        assert np.array_equal(s.penetration(points), expected)
+        assert (s.penetration(points) > 0).any()
+        assert np.array_equal(s.penetration(points.reshape(40, 50, 3)), expected.reshape(40, 50))
+
+
 def test_parameter_ranges_are_checked():
     with pytest.raises(
         InputError, match=r"chair.seat_height = 2 m is outside the allowed range \[0.06, 0.8\]"
