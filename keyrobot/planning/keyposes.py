@@ -248,46 +248,25 @@ class PoseBuilder:
         lift = np.where(first > 0, self._lift_grid[prev] + frac * (lift - self._lift_grid[prev]), 0.0)
         return np.zeros(N) if c.flat else lift
 
-    def least_lifts(self, roots: np.ndarray, yaw: float, leans: np.ndarray,
-                    contacts: dict[str, Contact]) -> dict[str, np.ndarray]:  # fmt: skip
-        """Per planted foot, the heel lifts (N,) [rad] :meth:`evaluate` starts from for these candidates (its
-        ankle rule only raises them): a search can drop the candidates that cannot keep a sole flat before
-        paying for their posture."""
-        roots, _, _, _, offs = self._root_frames(roots, yaw, leans, contacts)
-        return {f"{side}_foot": self._reach_lift(contacts[f"{side}_foot"], roots + offs[side])
-                for side in "lr" if f"{side}_foot" in contacts}  # fmt: skip
+    def planted_lifts(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],
+                      support: tuple[str, ...]) -> dict[str, np.ndarray]:  # fmt: skip
+        """Per planted foot, the heel lifts (N,) [rad] :meth:`evaluate` gives these candidates: a search can drop
+        the candidates that cannot keep a sole flat before paying for their whole posture."""
+        roots, _, _, R_root, offs = self._root_frames(roots, yaw, leans, contacts)
+        return self._planted_legs(roots, R_root, offs, contacts, support)[0]
 
-    # -------------------------------------------------------------- evaluation
-    def evaluate(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],
-                 support: tuple[str, ...], swing: dict[str, Swing] | None = None,
-                 hand_air: dict[str, np.ndarray] | None = None) -> Evaluation:  # fmt: skip
-        """Solve N candidate poses (roots (N,3), leans (N,)) with these contacts."""
+    def _planted_legs(self, roots: np.ndarray, R_root: np.ndarray, offs: dict[str, np.ndarray],
+                      contacts: dict[str, Contact], support: tuple[str, ...]) -> tuple[dict, dict]:  # fmt: skip
+        """Heel lifts (N,) and leg goals of the planted feet of N candidates: the least lift that reaches,
+        then the ankle rule below."""
         sk = self.sk
-        swing = swing or {}
-        hand_air = hand_air or {}
-        N = len(roots)
-        roots, yaws, tilt, R_root, offs = self._root_frames(roots, yaw, leans, contacts)
-        goal = PostureGoal(roots, yaws, tilt, (1 - self.tilt_share) * leans, R_root=R_root, hip_offsets=offs)
         lifts: dict[str, np.ndarray] = {}
+        legs: dict[str, LegGoal] = {}
         for side in "lr":
             eff = f"{side}_foot"
             if eff in contacts:
-                c = contacts[eff]
-                lift = self._reach_lift(c, roots + offs[side])
-                lifts[eff] = lift
-                goal.legs[side] = self._planted_leg(c, lift)
-            elif eff in swing:
-                sw = swing[eff]
-                goal.legs[side] = LegGoal(np.tile(sw.ankle, (N, 1)), np.tile(sw.R_foot, (N, 1, 1)), np.zeros(N),
-                                          np.full(N, sw.planar))  # fmt: skip
-            else:
-                goal.legs[side] = LegGoal(np.full((N, 3), np.nan), np.tile(np.eye(3), (N, 1, 1)), np.zeros(N),
-                                          np.zeros(N, bool))  # fmt: skip
-        for side in "lr":
-            eff = f"{side}_hand"
-            palm = contacts[eff].point if eff in contacts else hand_air.get(eff)
-            if palm is not None:
-                goal.arms[side] = ArmGoal(np.tile(palm, (N, 1)))
+                lifts[eff] = self._reach_lift(contacts[eff], roots + offs[side])
+                legs[eff] = self._planted_leg(contacts[eff], lifts[eff])
         # Our rule: a planted foot whose ankle would dorsiflex past its limit lifts its heel (about the
         # ball) by the excess, the way a person rises on the toes rather than over-bend the ankle, when
         # that does not shrink the polygon the balance relies on: the foot is not in ``support``, the
@@ -296,7 +275,7 @@ class PoseBuilder:
             eff = f"{side}_foot"
             free_heel = eff not in support or "pelvis" in support
             if eff in lifts and (free_heel or contacts[eff].ref.endswith("_toe")) and not contacts[eff].flat:
-                lg = goal.legs[side]
+                lg = legs[eff]
                 sol = leg_ik_pose(
                     R_root, roots + offs[side], lg.ankle, lg.R_foot, sk.dims.thigh, sk.dims.shank, sk.hip_sequence
                 )
@@ -312,9 +291,44 @@ class PoseBuilder:
                         if c.ref.endswith("_toe")
                         else self.s.tiptoe_max
                     )
-                    lift = np.minimum(lifts[eff] + deficit, cap)
-                    lifts[eff] = lift
-                    goal.legs[side] = self._planted_leg(c, lift)
+                    lifts[eff] = np.minimum(lifts[eff] + deficit, cap)
+                    legs[eff] = self._planted_leg(c, lifts[eff])
+        return lifts, legs
+
+    # -------------------------------------------------------------- evaluation
+    def evaluate(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],
+                 support: tuple[str, ...], swing: dict[str, Swing] | None = None,
+                 hand_air: dict[str, np.ndarray] | None = None,
+                 lifts: dict[str, np.ndarray] | None = None) -> Evaluation:  # fmt: skip
+        """Solve N candidate poses (roots (N,3), leans (N,)) with these contacts. ``lifts``: the planted feet's
+        heel lifts (N,) from :meth:`planted_lifts` when the caller has them (for rows it picked from a larger
+        set of candidates, whose first row it keeps: the support polygon is that of the first row's lifts)."""
+        sk = self.sk
+        swing = swing or {}
+        hand_air = hand_air or {}
+        N = len(roots)
+        roots, yaws, tilt, R_root, offs = self._root_frames(roots, yaw, leans, contacts)
+        goal = PostureGoal(roots, yaws, tilt, (1 - self.tilt_share) * leans, R_root=R_root, hip_offsets=offs)
+        if lifts is None:
+            lifts, planted = self._planted_legs(roots, R_root, offs, contacts, support)
+        else:
+            planted = {eff: self._planted_leg(contacts[eff], lift) for eff, lift in lifts.items()}
+        for side in "lr":
+            eff = f"{side}_foot"
+            if eff in contacts:
+                goal.legs[side] = planted[eff]
+            elif eff in swing:
+                sw = swing[eff]
+                goal.legs[side] = LegGoal(np.tile(sw.ankle, (N, 1)), np.tile(sw.R_foot, (N, 1, 1)), np.zeros(N),
+                                          np.full(N, sw.planar))  # fmt: skip
+            else:
+                goal.legs[side] = LegGoal(np.full((N, 3), np.nan), np.tile(np.eye(3), (N, 1, 1)), np.zeros(N),
+                                          np.zeros(N, bool))  # fmt: skip
+        for side in "lr":
+            eff = f"{side}_hand"
+            palm = contacts[eff].point if eff in contacts else hand_air.get(eff)
+            if palm is not None:
+                goal.arms[side] = ArmGoal(np.tile(palm, (N, 1)))
         res = solve_posture(sk, goal)
         com = res.com
         lift_now = {e: float(v[0]) for e, v in lifts.items()}

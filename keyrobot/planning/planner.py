@@ -373,16 +373,15 @@ class Planner:
             reach = np.isfinite(y_f) & (roots[:, 2] + dz <= np.where(np.isfinite(y_f), y_f, -np.inf) + 1e-9)
             roots[:, 2] += dz
             leans = cur.lean + ts * (prep.lean - cur.lean) + dlean
-            # only a candidate that reaches with every sole flat can be acceptable: the others are not solved
-            # (evaluate only ever raises a heel lift). The first candidate is solved all the same: evaluate
-            # builds the support polygon with its heel lifts.
-            least = builder.least_lifts(roots, cur.yaw, leans, contacts)
-            keep = reach & np.all([least[n] <= 1e-3 for n in feet], axis=0)
+            # only a candidate that reaches with every sole flat can be acceptable: the others are not solved.
+            # The first candidate is solved all the same: evaluate builds the support polygon from its lifts.
+            lifts = builder.planted_lifts(roots, cur.yaw, leans, contacts, support)
+            keep = reach & np.all([lifts[n] <= 1e-3 for n in feet], axis=0)
             if not keep.any():
                 continue
             keep[0] = True
             roots, leans, ts, dz, dlean, reach = (v[keep] for v in (roots, leans, ts, dz, dlean, reach))
-            ev = builder.evaluate(roots, cur.yaw, leans, contacts, support)
+            ev = builder.evaluate(roots, cur.yaw, leans, contacts, support, lifts={n: v[keep] for n, v in lifts.items()})
             flat = np.all([ev.lifts[n] <= 1e-3 for n in feet], axis=0)
             ok = (reach & flat & (ev.excess <= 1e-3) & ev.within_limits()
                   & (margin(toe_hull, ev.com[:, :2]) >= need) & (ev.margin >= need))  # fmt: skip
