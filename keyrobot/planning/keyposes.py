@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from keyrobot.character.ik import leg_ik_pose
+from keyrobot.character.ik import LimbSolution, leg_ik_pose
 from keyrobot.character.rotations import rot_y, rot_z
 from keyrobot.character.skeleton import Skeleton
 from keyrobot.errors import PlanningError
@@ -271,28 +271,28 @@ class PoseBuilder:
         # ball) by the excess, the way a person rises on the toes rather than over-bend the ankle, when
         # that does not shrink the polygon the balance relies on: the foot is not in ``support``, the
         # pelvis is seated, or the foot already stands on its ball (rung, pedal).
-        for side in "lr":
+        ruled = [side for side in "lr" if f"{side}_foot" in lifts and not contacts[f"{side}_foot"].flat
+                 and (f"{side}_foot" not in support or "pelvis" in support
+                      or contacts[f"{side}_foot"].ref.endswith("_toe"))]  # fmt: skip
+        if not ruled:
+            return lifts, legs
+        N = len(roots)
+        feet = [legs[f"{side}_foot"] for side in ruled]  # both feet through one IK call
+        both = leg_ik_pose(np.concatenate([R_root] * len(ruled)), np.concatenate([roots + offs[s] for s in ruled]),
+                           np.concatenate([lg.ankle for lg in feet]), np.concatenate([lg.R_foot for lg in feet]),
+                           sk.dims.thigh, sk.dims.shank, sk.hip_sequence)  # fmt: skip
+        for k, side in enumerate(ruled):
             eff = f"{side}_foot"
-            free_heel = eff not in support or "pelvis" in support
-            if eff in lifts and (free_heel or contacts[eff].ref.endswith("_toe")) and not contacts[eff].flat:
-                lg = legs[eff]
-                sol = leg_ik_pose(
-                    R_root, roots + offs[side], lg.ankle, lg.R_foot, sk.dims.thigh, sk.dims.shank, sk.hip_sequence
-                )
-                lg.solution = sol
-                ank_flex = sol.angles[:, 4]
-                col = sk.joint_index(f"{side}_ank_flex")
-                deficit = np.maximum(sk.lower[col] + ANKLE_SLACK - ank_flex, 0.0)
-                if np.any(deficit > 1e-4):
-                    c = contacts[eff]
-                    # On a pedal or a rung (ball contact) the foot may pitch further than a tip-toe.
-                    cap = (
-                        max(self.s.tiptoe_max, BALL_PITCH_MAX)
-                        if c.ref.endswith("_toe")
-                        else self.s.tiptoe_max
-                    )
-                    lifts[eff] = np.minimum(lifts[eff] + deficit, cap)
-                    legs[eff] = self._planted_leg(c, lifts[eff])
+            rows = slice(k * N, (k + 1) * N)
+            legs[eff].solution = LimbSolution(both.angles[rows], both.excess[rows])
+            col = sk.joint_index(f"{side}_ank_flex")
+            deficit = np.maximum(sk.lower[col] + ANKLE_SLACK - both.angles[rows, 4], 0.0)
+            if np.any(deficit > 1e-4):
+                c = contacts[eff]
+                # On a pedal or a rung (ball contact) the foot may pitch further than a tip-toe.
+                cap = max(self.s.tiptoe_max, BALL_PITCH_MAX) if c.ref.endswith("_toe") else self.s.tiptoe_max
+                lifts[eff] = np.minimum(lifts[eff] + deficit, cap)
+                legs[eff] = self._planted_leg(c, lifts[eff])
         return lifts, legs
 
     # -------------------------------------------------------------- evaluation

@@ -12,6 +12,7 @@ forward for balance), a free leg hangs slightly flexed.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -128,7 +129,7 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
         held[side] = np.zeros(N, bool) if ag is None else ~np.isnan(ag.palm[:, 0])
         palm[side] = palms[f"{side}_hand"].position
         if ag is not None:
-            palm[side] = np.where(held[side][:, None], ag.palm, palm[side])
+            palm[side] = _where_rows(held[side], ag.palm, palm[side])
         shoulder[side] = tf.positions[:, sk.segment_index(f"{side}_upperarm")]
     heading = pole_heading(R_root)
     sol = planar_limb_ik(np.concatenate([R_thorax, R_thorax]), np.concatenate([shoulder["l"], shoulder["r"]]),
@@ -145,18 +146,19 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
         # a free arm of a body whose shoulder cannot rotate axially (a robot's) keeps its default angles,
         # the ones the robot copies; the IK would turn it about its axis
         solved = held[side] | ~sk.fixed_in_robot(f"{side}_sho_rot")
-        q[:, a : a + 4] = np.where(solved[:, None], angles, q[:, a : a + 4])
+        if solved.any():
+            q[:, a : a + 4] = _where_rows(solved, angles, q[:, a : a + 4])
+            up, fa, hd = (sk.segment_index(f"{side}_{n}") for n in ("upperarm", "forearm", "hand"))
+            seg_com[:, up] = _where_rows(solved, shoulder[side] + R_prox @ com_local[up], seg_com[:, up])
+            seg_com[:, fa] = _where_rows(solved, p_mid + R_fa @ com_local[fa], seg_com[:, fa])
+            seg_com[:, hd] = _where_rows(solved, wrist + R_fa @ com_local[hd], seg_com[:, hd])
         q[:, a + 4 : a + 6] = 0.0
-        excess[f"{side}_arm"] = np.where(held[side], sol.excess[rows], 0.0)
-        up, fa, hd = (sk.segment_index(f"{side}_{n}") for n in ("upperarm", "forearm", "hand"))
-        seg_com[:, up] = np.where(solved[:, None], shoulder[side] + R_prox @ com_local[up], seg_com[:, up])
-        seg_com[:, fa] = np.where(solved[:, None], p_mid + R_fa @ com_local[fa], seg_com[:, fa])
-        seg_com[:, hd] = np.where(solved[:, None], wrist + R_fa @ com_local[hd], seg_com[:, hd])
+        excess[f"{side}_arm"] = _where_rows(held[side], sol.excess[rows], 0.0)
         reach = reach_both[rows]
         near, far = arm_band(sk, side)
-        comfort[f"{side}_arm"] = np.where(held[side], np.maximum(np.maximum(reach - far, near - reach), 0), 0)
+        comfort[f"{side}_arm"] = _where_rows(held[side], np.maximum(np.maximum(reach - far, near - reach), 0), 0)
     q[:, sk.fixed] = 0.0  # the DOFs the body lacks (a robot's toes, spine, wrists) stay at zero
-    worst = np.max(np.stack(list(excess.values()), 0), 0) if excess else np.zeros(N)
+    worst = functools.reduce(np.maximum, excess.values()) if excess else np.zeros(N)
     com = np.einsum("nsi,s->ni", seg_com, masses) / masses.sum()
     return PostureResult(q, R_root, worst, excess, comfort, com)
 
@@ -174,7 +176,8 @@ def _solve_legs(sk: Skeleton, goal: PostureGoal, R_root: np.ndarray, offs: dict[
             free_leg(sk, q, side, np.ones(N, bool))
             continue
         free = np.isnan(lg.ankle[:, 0])
-        ankle = np.where(free[:, None], goal.root + offs[side] - np.array([0, 0, d.leg]), lg.ankle)
+        ankle = np.where(free[:, None], goal.root + offs[side] - np.array([0, 0, d.leg]), lg.ankle) if free.any() \
+            else lg.ankle
         hip = goal.root + offs[side]
         reuse = lg.solution is not None and not free.any()
         legs[side] = (lg, free, ankle, hip, lg.solution if reuse else None)
@@ -199,7 +202,15 @@ def _solve_legs(sk: Skeleton, goal: PostureGoal, R_root: np.ndarray, offs: dict[
         q[:, sk.joint_index(f"{side}_toe")] = np.where(lg.planar, 0.0, lg.toe)
         if free.any():
             free_leg(sk, q, side, free)
-        excess[f"{side}_leg"] = np.where(free, 0.0, leg_excess)
+        excess[f"{side}_leg"] = _where_rows(~free, leg_excess, 0.0)
+
+
+def _where_rows(rows: np.ndarray, a: np.ndarray, b: np.ndarray | float) -> np.ndarray:
+    """``np.where`` of a per-row mask (N,) between a (N, ...) and b: ``a`` itself when every row takes it (the
+    usual case: a batch's candidates share their contacts)."""
+    if rows.all():
+        return a
+    return np.where(rows.reshape(rows.shape + (1,) * (np.ndim(a) - 1)), a, b)
 
 
 def arm_band(skeleton: Skeleton, side: str) -> tuple[float, float]:
