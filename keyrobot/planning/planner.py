@@ -162,26 +162,36 @@ class Planner:
         beta = beta_for_step(float(np.linalg.norm(pa - pb)), s.beta_gain, s.beta_min, s.beta_max)
         local = self._check_points(seg)
         d = self.skeleton.dims
-        lift, shrink = 0.0, 1.0
         ss = np.linspace(0.1, 0.97, 30)
         R = slerp_matrix(Ra, Rb, ss)
         if seg == "foot":
             local = self._pitch_cover(local, ss)
-        for _ in range(12):
+        # the parts of the checked points that do not depend on the curve
+        around = np.einsum("nij,nkj->nki", R, local) if local.ndim == 3 else np.einsum("nij,kj->nki", R, local)
+        toe = None
+        if seg == "foot":  # the toes stay roughly level: the toe tip ahead of the ball, horizontally
+            fwd = R[:, :, 0] * np.array([1.0, 1.0, 0.0])
+            fwd /= np.maximum(np.linalg.norm(fwd, axis=1, keepdims=True), 1e-9)
+            toe = (R @ np.array([d.ball_front, 0.0, -d.ankle_height]), d.toe_length * fwd)
+
+        def checked(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            """The curve's points (n, 3) and the points (n, k, 3) that must clear the obstacles."""
+            pts = bezier(P, ss)
+            world = pts[:, None, :] + around
+            if toe is not None:
+                world = np.concatenate([world, ((pts + toe[0]) + toe[1])[:, None, :]], axis=1)
+            return pts, world
+
+        def tangents(lift: float, shrink: float) -> np.ndarray:
             v0, v1 = swing_tangents(pa, base_a, pb, base_b, alpha * shrink, beta * shrink)
             # Obstacle extension (ours): raise both inner control points straight up.
             up = np.array([0.0, 0.0, max(0.05, float(np.linalg.norm(v0)))])
-            v0 = v0 + lift * up
-            v1 = v1 + lift * up
-            P = bezier_control(pa, pb, v0, v1)
-            pts = bezier(P, ss)
-            world = pts[:, None, :] + (np.einsum("nij,nkj->nki", R, local) if local.ndim == 3
-                                       else np.einsum("nij,kj->nki", R, local))
-            if seg == "foot":  # the toes stay roughly level: the toe tip ahead of the ball, horizontally
-                ball = pts + R @ np.array([d.ball_front, 0.0, -d.ankle_height])
-                fwd = R[:, :, 0] * np.array([1.0, 1.0, 0.0])
-                fwd /= np.maximum(np.linalg.norm(fwd, axis=1, keepdims=True), 1e-9)
-                world = np.concatenate([world, (ball + d.toe_length * fwd)[:, None, :]], axis=1)
+            return bezier_control(pa, pb, v0 + lift * up, v1 + lift * up)
+
+        lift, shrink = 0.0, 1.0
+        for _ in range(12):
+            P = tangents(lift, shrink)
+            pts, world = checked(P)
             if seg == "hand":  # keep the palm within reach of the (linearly moving) shoulder
                 sh = (1 - ss)[:, None] * base_a + ss[:, None] * base_b
                 reach = 0.97 * (d.upper_arm + d.forearm + d.palm)
