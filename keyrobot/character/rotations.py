@@ -109,12 +109,45 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 def matrix_to_quat(R: np.ndarray, orthonormal: bool = False) -> np.ndarray:
     """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4), w-first, w >= 0 (scipy).
 
-    ``orthonormal``: the matrices are rotations to float precision (our own products), so scipy skips its
-    validity check, which costs ~0.2 ms a call whatever the batch size (scipy 1.17)."""
+    ``orthonormal``: the matrices are rotations to float precision (our own products): scipy's validity check
+    (~0.2 ms a call whatever the batch size, scipy 1.17) is skipped, and so is scipy itself
+    (:func:`_valid_matrix_to_quat` does its arithmetic)."""
     R = np.asarray(R, dtype=float)
+    if orthonormal:
+        return _valid_matrix_to_quat(R.reshape(-1, 3, 3)).reshape(*R.shape[:-2], 4)
     rotation = Rotation.from_matrix(R.reshape(-1, 3, 3), assume_valid=orthonormal)
     quat = rotation.as_quat(canonical=True, scalar_first=True)
     return quat.reshape(*R.shape[:-2], 4)
+
+
+def _valid_matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """(N,3,3) rotations -> (N,4) w-first quaternions by the arithmetic of scipy's
+    ``Rotation.from_matrix(m, assume_valid=True).as_quat(canonical=True, scalar_first=True)`` (1.17),
+    operation for operation (bit-identical), without its per-call overhead: the quaternion from the
+    largest of the diagonal and the trace, normalised, its sign made canonical."""
+    trace = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    choice = np.argmax(np.column_stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2], trace]), axis=1)
+    q = np.empty((len(m), 4))  # x, y, z, w
+    for c in range(4):
+        rows = choice == c
+        ms, tr = m[rows], trace[rows]
+        if c < 3:
+            i, j, k = c, (c + 1) % 3, (c + 2) % 3
+            q[rows, i] = 1 - tr + 2 * ms[:, i, i]
+            q[rows, j] = ms[:, j, i] + ms[:, i, j]
+            q[rows, k] = ms[:, k, i] + ms[:, i, k]
+            q[rows, 3] = ms[:, k, j] - ms[:, j, k]
+        else:
+            q[rows, 0] = ms[:, 2, 1] - ms[:, 1, 2]
+            q[rows, 1] = ms[:, 0, 2] - ms[:, 2, 0]
+            q[rows, 2] = ms[:, 1, 0] - ms[:, 0, 1]
+            q[rows, 3] = 1 + tr
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    q = q / np.sqrt(x * x + y * y + z * z + w * w)[:, None]
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    flip = (w < 0) | ((w == 0) & ((x < 0) | ((x == 0) & ((y < 0) | ((y == 0) & (z < 0))))))
+    q = np.where(flip[:, None], -q, q)
+    return q[:, [3, 0, 1, 2]]
 
 def quat_multiply(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     """Hamilton product q1 * q2 of w-first quaternions (..., 4)."""

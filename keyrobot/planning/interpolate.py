@@ -62,9 +62,15 @@ class Trajectory:
 def _intervals(keyposes: list[KeyPose], key_frames: np.ndarray, effector: str):
     """(first frame, last frame, contact) of every key interval where ``effector`` supports throughout."""
     out = []
+    same: dict[tuple[int, int], bool] = {}  # consecutive key-poses mostly share their Contact objects
     for k in range(len(keyposes) - 1):
         a, b = keyposes[k].contacts.get(effector), keyposes[k + 1].contacts.get(effector)
-        if a is not None and a.same_as(b):
+        if a is None:
+            continue
+        key = (id(a), id(b))
+        if key not in same:
+            same[key] = a.same_as(b)
+        if same[key]:
             out.append((int(key_frames[k]), int(key_frames[k + 1]), a))
     return out
 

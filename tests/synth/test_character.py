@@ -164,6 +164,22 @@ def test_quat_to_matrix_is_scipys_arithmetic():
         quat_to_matrix(np.zeros(4))
 
 
+def test_matrix_to_quat_of_rotations_is_scipys_arithmetic():
+    """matrix_to_quat(orthonormal=True) reproduces scipy's from_matrix(assume_valid=True).as_quat(canonical=True)
+    bit for bit, signs of zero included, on random rotations and the half turns where the branch changes."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(12)
+    R = euler_to_matrix(rng.uniform(-4, 4, (5000, 3)), "zyx")
+    turns = [euler_to_matrix(np.array(a, float), "zyx") for a in
+             ([0, 0, 0], [np.pi, 0, 0], [0, np.pi, 0], [0, 0, np.pi], [np.pi / 2, 0, 0], [0, 0, -np.pi / 2])]  # fmt: skip
+    R = np.concatenate([R, np.stack(turns), rot_y(np.linspace(-np.pi, np.pi, 401))])
+    expected = Rotation.from_matrix(R, assume_valid=True).as_quat(canonical=True, scalar_first=True)
+    got = matrix_to_quat(R, orthonormal=True)
+    assert np.array_equal(got, expected) and np.array_equal(np.signbit(got), np.signbit(expected))
+    assert np.array_equal(matrix_to_quat(R[7], orthonormal=True), expected[7])
+
+
 def test_rotation_helpers_round_trip():
     rng = np.random.default_rng(3)
     for order in ("yxz", "xyz", "zxy", "yx", "y"):
