@@ -235,6 +235,8 @@ class PoseBuilder:
         """(N,) [rad] the least heel lift of the foot planted on ``c`` that brings its ankle within reach of the
         hips (N,3) (0 for a sole kept flat); the ankle rule of :meth:`evaluate` may raise it further."""
         N = len(hip)
+        if c.flat:
+            return np.zeros(N)
         ank = self._grid_ankles(c)  # (L,3)
         diff = hip[:, None, :] - ank[None]
         dist = np.sqrt(np.einsum("nlk,nlk->nl", diff, diff))
@@ -245,8 +247,7 @@ class PoseBuilder:
         prev = np.maximum(first - 1, 0)
         d0, d1 = dist[np.arange(N), prev], dist[np.arange(N), first]
         frac = np.minimum(np.maximum((d0 - self.reach) / np.maximum(d0 - d1, 1e-12), 0.0), 1.0)
-        lift = np.where(first > 0, self._lift_grid[prev] + frac * (lift - self._lift_grid[prev]), 0.0)
-        return np.zeros(N) if c.flat else lift
+        return np.where(first > 0, self._lift_grid[prev] + frac * (lift - self._lift_grid[prev]), 0.0)
 
     def planted_lifts(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],
                       support: tuple[str, ...]) -> dict[str, np.ndarray]:  # fmt: skip
