@@ -11,17 +11,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from keyrobot.character.ik import leg_ik_pose
+from keyrobot.character.ik import LimbSolution, leg_ik_pose
 from keyrobot.character.rotations import rot_y, rot_z
 from keyrobot.character.skeleton import Skeleton
 from keyrobot.errors import PlanningError
-from keyrobot.planning.balance import balance_target, margin
+from keyrobot.planning.balance import balance_target, margin, margin_bound
 from keyrobot.planning.contacts import Contact
 from keyrobot.planning.posture import (
     ArmGoal,
     LegGoal,
     PostureGoal,
-    default_pole,
     hip_offsets,
     root_rotation,
     solve_posture,
@@ -151,6 +150,8 @@ class PoseBuilder:
         )  # fmt: skip
         self._hulls: dict = {}
         self._ankles: dict = {}
+        self._fixed_ankles: dict = {}
+        self._level_offsets: dict = {}
 
     # -------------------------------------------------------------- geometry helpers
     def ankle(self, c: Contact, lift: float | np.ndarray) -> np.ndarray:
@@ -167,12 +168,25 @@ class PoseBuilder:
     def foot_limit(self, c: Contact, root_xy: np.ndarray, yaw: float, mode: str) -> np.ndarray:
         """Appendix A's y_F [m] for candidate root positions (N,2): ``heel`` (flat) or ``toe``
         (tip-toe allowed: the larger of the flat and the full tip-toe value)."""
-        side = c.effector[0]
-        off = hip_offsets(self.sk, root_rotation(np.array([yaw]), np.zeros(1)))[side][0]
-        y = max_pelvis_height(root_xy, off, self.ankle(c, 0.0), self.reach)
+        off = self._level_hip_offset(c.effector[0], yaw)
+        y = max_pelvis_height(root_xy, off, self._fixed_ankle(c, 0.0), self.reach)
         if mode == "toe":
-            y = np.maximum(y, max_pelvis_height(root_xy, off, self.ankle(c, self.s.tiptoe_max), self.reach))
+            y = np.maximum(y, max_pelvis_height(root_xy, off, self._fixed_ankle(c, self.s.tiptoe_max), self.reach))
         return y
+
+    def _level_hip_offset(self, side: str, yaw: float) -> np.ndarray:
+        """(3,) hip centre relative to an untilted pelvis root facing ``yaw`` (cached: few headings recur)."""
+        key = (side, float(yaw))
+        if key not in self._level_offsets:
+            self._level_offsets[key] = hip_offsets(self.sk, root_rotation(np.array([yaw]), np.zeros(1)))[side][0]
+        return self._level_offsets[key]
+
+    def _fixed_ankle(self, c: Contact, lift: float) -> np.ndarray:
+        """:meth:`ankle` for one heel lift, cached per contact (the Appendix A limits ask for it many times)."""
+        key = (id(c), float(lift))
+        if key not in self._fixed_ankles:
+            self._fixed_ankles[key] = (c, self.ankle(c, lift))  # the contact keeps its id alive
+        return self._fixed_ankles[key][1]
 
     def appendix_a(self, root_xy: np.ndarray, yaw: float, y_prev: float, y_goal: float,
                    feet: dict[str, tuple[Contact, str]]) -> np.ndarray:  # fmt: skip
@@ -198,44 +212,112 @@ class PoseBuilder:
             self._ankles[key] = (c, self.ankle(c, self._lift_grid))
         return self._ankles[key][1]
 
-    # -------------------------------------------------------------- evaluation
-    def evaluate(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],
-                 support: tuple[str, ...], swing: dict[str, Swing] | None = None,
-                 hand_air: dict[str, np.ndarray] | None = None) -> Evaluation:  # fmt: skip
-        """Solve N candidate poses (roots (N,3), leans (N,)) with these contacts."""
-        sk = self.sk
-        swing = swing or {}
-        hand_air = hand_air or {}
-        N = len(roots)
-        yaws = np.full(N, yaw)
+    def _planted_leg(self, c: Contact, lift: np.ndarray) -> LegGoal:
+        """Goal of a leg whose foot stands on contact ``c`` with heel lifts ``lift`` (N,) [rad]: the foot
+        rotation and, from the same rotation, its ankle (what :meth:`ankle` gives)."""
+        d = self.sk.dims
+        assert c.ball is not None  # a planted foot has its ball point
+        R_foot = rot_z(np.full(len(lift), c.yaw)) @ rot_y(lift)
+        ankle = np.asarray(c.ball, float) - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
+        return LegGoal(ankle, R_foot, -lift, np.zeros(len(lift), bool))
+
+    def _root_frames(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact]):
+        """(roots, yaws, tilts, pelvis rotations, hip offsets) of N candidates: a seated pelvis rolls about its
+        seat point, the pelvis tilt takes its share of the lean."""
+        yaws = np.full(len(roots), yaw)
         if "pelvis" in contacts:  # seated: the pelvis rolls about the seat point
             roots = self.seat_root(contacts["pelvis"], leans)
         tilt = self.tilt_share * leans
         R_root = root_rotation(yaws, tilt)
-        offs = hip_offsets(sk, R_root)
-        goal = PostureGoal(roots, yaws, tilt, (1 - self.tilt_share) * leans)
+        return roots, yaws, tilt, R_root, hip_offsets(self.sk, R_root)
+
+    def _reach_lift(self, c: Contact, hip: np.ndarray) -> np.ndarray:
+        """(N,) [rad] the least heel lift of the foot planted on ``c`` that brings its ankle within reach of the
+        hips (N,3) (0 for a sole kept flat); the ankle rule of :meth:`evaluate` may raise it further."""
+        N = len(hip)
+        if c.flat:
+            return np.zeros(N)
+        ank = self._grid_ankles(c)  # (L,3)
+        diff = hip[:, None, :] - ank[None]
+        dist = np.sqrt(np.einsum("nlk,nlk->nl", diff, diff))
+        ok = dist <= self.reach * (1 + 1e-9)
+        first = np.where(ok.any(1), np.argmax(ok, 1), len(self._lift_grid) - 1)
+        lift = self._lift_grid[first]
+        # refine linearly between grid points so the lift is the smallest reaching one
+        prev = np.maximum(first - 1, 0)
+        d0, d1 = dist[np.arange(N), prev], dist[np.arange(N), first]
+        frac = np.minimum(np.maximum((d0 - self.reach) / np.maximum(d0 - d1, 1e-12), 0.0), 1.0)
+        return np.where(first > 0, self._lift_grid[prev] + frac * (lift - self._lift_grid[prev]), 0.0)
+
+    def planted_lifts(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],
+                      support: tuple[str, ...]) -> dict[str, np.ndarray]:  # fmt: skip
+        """Per planted foot, the heel lifts (N,) [rad] :meth:`evaluate` gives these candidates: a search can drop
+        the candidates that cannot keep a sole flat before paying for their whole posture."""
+        roots, _, _, R_root, offs = self._root_frames(roots, yaw, leans, contacts)
+        return self._planted_legs(roots, R_root, offs, contacts, support)[0]
+
+    def _planted_legs(self, roots: np.ndarray, R_root: np.ndarray, offs: dict[str, np.ndarray],
+                      contacts: dict[str, Contact], support: tuple[str, ...]) -> tuple[dict, dict]:  # fmt: skip
+        """Heel lifts (N,) and leg goals of the planted feet of N candidates: the least lift that reaches,
+        then the ankle rule below."""
+        sk = self.sk
         lifts: dict[str, np.ndarray] = {}
+        legs: dict[str, LegGoal] = {}
         for side in "lr":
             eff = f"{side}_foot"
             if eff in contacts:
+                lifts[eff] = self._reach_lift(contacts[eff], roots + offs[side])
+                legs[eff] = self._planted_leg(contacts[eff], lifts[eff])
+        # Our rule: a planted foot whose ankle would dorsiflex past its limit lifts its heel (about the
+        # ball) by the excess, the way a person rises on the toes rather than over-bend the ankle, when
+        # that does not shrink the polygon the balance relies on: the foot is not in ``support``, the
+        # pelvis is seated, or the foot already stands on its ball (rung, pedal).
+        ruled = [side for side in "lr" if f"{side}_foot" in lifts and not contacts[f"{side}_foot"].flat
+                 and (f"{side}_foot" not in support or "pelvis" in support
+                      or contacts[f"{side}_foot"].ref.endswith("_toe"))]  # fmt: skip
+        if not ruled:
+            return lifts, legs
+        N = len(roots)
+        feet = [legs[f"{side}_foot"] for side in ruled]  # both feet through one IK call
+        both = leg_ik_pose(np.concatenate([R_root] * len(ruled)), np.concatenate([roots + offs[s] for s in ruled]),
+                           np.concatenate([lg.ankle for lg in feet]), np.concatenate([lg.R_foot for lg in feet]),
+                           sk.dims.thigh, sk.dims.shank, sk.hip_sequence)  # fmt: skip
+        for k, side in enumerate(ruled):
+            eff = f"{side}_foot"
+            rows = slice(k * N, (k + 1) * N)
+            legs[eff].solution = LimbSolution(both.angles[rows], both.excess[rows])
+            col = sk.joint_index(f"{side}_ank_flex")
+            deficit = np.maximum(sk.lower[col] + ANKLE_SLACK - both.angles[rows, 4], 0.0)
+            if np.any(deficit > 1e-4):
                 c = contacts[eff]
-                hip = roots + offs[side]
-                ank = self._grid_ankles(c)  # (L,3)
-                diff = hip[:, None, :] - ank[None]
-                dist = np.sqrt(np.einsum("nlk,nlk->nl", diff, diff))
-                ok = dist <= self.reach * (1 + 1e-9)
-                first = np.where(ok.any(1), np.argmax(ok, 1), len(self._lift_grid) - 1)
-                lift = self._lift_grid[first]
-                # refine linearly between grid points so the lift is the smallest reaching one
-                prev = np.maximum(first - 1, 0)
-                d0, d1 = dist[np.arange(N), prev], dist[np.arange(N), first]
-                frac = np.minimum(np.maximum((d0 - self.reach) / np.maximum(d0 - d1, 1e-12), 0.0), 1.0)
-                lift = np.where(first > 0, self._lift_grid[prev] + frac * (lift - self._lift_grid[prev]), 0.0)
-                if c.flat:
-                    lift = np.zeros(N)
-                lifts[eff] = lift
-                R_foot = rot_z(np.full(N, c.yaw)) @ rot_y(lift)
-                goal.legs[side] = LegGoal(self.ankle(c, lift), R_foot, -lift, np.zeros(N, bool))
+                # On a pedal or a rung (ball contact) the foot may pitch further than a tip-toe.
+                cap = max(self.s.tiptoe_max, BALL_PITCH_MAX) if c.ref.endswith("_toe") else self.s.tiptoe_max
+                lifts[eff] = np.minimum(lifts[eff] + deficit, cap)
+                legs[eff] = self._planted_leg(c, lifts[eff])
+        return lifts, legs
+
+    # -------------------------------------------------------------- evaluation
+    def evaluate(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],
+                 support: tuple[str, ...], swing: dict[str, Swing] | None = None,
+                 hand_air: dict[str, np.ndarray] | None = None,
+                 lifts: dict[str, np.ndarray] | None = None) -> Evaluation:  # fmt: skip
+        """Solve N candidate poses (roots (N,3), leans (N,)) with these contacts. ``lifts``: the planted feet's
+        heel lifts (N,) from :meth:`planted_lifts` when the caller has them (for rows it picked from a larger
+        set of candidates, whose first row it keeps: the support polygon is that of the first row's lifts)."""
+        sk = self.sk
+        swing = swing or {}
+        hand_air = hand_air or {}
+        N = len(roots)
+        roots, yaws, tilt, R_root, offs = self._root_frames(roots, yaw, leans, contacts)
+        goal = PostureGoal(roots, yaws, tilt, (1 - self.tilt_share) * leans, R_root=R_root, hip_offsets=offs)
+        if lifts is None:
+            lifts, planted = self._planted_legs(roots, R_root, offs, contacts, support)
+        else:
+            planted = {eff: self._planted_leg(contacts[eff], lift) for eff, lift in lifts.items()}
+        for side in "lr":
+            eff = f"{side}_foot"
+            if eff in contacts:
+                goal.legs[side] = planted[eff]
             elif eff in swing:
                 sw = swing[eff]
                 goal.legs[side] = LegGoal(np.tile(sw.ankle, (N, 1)), np.tile(sw.R_foot, (N, 1, 1)), np.zeros(N),
@@ -247,35 +329,7 @@ class PoseBuilder:
             eff = f"{side}_hand"
             palm = contacts[eff].point if eff in contacts else hand_air.get(eff)
             if palm is not None:
-                goal.arms[side] = ArmGoal(np.tile(palm, (N, 1)), default_pole(R_root, side, leans))
-        # Our rule: a planted foot whose ankle would dorsiflex past its limit lifts its heel (about the
-        # ball) by the excess, the way a person rises on the toes rather than over-bend the ankle, when
-        # that does not shrink the polygon the balance relies on: the foot is not in ``support``, the
-        # pelvis is seated, or the foot already stands on its ball (rung, pedal).
-        for side in "lr":
-            eff = f"{side}_foot"
-            free_heel = eff not in support or "pelvis" in support
-            if eff in lifts and (free_heel or contacts[eff].ref.endswith("_toe")) and not contacts[eff].flat:
-                lg = goal.legs[side]
-                sol = leg_ik_pose(
-                    R_root, roots + offs[side], lg.ankle, lg.R_foot, sk.dims.thigh, sk.dims.shank, sk.hip_sequence
-                )
-                lg.solution = sol
-                ank_flex = sol.angles[:, 4]
-                col = sk.joint_index(f"{side}_ank_flex")
-                deficit = np.maximum(sk.lower[col] + ANKLE_SLACK - ank_flex, 0.0)
-                if np.any(deficit > 1e-4):
-                    c = contacts[eff]
-                    # On a pedal or a rung (ball contact) the foot may pitch further than a tip-toe.
-                    cap = (
-                        max(self.s.tiptoe_max, BALL_PITCH_MAX)
-                        if c.ref.endswith("_toe")
-                        else self.s.tiptoe_max
-                    )
-                    lift = np.minimum(lifts[eff] + deficit, cap)
-                    lifts[eff] = lift
-                    R_foot = rot_z(np.full(N, c.yaw)) @ rot_y(lift)
-                    goal.legs[side] = LegGoal(self.ankle(c, lift), R_foot, -lift, np.zeros(N, bool))
+                goal.arms[side] = ArmGoal(np.tile(palm, (N, 1)))
         res = solve_posture(sk, goal)
         com = res.com
         lift_now = {e: float(v[0]) for e, v in lifts.items()}
@@ -437,6 +491,15 @@ class PoseBuilder:
         q = ev.q[:, cols]
         return np.all((q >= sk.lower[cols] - LIMIT_TOL) & (q <= sk.upper[cols] + LIMIT_TOL), axis=1)
 
+    def _cannot_balance(self, contacts: dict[str, Contact], support: tuple[str, ...]) -> bool:
+        """True when no candidate with these contacts can have its CoM ``balance_margin`` inside the support
+        polygon, whatever its posture: every supporting foot keeps its sole flat (no heel lift changes the
+        polygon :meth:`evaluate` builds) and that polygon is too narrow for the margin anywhere."""
+        if any(e in contacts and contacts[e].kind == "foot" and not contacts[e].flat for e in support):
+            return False
+        bound = margin_bound(self.hull(contacts, support, {}))
+        return bound * (1 + 1e-9) + 1e-12 < self.s.balance_margin
+
     def _flat_ankle_placement(self, ev: Evaluation, ok: np.ndarray, flat: list[str], xy0: np.ndarray, yaw: float,
                               lean: float, contacts, support, height_fn, swing, hand_air) -> tuple[Evaluation, int] | None:  # fmt: skip
         """A balanced placement whose flat-soled feet (on a rung or a pedal, ``flat``) keep their ankles in range:
@@ -446,6 +509,8 @@ class PoseBuilder:
         good = ok & self._flat_ok(ev, flat)
         if good.any():
             return ev, int(np.argmax(good))
+        if self._cannot_balance(contacts, support):
+            return None
         over = np.mean([self.ankle(contacts[e], 0.0)[:2] for e in flat], axis=0)
         ts = np.linspace(0.0, 1.5, 16)
         xy = xy0 + ts[:, None] * (over - xy0[0])
