@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from keyrobot.retarget.config import SEAT_EFFECTOR
 from keyrobot.statics.hull import convex_hull
 
 
@@ -209,6 +210,36 @@ def surface_frames(R_world: np.ndarray, normals: np.ndarray) -> np.ndarray:
 
 
 CORNER_SIGNS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+BEARING_TOLERANCE = 0.003
+"""m: a foot's patch corner this close to its lowest one (along the surface normal) still bears on the surface."""
+
+
+def patch_points(
+    p: np.ndarray, R: np.ndarray, half: np.ndarray, normals: np.ndarray, bearing: bool = False
+) -> np.ndarray:
+    """(N, 4, 3) contact points of a support patch (half sizes (2,) [m] in the site's x-y plane) at N site
+    poses p (N, 3), R (N, 3, 3) on surfaces with ``normals`` (N, 3): its corners laid in the surface plane and
+    turned by the site's x axis. With ``bearing`` (a foot), a pose whose corners do not all bear (a heel lifted
+    about the toe edge) keeps only the corners within ``BEARING_TOLERANCE`` of the lowest, where they really
+    are, projected onto the surface; each lifted corner is replaced by the nearest bearing one. A heel-up
+    foot laid flat would count its heel, and the CoM could rest behind its toe edge (on op3/box_step_up's
+    variations the plan had it there for 0.8 s, and the robot fell back)."""
+    corners = CORNER_SIGNS * np.asarray(half, float)[:2]  # (4, 2)
+    laid = p[:, None, :] + np.einsum("cj,nij->nci", corners, surface_frames(R, normals)[:, :, :2])
+    if not bearing:
+        return laid
+    true = p[:, None, :] + np.einsum("cj,nij->nci", corners, R[:, :, :2])
+    height = np.einsum("nci,ni->nc", true, normals)
+    lowest = height.min(axis=1, keepdims=True)
+    bears = height <= lowest + BEARING_TOLERANCE
+    flat = bears.all(axis=1)
+    if flat.all():
+        return laid
+    gap = np.linalg.norm(true[:, :, None, :] - true[:, None, :, :], axis=3)  # (N, 4, 4)
+    nearest = np.argmin(np.where(bears[:, None, :], gap, np.inf), axis=2)  # (N, 4): itself if it bears
+    rows = np.arange(len(p))[:, None]
+    on_surface = true[rows, nearest] - (height[rows, nearest] - lowest)[..., None] * normals[:, None, :]
+    return np.where(flat[:, None, None], laid, on_surface)
 
 
 def statics_contacts(
@@ -222,19 +253,21 @@ def statics_contacts(
     active: np.ndarray,
 ) -> list:
     """The statics contacts of the ``active`` (E,) effectors at one frame: a patch effector's rectangle
-    (half sizes ``patches[k]``) in the plane normal to its surface, turned by the site's x axis; an
-    effector without a patch (a hand) one point. p_world (E, 3), R_world (E, 3, 3), normals (E, 3)."""
+    (half sizes ``patches[k]``) in the plane normal to its surface, turned by the site's x axis, of a foot only
+    the corners that bear (``patch_points``); an effector without a patch (a hand) one point. p_world (E, 3),
+    R_world (E, 3, 3), normals (E, 3)."""
     from keyrobot.statics import Contact
 
     keys = np.flatnonzero(active)
     if len(keys) == 0:
         return []
-    frames = surface_frames(R_world[keys], normals[keys])
     out = []
-    for i, k in enumerate(keys):
+    for k in keys:
         if patches[k]:
-            half = np.asarray(patches[k][:2], dtype=float)
-            points = p_world[k] + (CORNER_SIGNS * half) @ frames[i, :, :2].T
+            points = patch_points(
+                p_world[k][None], R_world[k][None], np.asarray(patches[k][:2], float), normals[k][None],
+                bearing=names[k] != SEAT_EFFECTOR,
+            )[0]  # fmt: skip
         else:
             points = p_world[k][None, :]
         out.append(Contact(names[k], points, normals[k], float(friction[k]), bodies[k]))

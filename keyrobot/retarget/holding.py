@@ -16,13 +16,8 @@ import mujoco
 import numpy as np
 
 from keyrobot.motion import Motion
-from keyrobot.retarget.balance import (
-    CORNER_SIGNS,
-    body_friction,
-    contact_surfaces,
-    statics_contacts,
-    surface_frames,
-)
+from keyrobot.retarget.balance import body_friction, contact_surfaces, patch_points, statics_contacts
+from keyrobot.retarget.config import SEAT_EFFECTOR
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.robot_config import RobotConfig
 from keyrobot.statics import gravity_torques, parse_statics_section, point_jacobians, solve_batch
@@ -112,9 +107,8 @@ def holding_test(
     points_by_effector = []
     for k in range(E):
         if patches[k]:
-            frames = surface_frames(R_all[:, k], normals[:, k])
-            corners = (CORNER_SIGNS * np.asarray(patches[k][:2]))  # (4, 2)
-            points_by_effector.append(p_all[:, k, None, :] + np.einsum("cj,tij->tci", corners, frames[:, :, :2]))
+            points_by_effector.append(patch_points(p_all[:, k], R_all[:, k], np.asarray(patches[k][:2]),
+                                                   normals[:, k], bearing=names[k] != SEAT_EFFECTOR))  # fmt: skip
         else:
             points_by_effector.append(p_all[:, k, None, :])
     # frames sharing a layout (active contacts, their normals and friction) are one batch

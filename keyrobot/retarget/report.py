@@ -17,15 +17,15 @@ import numpy as np
 
 from keyrobot.motion import Motion
 from keyrobot.retarget.balance import (
-    CORNER_SIGNS,
     VERTICAL,
     balance_region,
+    patch_points,
     signed_margin,
     statics_contacts,
     support_polygon,
 )
 from keyrobot.retarget.checks import CollisionChecker
-from keyrobot.retarget.config import RetargetConfig
+from keyrobot.retarget.config import SEAT_EFFECTOR, RetargetConfig
 from keyrobot.retarget.holding import Holding, holding_report, holding_test
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.retarget.sequence import SequenceInputs
@@ -146,16 +146,14 @@ class _Regions:
         effector's rectangle turned by its site's x axis in the horizontal plane, a point effector's point
         (what ``statics_contacts`` builds, without the statics objects)."""
         points = []
+        up = np.array([[0.0, 0.0, 1.0]])
         for k in np.flatnonzero(active):
-            p = self.p[t, k, :2]
             if not self.patched[k]:
-                points.append(p[None])
+                points.append(self.p[t, k, None, :2])
                 continue
-            x = self.R[t, k, :2, 0]
-            x = x / max(float(np.hypot(x[0], x[1])), 1e-12)
-            y = np.array([-x[1], x[0]])
-            half = self.half[k]
-            points.append(p + (CORNER_SIGNS[:, :1] * half[0]) * x + (CORNER_SIGNS[:, 1:] * half[1]) * y)
+            corners = patch_points(self.p[t, k][None], self.R[t, k][None], self.half[k], up,
+                                   bearing=self.holding.names[k] != SEAT_EFFECTOR)  # fmt: skip
+            points.append(corners[0, :, :2])
         return np.concatenate(points)
 
 

@@ -208,3 +208,24 @@ def test_a_sole_rising_beside_a_box_face_is_held_back_from_it_until_above_its_to
     far = p.copy()
     far[:, 0] -= 0.03
     assert not swing_retreat(far, R, contact, patch, standoff, box, times, lead=0.1).any()
+
+
+def test_a_foot_with_its_heel_lifted_bears_on_its_toe_edge_only() -> None:
+    """A 0.127 x 0.078 m sole pitched 0.3 rad about its front edge (heel up) on the floor: as a foot its contact
+    points are the two toe corners, where they are, on the floor; laid flat (a seat, or bearing off) the patch
+    keeps its heel; a flat foot gives the laid rectangle unchanged."""
+    from keyrobot.retarget.balance import patch_points
+
+    half, up = np.array([0.0635, 0.039]), np.array([[0.0, 0.0, 1.0]])
+    pitch = 0.3
+    c, s = np.cos(pitch), np.sin(pitch)
+    R = np.array([[[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]])  # x axis tilted down: toe down, heel up
+    toe = np.array([0.1, 0.0, 0.0])
+    p = toe - R[0] @ np.array([half[0], 0.0, 0.0])  # the sole centre, behind and above the toe edge
+    foot = patch_points(p[None], R, half, up, bearing=True)[0]
+    assert np.allclose(foot[:, 2], 0.0, atol=1e-12)
+    assert np.allclose(foot[:, 0], toe[0]) and sorted(np.round(foot[:, 1], 6)) == [-0.039, -0.039, 0.039, 0.039]
+    laid = patch_points(p[None], R, half, up)[0]
+    assert laid[:, 0].min() < toe[0] - 0.1  # the heel corners stay
+    flat = np.eye(3)[None]
+    assert np.array_equal(patch_points(p[None], flat, half, up, bearing=True), patch_points(p[None], flat, half, up))
