@@ -214,6 +214,12 @@ BEARING_TOLERANCE = 0.003
 """m: a foot's patch corner this close to its lowest one (along the surface normal) still bears on the surface."""
 
 
+def bears_on_corners(effector: str) -> bool:
+    """Whether a patch effector bears only on the corners that touch (a foot, ``patch_points``), not on its
+    whole patch laid flat (the seat, whose strip stands for thighs that roll over the seat)."""
+    return effector != SEAT_EFFECTOR
+
+
 def patch_points(
     p: np.ndarray, R: np.ndarray, half: np.ndarray, normals: np.ndarray, bearing: bool = False
 ) -> np.ndarray:
@@ -266,7 +272,7 @@ def statics_contacts(
         if patches[k]:
             points = patch_points(
                 p_world[k][None], R_world[k][None], np.asarray(patches[k][:2], float), normals[k][None],
-                bearing=names[k] != SEAT_EFFECTOR,
+                bearing=bears_on_corners(names[k]),
             )[0]  # fmt: skip
         else:
             points = p_world[k][None, :]

@@ -16,8 +16,13 @@ import mujoco
 import numpy as np
 
 from keyrobot.motion import Motion
-from keyrobot.retarget.balance import body_friction, contact_surfaces, patch_points, statics_contacts
-from keyrobot.retarget.config import SEAT_EFFECTOR
+from keyrobot.retarget.balance import (
+    bears_on_corners,
+    body_friction,
+    contact_surfaces,
+    patch_points,
+    statics_contacts,
+)
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.robot_config import RobotConfig
 from keyrobot.statics import gravity_torques, parse_statics_section, point_jacobians, solve_batch
@@ -108,7 +113,7 @@ def holding_test(
     for k in range(E):
         if patches[k]:
             points_by_effector.append(patch_points(p_all[:, k], R_all[:, k], np.asarray(patches[k][:2]),
-                                                   normals[:, k], bearing=names[k] != SEAT_EFFECTOR))  # fmt: skip
+                                                   normals[:, k], bearing=bears_on_corners(names[k])))  # fmt: skip
         else:
             points_by_effector.append(p_all[:, k, None, :])
     # frames sharing a layout (active contacts, their normals and friction) are one batch

@@ -19,13 +19,14 @@ from keyrobot.motion import Motion
 from keyrobot.retarget.balance import (
     VERTICAL,
     balance_region,
+    bears_on_corners,
     patch_points,
     signed_margin,
     statics_contacts,
     support_polygon,
 )
 from keyrobot.retarget.checks import CollisionChecker
-from keyrobot.retarget.config import SEAT_EFFECTOR, RetargetConfig
+from keyrobot.retarget.config import RetargetConfig
 from keyrobot.retarget.holding import Holding, holding_report, holding_test
 from keyrobot.retarget.kinematics import RobotKinematics
 from keyrobot.retarget.sequence import SequenceInputs
@@ -152,7 +153,7 @@ class _Regions:
                 points.append(self.p[t, k, None, :2])
                 continue
             corners = patch_points(self.p[t, k][None], self.R[t, k][None], self.half[k], up,
-                                   bearing=self.holding.names[k] != SEAT_EFFECTOR)  # fmt: skip
+                                   bearing=bears_on_corners(self.holding.names[k]))  # fmt: skip
             points.append(corners[0, :, :2])
         return np.concatenate(points)
 

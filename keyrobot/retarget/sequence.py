@@ -24,6 +24,7 @@ from keyrobot.retarget.balance import (
     ContactSurfaces,
     SupportPolygon,
     balance_region,
+    bears_on_corners,
     statics_contacts,
     surface_frames,
 )
@@ -111,8 +112,8 @@ def polygon_features(inputs: SequenceInputs) -> np.ndarray:
     """(T, E, 12) per frame and effector what its contact region depends on, rounded to 1e-9: target
     position, patch direction (the site's x axis in the surface plane, as ``statics_contacts`` turns
     the patch; zero for an effector without a patch, whose one point does not turn), surface normal,
-    friction, and a foot's tilt off its surface (which corners bear, ``patch_points``). The key of the region cache, built once for all frames: a seat that tilts about
-    its own y axis keeps its patch."""
+    friction, and a foot's tilt off its surface (which corners bear, ``patch_points``). The key of the
+    region cache, built once for all frames: a seat that tilts about its own y axis keeps its patch."""
     T, E = inputs.support.shape
     features = np.zeros((T, E, 12))
     if inputs.surfaces is not None:
@@ -124,7 +125,7 @@ def polygon_features(inputs: SequenceInputs) -> np.ndarray:
         features[:, k, :3] = e.p_target_world
         if e.mapping.support_patch:
             features[:, k, 3:6] = surface_frames(e.R_target_world, features[:, k, 6:9])[:, :, 0]
-            if e.mapping.effector != SEAT_EFFECTOR:  # a foot's pitch and roll decide which corners bear
+            if bears_on_corners(e.mapping.effector):  # a foot's pitch and roll decide which corners bear
                 features[:, k, 10:12] = np.einsum("tij,ti->tj", e.R_target_world[:, :, :2], features[:, k, 6:9])
     return np.round(features, 9) + 0.0  # + 0.0: -0.0 and 0.0 give one key
 

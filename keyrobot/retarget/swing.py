@@ -55,11 +55,15 @@ def _sole_points(p: np.ndarray, R: np.ndarray, frames: np.ndarray, patch: tuple[
     return p[frames, None, :] + local @ R[frames].transpose(0, 2, 1)
 
 
+def _half_window(times: np.ndarray, lead: float) -> int:
+    """Frames in ``lead`` [s] at the median frame period of ``times`` (at least 1)."""
+    dt = float(np.median(np.diff(times))) if times.shape[0] > 1 else 1.0
+    return max(1, round(lead / dt))
+
+
 def _envelope(need: np.ndarray, times: np.ndarray, lead: float) -> np.ndarray:
     """(T,) the running maximum of ``need`` over ``lead`` [s] either side, smoothed (Hann), never below it."""
-    T = need.shape[0]
-    dt = float(np.median(np.diff(times))) if T > 1 else 1.0
-    half = max(1, round(lead / dt))
+    half = _half_window(times, lead)
     window = np.lib.stride_tricks.sliding_window_view(np.pad(need, half), 2 * half + 1)
     kernel = np.hanning(2 * half + 3)[1:-1]
     kernel /= kernel.sum()
@@ -168,9 +172,7 @@ def swing_retreat(
     # the direction of the largest need within reach of each frame (one face per swing in practice)
     heading = np.zeros((T, 2))
     heading[free] = direction * need_free[:, None]
-    dt = float(np.median(np.diff(times))) if T > 1 else 1.0
-    half = max(1, round(lead / dt))
-    kernel = np.ones(2 * half + 1)
+    kernel = np.ones(2 * _half_window(times, lead) + 1)
     summed = np.stack([np.convolve(heading[:, k], kernel, mode="same") for k in range(2)], axis=1)
     norm = np.linalg.norm(summed, axis=1, keepdims=True)
     unit = np.divide(summed, norm, out=np.zeros_like(summed), where=norm > 0)
