@@ -156,9 +156,15 @@ def sole_overlap(a: np.ndarray, b: np.ndarray) -> float:
     return depth
 
 
+FEET_GAP = 0.005
+"""[m] the least gap between two flat soles on one surface. A seeded op3/box_step_up variation stood its feet
+2 mm apart: the nominal dry-run passed, but the lifting foot touched the other in 3 of 6 robust variants."""
+
+
 def check_feet_apart(contacts: dict[str, Contact], skeleton: Skeleton, pose: str) -> None:
     """Refuse a pose whose two flat feet stand on the same surface with their soles overlapping (a scene
-    error: the robot's feet would be inside each other), naming both feet and the overlap."""
+    error: the robot's feet would be inside each other) or less than ``FEET_GAP`` apart, naming both feet
+    and the overlap or gap."""
     feet = [
         (e, c) for e, c in sorted(contacts.items())
         if c.kind == "foot" and c.strip is None and not c.ref.endswith("_toe")
@@ -168,9 +174,14 @@ def check_feet_apart(contacts: dict[str, Contact], skeleton: Skeleton, pose: str
             if abs(float(a.point[2]) - float(b.point[2])) > 1e-3:
                 continue
             overlap = sole_overlap(support_points(a, skeleton), support_points(b, skeleton))
+            both = f"the {pose} pose: {name_a} ({a.where}) and {name_b} ({b.where})"
             if overlap > 0.0:
                 raise PlanningError(
-                    f"the {pose} pose: {name_a} ({a.where}) and {name_b} ({b.where}) overlap by "
-                    f"{1e3 * overlap:.1f} mm (their soles, {1e3 * skeleton.dims.foot_breadth:.0f} mm wide, would be "
-                    f"inside each other); move them apart"
+                    f"{both} overlap by {1e3 * overlap:.1f} mm (their soles, {1e3 * skeleton.dims.foot_breadth:.0f} "
+                    f"mm wide, would be inside each other); move them apart"
+                )
+            if -overlap < FEET_GAP:
+                raise PlanningError(
+                    f"{both} are {-1e3 * overlap:.1f} mm apart (their soles need {1e3 * FEET_GAP:.0f} mm between "
+                    f"them, or a lifting foot touches the other); move them apart"
                 )
