@@ -156,9 +156,10 @@ def sole_overlap(a: np.ndarray, b: np.ndarray) -> float:
     return depth
 
 
-FEET_GAP = 0.005
-"""[m] the least gap between two flat soles on one surface. A seeded op3/box_step_up variation stood its feet
-2 mm apart: the nominal dry-run passed, but the lifting foot touched the other in 3 of 6 robust variants."""
+FEET_GAP = 0.003
+"""[m] the least gap between two flat soles on one surface. Seeded op3/box_step_up variations: feet 2.5 mm apart
+passed the nominal dry-run, but the lifting foot touched the other in 3 of 6 robust variants; 3.4 mm apart passed
+end to end (robust 6 of 6)."""
 
 
 def check_feet_apart(contacts: dict[str, Contact], skeleton: Skeleton, pose: str) -> None:

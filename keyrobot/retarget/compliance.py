@@ -22,6 +22,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from keyrobot.retarget.balance import patch_points
+
+_UP = np.array([0.0, 0.0, 1.0])
+
 
 def actuator_gains(model: mujoco.MjModel, joint_dof: np.ndarray) -> np.ndarray:
     """(J,) position gain [N m/rad] of the actuator driving each joint dof; 0 when none does."""
@@ -87,13 +91,18 @@ def holding_torques(
     supports: list[tuple[int, tuple[float, ...]]],
     supporting: np.ndarray,
     shares: np.ndarray | None = None,
+    bearing: tuple[bool, ...] | None = None,
 ) -> np.ndarray:
     """(T, J) joint torques [N m] that hold each frame of ``qpos`` (T, nq) still on its supports.
 
     ``supports``: (site id, support patch half sizes (x, y) or ()) per effector; ``supporting`` (T, E)
     bool. A patch bears on its four corners, an effector without one on its site: 3D point forces, the
     least-norm set (horizontal components weighted ``TANGENTIAL_PENALTY``, an effector's forces weighted
-    by 1 / its ``shares`` (T, E), default 1) that balances the base."""
+    by 1 / its ``shares`` (T, E), default 1) that balances the base. A patch marked in ``bearing`` (E,)
+    (a foot) bears only on the corners that touch the floor when its heel is up (``balance.patch_points``),
+    as in the IK's balance and the equilibrium test: a lifted heel given a share of the weight commanded
+    the toe-pivoting foot of a seeded op3/box_step_up variation 5.5 mm forward of its stance, and it slid
+    7.3 mm."""
     T = qpos.shape[0]
     tau = np.zeros((T, len(joint_dof)))
     jac = np.zeros((3, model.nv))
@@ -112,7 +121,9 @@ def holding_torques(
         for e in active:
             site, patch = supports[e]
             p, R = data.site_xpos[site], data.site_xmat[site].reshape(3, 3)
-            if patch:
+            if patch and bearing is not None and bearing[e]:
+                points = patch_points(p[None], R[None], np.asarray(patch[:2]), _UP[None], bearing=True)[0]
+            elif patch:
                 hx, hy = patch[0], patch[1]
                 points = p + np.array([[hx, hy, 0.0], [-hx, hy, 0.0], [-hx, -hy, 0.0], [hx, -hy, 0.0]]) @ R.T
             else:
@@ -156,14 +167,15 @@ def compensate_sag(
     window: float,
     unload: float = 0.0,
     load: float = 0.0,
+    bearing: tuple[bool, ...] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Commanded joints (T, J) for the planned path ``qpos`` (T, nq) and the holding torques (T, J) [N m];
     a support is unloaded over the ``unload`` [s] before its lift-off and loaded over the ``load`` [s]
-    after its touchdown (:func:`support_shares`).
+    after its touchdown (:func:`support_shares`); ``bearing`` as in :func:`holding_torques`.
 
     The command is clipped into ``[lower, upper]`` (the limits minus the margin), never beyond the plan."""
     shares = support_shares(supporting, times, unload, load)
-    tau = smooth(holding_torques(model, data, qpos, joint_dof, supports, supporting, shares), times, window)
+    tau = smooth(holding_torques(model, data, qpos, joint_dof, supports, supporting, shares, bearing), times, window)
     kp = actuator_gains(model, joint_dof)
     correction = np.divide(tau, kp, out=np.zeros_like(tau), where=kp > 0)
     q_plan = qpos[:, joint_qpos]

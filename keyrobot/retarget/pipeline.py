@@ -362,6 +362,7 @@ def _sag_compensation(
     kin: RobotKinematics, config: RetargetConfig, inputs: SequenceInputs, times: np.ndarray, qpos: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Commanded joints (T, J) pre-compensating the servos' sag on the planned path, and the torques."""
+    from keyrobot.retarget.balance import bears_on_corners
     from keyrobot.retarget.compliance import compensate_sag
 
     sites = [(t.site, tuple(t.mapping.support_patch)) for t in inputs.effectors]
@@ -370,11 +371,12 @@ def _sag_compensation(
     # posture decides it); those frames stay uncompensated, the feet-only frames are compensated
     feet = np.array([bool(t.mapping.orientation and t.mapping.support_patch) for t in inputs.effectors])
     supporting[np.any(supporting & ~feet, axis=1)] = False
+    bearing = tuple(bool(f) and bears_on_corners(t.mapping.effector) for f, t in zip(feet, inputs.effectors, strict=True))
     margin = config.joint_margin
     return compensate_sag(
         kin.model, kin.data, times, qpos, kin.joint_qpos, kin.joint_dof, sites, supporting,
         kin.lower + margin, kin.upper - margin, config.sag_smoothing, config.support_lookahead,
-        TOUCHDOWN_LOAD_S,
+        TOUCHDOWN_LOAD_S, bearing,
     )  # fmt: skip
 
 

@@ -229,3 +229,33 @@ def test_a_foot_with_its_heel_lifted_bears_on_its_toe_edge_only() -> None:
     assert laid[:, 0].min() < toe[0] - 0.1  # the heel corners stay
     flat = np.eye(3)[None]
     assert np.array_equal(patch_points(p[None], flat, half, up, bearing=True), patch_points(p[None], flat, half, up))
+
+
+_TOE_FOOT = """<mujoco><worldbody><body name="base" pos="0 0 0.3"><freejoint/>
+  <geom type="box" size="0.05 0.05 0.1" mass="1"/>
+  <body name="foot" pos="0.02 0 -0.2"><joint name="ankle" type="hinge" axis="0 1 0"/>
+    <geom type="box" size="0.06 0.04 0.005" mass="0.2"/>
+    <site name="sole" pos="0 0 -0.005"/><site name="toe_l" pos="0.06 0.04 -0.005"/>
+    <site name="toe_r" pos="0.06 -0.04 -0.005"/></body></body></worldbody></mujoco>"""
+
+
+def test_the_sag_torques_of_a_heel_up_foot_bear_on_its_toe_corners_only() -> None:
+    """holding_torques: a foot pitched 0.1 rad onto its toe edge, marked as bearing, is held by its two toe
+    corners (the same torques as two point supports there), and not by its lifted heel as a flat patch is."""
+    import mujoco
+
+    from keyrobot.retarget.compliance import holding_torques
+
+    model = mujoco.MjModel.from_xml_string(_TOE_FOOT)
+    data = mujoco.MjData(model)
+    qpos = model.qpos0.copy()
+    qpos[7] = 0.1  # the ankle: the front of the foot down, the heel up
+    sole, toe_l, toe_r = (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in ("sole", "toe_l", "toe_r"))
+    joint_dof = np.array([6])
+    one = np.ones((1, 1), dtype=bool)
+    patch = (0.06, 0.04)
+    toe = holding_torques(model, data, qpos[None], joint_dof, [(toe_l, ()), (toe_r, ())], np.ones((1, 2), bool))
+    bearing = holding_torques(model, data, qpos[None], joint_dof, [(sole, patch)], one, bearing=(True,))
+    flat = holding_torques(model, data, qpos[None], joint_dof, [(sole, patch)], one)
+    np.testing.assert_allclose(bearing, toe, atol=1e-9)
+    assert abs(flat[0, 0] - toe[0, 0]) > 0.05 * abs(toe[0, 0]) > 0, (flat, toe)

@@ -174,8 +174,8 @@ def test_feet_whose_soles_overlap_fail_in_synth_naming_both(tmp_path, capsys):
 
 
 def test_feet_closer_than_the_least_gap_fail_in_synth_and_a_wider_stance_plans(tmp_path, capsys):
-    """op3/box_step_up with the feet 80 mm apart, centre to centre: the soles are 2 mm apart, under the 5 mm
-    ``FEET_GAP`` (a seeded variation drew 2 mm, and its lifting foot touched the other in 3 of 6 robust
+    """op3/box_step_up with the feet 80 mm apart, centre to centre: the soles are 2 mm apart, under the 3 mm
+    ``FEET_GAP`` (a seeded variation drew 2.5 mm, and its lifting foot touched the other in 3 of 6 robust
     variants). synth refuses it (exit 2, nothing written) naming both feet and the gap; 86 mm apart plans."""
     text = scenario_path("op3/box_step_up").read_text()
     stance = re.findall(r'effector = "([lr])_foot", target = "ground", at = \[(-?[\d.]+), (-?[\d.]+)\]', text)
@@ -192,7 +192,7 @@ def test_feet_closer_than_the_least_gap_fail_in_synth_and_a_wider_stance_plans(t
     assert code == 2 and files == [], err
     message = err.split("error: ", 1)[1]
     assert message.startswith("the initial pose: l_foot (initial.contacts[0]) and r_foot (initial.contacts[1]) "
-                              "are 2.0 mm apart (their soles need 5 mm"), message  # fmt: skip
+                              "are 2.0 mm apart (their soles need 3 mm"), message  # fmt: skip
     (tmp_path / "wide").mkdir()
     code, err, files = _run(tmp_path / "wide", with_half_width(0.043), capsys)
     assert code == 0 and "m.npz" in files, err
