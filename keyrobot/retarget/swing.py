@@ -133,11 +133,13 @@ def swing_retreat(
     step_top: np.ndarray | None = None,
 ) -> np.ndarray:
     """(T, 2) horizontal shift [m] of a swing target that keeps its sole ``standoff`` from the side of
-    every scene geom it is still below: a trailing foot lifting off in front of a box moves back from
-    the box's face as it rises, instead of rising straight up beside it.
+    every scene geom it is still below (while it leaves its stance: less than ``standoff`` above): a trailing
+    foot lifting off in front of a box moves back from the box's face as it rises, instead of rising straight
+    up beside it, and passes the top edge ``standoff`` above it.
 
-    Per free frame, each sole point below a geom's top and outside its footprint, but within
-    ``standoff`` of it, needs ``standoff`` less its distance, along the nearest face's outward normal.
+    Per free frame, each sole point below a geom's top (leaving: its top plus ``standoff``; ``_leaving``) and
+    outside its footprint, but within ``standoff`` of it, needs ``standoff`` less its distance, along the
+    nearest face's outward normal.
     The shift is the need's running maximum over ``lead`` [s] either side, smoothed, in the direction of
     the largest need, never more than the sole has risen from its stance (``_rise``: the fade in and out),
     and zero in contact. ``step_top`` (T,) [m]: geoms whose top is higher are ignored, as in ``swing_lift``."""
@@ -152,11 +154,14 @@ def swing_retreat(
     soles = _sole_points(p, R, free, patch)
     need_free = np.zeros(free.shape[0])
     direction = np.zeros((free.shape[0], 2))
+    # a sole leaving its stance is held back until it is the standoff above a top too (a trailing toe passed the
+    # box's top edge 4 mm above it); a landing sole only below the top (it comes down onto the top)
+    ceiling = np.where(_leaving(contact)[free], standoff, 0.0)[:, None]
     for normals, offsets, top in obstacles:
         signed = soles[:, :, :2] @ normals.T - offsets  # (F, 18, K)
         distance = signed.max(axis=2)  # > 0 outside the footprint
         face = normals[signed.argmax(axis=2)]  # (F, 18, 2): the nearest face's outward normal
-        beside = (distance > 0) & (distance < standoff) & (soles[:, :, 2] < top)
+        beside = (distance > 0) & (distance < standoff) & (soles[:, :, 2] < top + ceiling)
         if step_top is not None:
             beside &= ~(top > step_top[free])[:, None]
         need = np.where(beside, standoff - distance, 0.0)  # (F, 18)
@@ -169,16 +174,28 @@ def swing_retreat(
         return shift
     need = np.zeros(T)
     need[free] = need_free
-    # the direction of the largest need within reach of each frame (one face per swing in practice)
+    # the direction of the largest need within reach of each frame (one face per swing in practice), over the
+    # envelope's whole reach (its running maximum and its smoothing, a window each side): with the running
+    # maximum's window alone the direction vanished while the smoothed amount was still 10 mm
     heading = np.zeros((T, 2))
     heading[free] = direction * need_free[:, None]
-    kernel = np.ones(2 * _half_window(times, lead) + 1)
+    kernel = np.ones(4 * _half_window(times, lead) + 1)
     summed = np.stack([np.convolve(heading[:, k], kernel, mode="same") for k in range(2)], axis=1)
     norm = np.linalg.norm(summed, axis=1, keepdims=True)
     unit = np.divide(summed, norm, out=np.zeros_like(summed), where=norm > 0)
     amount = np.minimum(_envelope(need, times, lead), _rise(p, R, contact, patch))
     amount[contact] = 0.0
     return unit * amount[:, None]
+
+
+def _leaving(contact: np.ndarray) -> np.ndarray:
+    """(T,) bool: the free frames nearer the stance they left than the one they land on (or with none to land on)."""
+    frames = np.arange(contact.shape[0])
+    before = np.maximum.accumulate(np.where(contact, frames, -1))
+    after = np.minimum.accumulate(np.where(contact, frames, contact.shape[0])[::-1])[::-1]
+    since = np.where(before >= 0, frames - before, np.inf)
+    until = np.where(after < contact.shape[0], after - frames, np.inf)
+    return ~contact & (since <= until) & np.isfinite(since)
 
 
 def _rise(p: np.ndarray, R: np.ndarray, contact: np.ndarray, patch: tuple[float, ...]) -> np.ndarray:
@@ -195,4 +212,8 @@ def _rise(p: np.ndarray, R: np.ndarray, contact: np.ndarray, patch: tuple[float,
         level = lowest[np.clip(neighbour, 0, p.shape[0] - 1)]
         above = exists & (lowest >= level)
         rise = np.where(above, np.minimum(rise, lowest - level), rise)
+    # while it leaves, only the stance it left: a trailing sole passing the top of the box it lands on would
+    # otherwise be capped to its small height above that top at once, and the shift let go in a frame or two
+    left = lowest - lowest[np.clip(before, 0, p.shape[0] - 1)]
+    rise = np.where(_leaving(contact) & (left >= 0), left, rise)
     return np.where(contact, 0.0, rise)

@@ -182,10 +182,11 @@ def test_a_sole_rising_beside_a_box_face_is_lifted_within_the_reach_from_lift_of
     assert np.all(reached[contact] == 0.0) and reached[(times > 0.25) & (times < 0.5)].min() > 1e-3
 
 
-def test_a_sole_rising_beside_a_box_face_is_held_back_from_it_until_above_its_top() -> None:
+def test_a_sole_rising_beside_a_box_face_is_held_back_from_it_until_the_standoff_above_its_top() -> None:
     """A trailing sole 5 mm in front of a box face rises straight up: the retreat moves it away from the face
-    (along -x) once off the floor, by up to the standoff less the gap, and not at all while it stands or
-    once it is above the box top."""
+    (along -x) once off the floor, by up to the standoff less the gap, not at all while it stands, and lets go
+    once it is the standoff above the box top (a toe had passed the top edge 4 mm above it). A sole coming
+    down beside the face to land in front of it is held back only below the top."""
     from keyrobot.retarget.swing import swing_retreat
 
     box = BOX_0_04
@@ -203,11 +204,18 @@ def test_a_sole_rising_beside_a_box_face_is_held_back_from_it_until_above_its_to
     assert np.all(shift[rising, 0] < -0.01) and np.all(shift[:, 0] >= -(standoff - 0.005) - 1e-9)
     # no steeper than 45 degrees: never farther back than the sole has risen
     assert np.all(-shift[:, 0] <= p[:, 2] + 1e-12)
-    assert np.all(shift[times > 0.8] == 0.0)  # above the top (and past the smoothing) it is left alone
+    above_top = (times > 0.65) & (times < 0.75)  # 5-15 mm above the top: still held back
+    assert np.all(shift[above_top, 0] < -0.01)
+    assert np.all(shift[times > 1.05] == 0.0)  # the standoff above the top (and past the smoothing): let go
     # a sole that starts farther than the standoff from the face is never moved
     far = p.copy()
     far[:, 0] -= 0.03
     assert not swing_retreat(far, R, contact, patch, standoff, box, times, lead=0.1).any()
+    # landing in front of the face at 1.8 s, coming down from above the top: held back only below it
+    landing = p.copy()
+    landing[:, 2] = np.clip((1.8 - times) * 0.1, 0.0, None)
+    down = swing_retreat(landing, R, times > 1.8, patch, standoff, box, times, lead=0.1)
+    assert np.all(down[times < 1.15] == 0.0) and down[(times > 1.45) & (times < 1.55), 0].max() < -0.005
 
 
 def test_a_foot_with_its_heel_lifted_bears_on_its_toe_edge_only() -> None:
