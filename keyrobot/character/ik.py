@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from keyrobot.character.rotations import matrix_to_euler, rot_x, rot_y
+from keyrobot.character.rotations import matrix_to_euler
 
 
 class LimbSolution(NamedTuple):
@@ -72,8 +72,12 @@ def knee_angle(thigh: float, shank: float, distance: np.ndarray | float) -> np.n
     return np.pi - np.arccos(cos_g)
 
 
-def _unit(v: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
-    n = _norm(v)[..., None]
+_DOWN = np.array([0.0, 0.0, -1.0])
+
+
+def _unit(v: np.ndarray, fallback: np.ndarray | None = None, norm: np.ndarray | None = None) -> np.ndarray:
+    """v / |v| (a zero vector stays zero, or becomes ``fallback``); ``norm``: |v| when the caller has it."""
+    n = (_norm(v) if norm is None else norm)[..., None]
     out = v / np.where(n < 1e-12, 1.0, n)
     if fallback is not None:
         out = np.where(n < 1e-9, fallback, out)
@@ -106,19 +110,27 @@ def leg_ik_pose(
     knee, ank_flex, ank_inv (the ankle composes yx).
     """
     a, b = float(thigh), float(shank)
-    r = np.einsum("tji,tj->ti", R_foot, p_hip - p_ankle)  # hip seen from the foot frame
+    r = (p_hip - p_ankle)[:, None, :] @ R_foot  # hip seen from the foot frame, (T,1,3)
+    r = r[:, 0]
     d_raw = _norm(r)
     d = _clip(d_raw, abs(a - b) + 1e-9, (a + b) * (1 - 1e-12))
     r = r * (d / np.maximum(d_raw, 1e-12))[:, None]
-    k = knee_angle(a, b, d)
+    cos_g = _clip((a * a + b * b - d * d) / (2 * a * b), -1.0, 1.0)  # knee_angle's interior angle
+    k = np.pi - np.arccos(cos_g)
     inv = np.arctan2(r[:, 1], r[:, 2])
-    flex = np.arctan2(-a * np.sin(k), b + a * np.cos(k)) - np.arctan2(r[:, 0], np.hypot(r[:, 1], r[:, 2]))
-    R_thigh = (
-        R_foot @ rot_x(-inv) @ rot_y(-(flex + k))
-    )  # = R_shank @ R_y(-k), R_shank = R_foot R_x(-inv) R_y(-flex)
+    flex = np.arctan2(-a * np.sqrt(1.0 - cos_g * cos_g), b - a * cos_g) - np.arctan2(r[:, 0], np.hypot(r[:, 1], r[:, 2]))
+    # R_thigh = R_foot R_x(-inv) R_y(-(flex + k)) (= R_shank R_y(-k), R_shank = R_foot R_x(-inv) R_y(-flex))
+    R_thigh = R_foot @ _rot_xy(-inv, -(flex + k))
     hip = proximal_angles(np.swapaxes(R_pelvis, -1, -2) @ R_thigh, hip_sequence)
     angles = np.concatenate([hip, k[:, None], flex[:, None], inv[:, None]], axis=1)
     return LimbSolution(angles, np.maximum(d_raw - (a + b), 0.0))
+
+
+def _rot_xy(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``rot_x(x) @ rot_y(y)`` (T,) -> (T,3,3), written out (one array, not two and a product)."""
+    cx, sx, cy, sy = np.cos(x), np.sin(x), np.cos(y), np.sin(y)
+    zero = np.zeros_like(x)
+    return _columns(cy, zero, sy, sx * sy, cx, -sx * cy, -cx * sy, sx, cx * cy).reshape(-1, 3, 3)
 
 
 def planar_limb_ik(
@@ -144,19 +156,16 @@ def planar_limb_ik(
     dvec = p_target - p_base
     d_raw = _norm(dvec)
     d = _clip(d_raw, abs(a - b) + 1e-6, (a + b) * (1 - 1e-9))
-    n = _unit(dvec, np.array([0.0, 0.0, -1.0]))
+    n = _unit(dvec, _DOWN, d_raw)
     pole_perp = _unit(pole - _dot(pole, n) * n)
-    cos_s = _clip((a * a + d * d - b * b) / (2 * a * d), -1.0, 1.0)
+    cos_s = _clip((a * a + d * d - b * b) / (2 * a * d), -1.0, 1.0)[:, None]
     sin_s = np.sqrt(1 - cos_s**2)
-    p_mid = p_base + a * (cos_s[:, None] * n + sin_s[:, None] * pole_perp)
-    target = p_base + n * d[:, None]
-    z_p = -(p_mid - p_base) / a
-    s_dir = _unit(target - p_mid)
-    s_perp = s_dir - _dot(s_dir, z_p) * z_p
-    fallback = bend * _unit(pole_perp - _dot(pole_perp, z_p) * z_p)
-    x_p = _unit(-bend * s_perp, fallback)
-    y_p = _cross(z_p, x_p)
-    R_prox = _columns(x_p, y_p, z_p)
+    # The proximal segment's frame in the bend plane (n, pole_perp): z from the middle joint back to the base,
+    # x perpendicular to it on the side opposite ``bend`` (the distal segment's direction projected off z).
+    z_p = -(cos_s * n + sin_s * pole_perp)
+    x_p = bend * (cos_s * pole_perp - sin_s * n)
+    p_mid = p_base - a * z_p
+    R_prox = np.concatenate([x_p[:, :, None], _cross(z_p, x_p)[:, :, None], z_p[:, :, None]], axis=2)
     angles = proximal_angles(np.swapaxes(R_parent, -1, -2) @ R_prox, sequence)
     hinge = bend * knee_angle(a, b, d)
     return LimbSolution(

@@ -235,40 +235,57 @@ class Skeleton:
 
     # ------------------------------------------------------------------ kinematics
     def _prepare_tables(self) -> None:
-        """Index tables that let FK run as a few batched numpy operations."""
+        """Index tables that let FK run as a few batched numpy operations: every DOF's elementary rotation
+        written into a (J, 9) table, each joint's rotation the product of its DOFs', and the tree walked
+        level by level as 3x4 transforms times 4x4 joint transforms (rotation and offset in one product)."""
         axes = np.array(["xyz".index(a) for seg in self.segments for a in seg.order], dtype=int)
-        # Elementary rotation of each DOF = const + cos(q) * A + sin(q) * B.
         J = len(axes)
-        self._rot_const = np.zeros((J, 3, 3))
-        self._rot_cos = np.zeros((J, 3, 3))
-        self._rot_sin = np.zeros((J, 3, 3))
+        # Elementary rotation of DOF k (flattened 3x3): 1 on its axis, cos(q) at two slots, -sin/+sin at two.
+        self._rot_const = np.zeros((J, 9))
+        cos_slots, sin_slots = [], []
         for k, axis in enumerate(axes):
             i, j = [(1, 2), (2, 0), (0, 1)][axis]
-            self._rot_const[k, axis, axis] = 1.0
-            self._rot_cos[k, i, i] = self._rot_cos[k, j, j] = 1.0
-            self._rot_sin[k, i, j], self._rot_sin[k, j, i] = -1.0, 1.0
+            self._rot_const[k, 4 * axis] = 1.0
+            cos_slots += [9 * k + 4 * i, 9 * k + 4 * j]
+            sin_slots += [9 * k + 3 * i + j, 9 * k + 3 * j + i]
+        self._rot_const = self._rot_const.reshape(-1)
+        self._cos_slots, self._sin_slots = np.array(cos_slots), np.array(sin_slots)
+        self._slot_dofs = np.repeat(np.arange(J), 2)
+        self._sin_signs = np.tile([-1.0, 1.0], J)
         # per DOF count: (segment indices, (S, n) DOF columns of each in composition order)
         self._by_count = {}
         for n in (1, 2, 3):
             segs = [i for i, seg in enumerate(self.segments) if len(seg.dofs) == n]
             columns = [[self._dof_slices[i][0] + k for k in self.segments[i].permutation] for i in segs]
             self._by_count[n] = (np.array(segs, int), np.array(columns, int).reshape(len(segs), n))
-        # Tree levels: every segment of a level has its parent in an earlier level.
+        # Tree levels: every segment of a level has its parent in an earlier level. The FK keeps the segments
+        # in level order (each level one slice); ``_parent_rows`` are the parents' rows in that order.
         depth = [0] * len(self.segments)
         for i, seg in enumerate(self.segments):
             depth[i] = 0 if seg.parent < 0 else depth[seg.parent] + 1
+        by_level = sorted(range(len(self.segments)), key=lambda i: depth[i])
+        row = {seg: r for r, seg in enumerate(by_level)}
+        self._level_order = np.array(by_level, int)
+        self._segment_rows = np.array([row[i] for i in range(len(self.segments))], int)
         self._levels = []
         for level in range(1, max(depth) + 1):
-            idx = np.array([i for i in range(len(self.segments)) if depth[i] == level], int)
-            parents = np.array([self.segments[i].parent for i in idx], int)
-            self._levels.append((idx, parents, np.stack([self.segments[i].offset for i in idx])))
+            rows = [r for r, seg in enumerate(by_level) if depth[seg] == level]
+            parents = np.array([row[self.segments[by_level[r]].parent] for r in rows], int)
+            self._levels.append((slice(rows[0], rows[-1] + 1), parents))
+        # 4x4 joint transforms of the non-root segments in level order: offset column and bottom row fixed
+        self._joint_template = np.zeros((len(self.segments) - 1, 4, 4))
+        self._joint_template[:, :3, 3] = [self.segments[i].offset for i in by_level[1:]]
+        self._joint_template[:, 3, 3] = 1.0
 
     def local_rotations(self, joint_positions: np.ndarray) -> np.ndarray:
         """Joint rotations in their parent frames: (T, J) [rad] -> (T, S, 3, 3) (root = identity)."""
         q = np.asarray(joint_positions, dtype=float)
-        c, s = np.cos(q)[..., None, None], np.sin(q)[..., None, None]
-        E = self._rot_const + c * self._rot_cos + s * self._rot_sin
         T = q.shape[0]
+        E = np.empty((T, self._rot_const.size))
+        E[:] = self._rot_const
+        E[:, self._cos_slots] = np.cos(q)[:, self._slot_dofs]
+        E[:, self._sin_slots] = np.sin(q)[:, self._slot_dofs] * self._sin_signs
+        E = E.reshape(T, -1, 3, 3)
         out = np.empty((T, len(self.segments), 3, 3))
         out[:, 0] = np.eye(3)
         segs, cols = self._by_count[1]
@@ -303,16 +320,16 @@ class Skeleton:
         w-first (or (T, 3, 3) matrices). Returns positions (T, S, 3), rotations (T, S, 3, 3).
         """
         q, p, R_root = self._check(joint_positions, root_position, root_orientation)
-        local = self.local_rotations(q)
-        T, S = q.shape[0], len(self.segments)
-        pos = np.empty((T, S, 3))
-        rot = np.empty((T, S, 3, 3))
-        pos[:, 0], rot[:, 0] = p, R_root
-        for idx, parents, offsets in self._levels:
-            Rp = rot[:, parents]
-            pos[:, idx] = pos[:, parents] + np.einsum("tsij,sj->tsi", Rp, offsets)
-            rot[:, idx] = Rp @ local[:, idx]
-        return SegmentTransforms(self.segment_names, pos, rot)
+        T = q.shape[0]
+        joints = np.empty((T, *self._joint_template.shape))
+        joints[:] = self._joint_template
+        joints[:, :, :3, :3] = self.local_rotations(q)[:, self._level_order[1:]]
+        frames = np.empty((T, len(self.segments), 3, 4))  # [rotation | position], segments in level order
+        frames[:, 0, :, :3], frames[:, 0, :, 3] = R_root, p
+        for rows, parents in self._levels:
+            np.matmul(frames[:, parents], joints[:, rows.start - 1 : rows.stop - 1], out=frames[:, rows])
+        frames = frames[:, self._segment_rows]
+        return SegmentTransforms(self.segment_names, frames[..., 3], frames[..., :3])
 
     def _effector_table(self) -> dict[str, tuple[int, np.ndarray]]:
         d = self.dims
