@@ -49,6 +49,18 @@ def rot_z(angle: np.ndarray | float) -> np.ndarray:
     return axis_rotation(angle, 2)
 
 
+def rot_zy(yaw: np.ndarray | float, pitch: np.ndarray | float) -> np.ndarray:
+    """``rot_z(yaw) @ rot_y(pitch)`` written out (a heading, then a pitch: a pelvis, a planted foot); yaw and
+    pitch (...) broadcast [rad] -> (..., 3, 3). The same entries as the product, in a third of the calls."""
+    yaw, pitch = np.asarray(yaw, dtype=float), np.asarray(pitch, dtype=float)
+    cz, sz, cy, sy = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    out = np.empty((*np.broadcast_shapes(yaw.shape, pitch.shape), 3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = cz * cy, -sz, cz * sy
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = sz * cy, cz, sz * sy
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = -sy, 0.0, cy
+    return out
+
+
 def euler_to_matrix(angles: np.ndarray, order: str) -> np.ndarray:
     """Intrinsic Euler angles to matrices; angles (..., len(order)) [rad] -> (..., 3, 3)."""
     angles = np.asarray(angles, dtype=float)

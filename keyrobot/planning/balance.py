@@ -31,11 +31,11 @@ def margin(hull: np.ndarray, points: np.ndarray) -> np.ndarray:
     a, edge, normal, edge_sq = _polygon_edges(hull)
     # The outward normal of a CCW polygon's edge is (ey, -ex); signed distance to each edge line.
     rel = p[..., None, :] - a  # (..., M, 2)
-    signed = np.einsum("...mk,mk->...m", rel, normal)
+    signed = (rel * normal).sum(-1)
     inside = -np.maximum.reduce(signed, axis=-1)
-    t = np.minimum(np.maximum(np.einsum("...mk,mk->...m", rel, edge) / edge_sq, 0.0), 1.0)
+    t = np.minimum(np.maximum((rel * edge).sum(-1) / edge_sq, 0.0), 1.0)
     gap = rel - t[..., None] * edge
-    outside_dist = np.sqrt(np.minimum.reduce(np.einsum("...mk,...mk->...m", gap, gap), axis=-1))
+    outside_dist = np.sqrt(np.minimum.reduce((gap * gap).sum(-1), axis=-1))
     return np.where(inside >= 0, inside, -outside_dist)
 
 

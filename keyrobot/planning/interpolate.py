@@ -31,8 +31,7 @@ from keyrobot.character.rotations import (
     matrix_to_quat,
     quat_slerp,
     quat_to_matrix,
-    rot_y,
-    rot_z,
+    rot_zy,
     slerp_matrix,
 )
 from keyrobot.character.skeleton import Skeleton
@@ -183,7 +182,7 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             balls = held.per_frame([c.ball for c in held.contacts])
             yaws = held.per_frame([c.yaw for c in held.contacts])
             lift = np.maximum(lifts[frames], 0.0)
-            R_foot = rot_z(yaws) @ rot_y(lift)
+            R_foot = rot_zy(yaws, lift)
             ankle = balls - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
             sol = leg_ik_pose(
                 R_root[frames], root[frames] + offs[side][frames], ankle, R_foot, d.thigh, d.shank, sk.hip_sequence

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from keyrobot.character.ik import LimbSolution, leg_ik_pose
-from keyrobot.character.rotations import rot_y, rot_z
+from keyrobot.character.rotations import rot_zy
 from keyrobot.character.skeleton import Skeleton
 from keyrobot.errors import PlanningError
 from keyrobot.planning.balance import balance_target, margin, margin_bound
@@ -162,7 +162,7 @@ class PoseBuilder:
 
     def seat_root(self, c: Contact, lean: np.ndarray | float = 0.0) -> np.ndarray:
         """Pelvis root (..., 3) that puts the buttock seat point on the seat contact for a trunk lean."""
-        R = rot_z(c.yaw) @ rot_y(self.tilt_share * np.asarray(lean, float))
+        R = rot_zy(c.yaw, self.tilt_share * np.asarray(lean, float))
         return c.point - R @ self._seat_local
 
     def foot_limit(self, c: Contact, root_xy: np.ndarray, yaw: float, mode: str) -> np.ndarray:
@@ -217,7 +217,7 @@ class PoseBuilder:
         rotation and, from the same rotation, its ankle (what :meth:`ankle` gives)."""
         d = self.sk.dims
         assert c.ball is not None  # a planted foot has its ball point
-        R_foot = rot_z(np.full(len(lift), c.yaw)) @ rot_y(lift)
+        R_foot = rot_zy(c.yaw, lift)
         ankle = np.asarray(c.ball, float) - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
         return LegGoal(ankle, R_foot, -lift, np.zeros(len(lift), bool))
 
@@ -257,9 +257,11 @@ class PoseBuilder:
         return self._planted_legs(roots, R_root, offs, contacts, support)[0]
 
     def _planted_legs(self, roots: np.ndarray, R_root: np.ndarray, offs: dict[str, np.ndarray],
-                      contacts: dict[str, Contact], support: tuple[str, ...]) -> tuple[dict, dict]:  # fmt: skip
+                      contacts: dict[str, Contact], support: tuple[str, ...],
+                      solve_every: bool = False) -> tuple[dict, dict]:  # fmt: skip
         """Heel lifts (N,) and leg goals of the planted feet of N candidates: the least lift that reaches,
-        then the ankle rule below."""
+        then the ankle rule below. ``solve_every``: every planted leg's goal carries its IK solution (both
+        legs in one IK call, which the posture solve then reuses), not only the ones the ankle rule needs."""
         sk = self.sk
         lifts: dict[str, np.ndarray] = {}
         legs: dict[str, LegGoal] = {}
@@ -275,17 +277,20 @@ class PoseBuilder:
         ruled = [side for side in "lr" if f"{side}_foot" in lifts and not contacts[f"{side}_foot"].flat
                  and (f"{side}_foot" not in support or "pelvis" in support
                       or contacts[f"{side}_foot"].ref.endswith("_toe"))]  # fmt: skip
-        if not ruled:
+        solved = [side for side in "lr" if f"{side}_foot" in lifts] if solve_every else ruled
+        if not solved:
             return lifts, legs
         N = len(roots)
-        feet = [legs[f"{side}_foot"] for side in ruled]  # both feet through one IK call
-        both = leg_ik_pose(np.concatenate([R_root] * len(ruled)), np.concatenate([roots + offs[s] for s in ruled]),
+        feet = [legs[f"{side}_foot"] for side in solved]  # both feet through one IK call
+        both = leg_ik_pose(np.concatenate([R_root] * len(solved)), np.concatenate([roots + offs[s] for s in solved]),
                            np.concatenate([lg.ankle for lg in feet]), np.concatenate([lg.R_foot for lg in feet]),
                            sk.dims.thigh, sk.dims.shank, sk.hip_sequence)  # fmt: skip
-        for k, side in enumerate(ruled):
+        for k, side in enumerate(solved):
             eff = f"{side}_foot"
             rows = slice(k * N, (k + 1) * N)
             legs[eff].solution = LimbSolution(both.angles[rows], both.excess[rows])
+            if side not in ruled:
+                continue
             col = sk.joint_index(f"{side}_ank_flex")
             deficit = np.maximum(sk.lower[col] + ANKLE_SLACK - both.angles[rows, 4], 0.0)
             if np.any(deficit > 1e-4):
@@ -311,7 +316,7 @@ class PoseBuilder:
         roots, yaws, tilt, R_root, offs = self._root_frames(roots, yaw, leans, contacts)
         goal = PostureGoal(roots, yaws, tilt, (1 - self.tilt_share) * leans, R_root=R_root, hip_offsets=offs)
         if lifts is None:
-            lifts, planted = self._planted_legs(roots, R_root, offs, contacts, support)
+            lifts, planted = self._planted_legs(roots, R_root, offs, contacts, support, solve_every=True)
         else:
             planted = {eff: self._planted_leg(contacts[eff], lift) for eff, lift in lifts.items()}
         for side in "lr":

@@ -13,12 +13,13 @@ forward for balance), a free leg hangs slightly flexed.
 from __future__ import annotations
 
 import functools
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from keyrobot.character.ik import LimbSolution, leg_ik_pose, planar_limb_ik
-from keyrobot.character.rotations import rot_y, rot_z
+from keyrobot.character.rotations import rot_y, rot_z, rot_zy
 from keyrobot.character.skeleton import Skeleton
 
 SIDES = ("l", "r")
@@ -78,7 +79,7 @@ class PostureResult:
 
 def root_rotation(yaw: np.ndarray, tilt: np.ndarray) -> np.ndarray:
     """Pelvis rotation R_z(yaw) R_y(tilt): (N,) -> (N,3,3)."""
-    return rot_z(yaw) @ rot_y(tilt)
+    return rot_zy(yaw, tilt)
 
 
 def hip_offsets(skeleton: Skeleton, R_root: np.ndarray) -> dict[str, np.ndarray]:
@@ -122,7 +123,7 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
     palms = sk.effector_frames(q, goal.root, R_root, names=["l_hand", "r_hand"], transforms=tf)
     # Centre of mass: every segment from this FK, the arm segments replaced after their IK below.
     masses, com_local = sk.mass_fractions, sk.com_offsets
-    seg_com = tf.positions + np.einsum("nsij,sj->nsi", tf.rotations, com_local)
+    seg_com = tf.positions + (tf.rotations @ com_local[:, :, None])[..., 0]
     held, palm, shoulder = {}, {}, {}
     for side in SIDES:
         ag = arm_rows.get(side)
@@ -155,11 +156,11 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
         q[:, a + 4 : a + 6] = 0.0
         excess[f"{side}_arm"] = _where_rows(held[side], sol.excess[rows], 0.0)
         reach = reach_both[rows]
-        near, far = arm_band(sk, side)
+        near, far = _arm_band(sk, side)
         comfort[f"{side}_arm"] = _where_rows(held[side], np.maximum(np.maximum(reach - far, near - reach), 0), 0)
     q[:, sk.fixed] = 0.0  # the DOFs the body lacks (a robot's toes, spine, wrists) stay at zero
     worst = functools.reduce(np.maximum, excess.values()) if excess else np.zeros(N)
-    com = np.einsum("nsi,s->ni", seg_com, masses) / masses.sum()
+    com = np.matmul(masses, seg_com) / masses.sum()
     return PostureResult(q, R_root, worst, excess, comfort, com)
 
 
@@ -211,6 +212,17 @@ def _where_rows(rows: np.ndarray, a: np.ndarray, b: np.ndarray | float) -> np.nd
     if rows.all():
         return a
     return np.where(rows.reshape(rows.shape + (1,) * (np.ndim(a) - 1)), a, b)
+
+
+_ARM_BANDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _arm_band(skeleton: Skeleton, side: str) -> tuple[float, float]:
+    """:func:`arm_band`, computed once per skeleton (every posture solve asks for it)."""
+    bands = _ARM_BANDS.get(skeleton)
+    if bands is None:
+        bands = _ARM_BANDS[skeleton] = {s: arm_band(skeleton, s) for s in SIDES}
+    return bands[side]
 
 
 def arm_band(skeleton: Skeleton, side: str) -> tuple[float, float]:

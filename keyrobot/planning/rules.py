@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from keyrobot.character.rotations import rot_y, rot_z
+from keyrobot.character.rotations import rot_zy
 
 # 16-point Gauss-Legendre nodes on [0, 1] for arc lengths.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
@@ -35,7 +35,7 @@ def ankle_from_ball(ball: np.ndarray, yaw: np.ndarray | float, lift: np.ndarray 
                     ball_front: float, ankle_height: float) -> np.ndarray:  # fmt: skip
     """Ankle position (..., 3) [m] of a foot whose ball is at ``ball`` (..., 3), heading ``yaw``
     [rad], heel lifted by ``lift`` [rad] about the ball (0 = flat, > 0 = tip-toe)."""
-    R = rot_z(yaw) @ rot_y(lift)
+    R = rot_zy(yaw, lift)
     return np.asarray(ball, float) - R @ np.array([ball_front, 0.0, -ankle_height])
 
 
