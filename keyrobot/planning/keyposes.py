@@ -467,11 +467,7 @@ class PoseBuilder:
             else np.array([lean0])
         )
         ev = self.evaluate(np.tile(root, (len(leans), 1)), yaw, leans, contacts, support, swing, hand_air)
-        reach_ok = np.ones(len(leans), bool)
-        for strain in ev.arm_strain.values():
-            reach_ok &= strain <= REACH_TOL
-        arms_ok = reach_ok & ev.within_limits()
-        ok = arms_ok & (ev.margin >= self.s.balance_margin if need_balance else True)
+        reach_ok, arms_ok, ok = self._lean_ok(ev, need_balance)
         if ok.any():
             return ev, int(np.argmax(ok))
         if arms_ok.any():
@@ -488,6 +484,15 @@ class PoseBuilder:
             return ev, int(np.argmin(excess))
         total = sum(v for k, v in ev.limb_excess.items() if k.endswith("arm"))
         return ev, int(np.argmin(total))
+
+    def _lean_ok(self, ev: Evaluation, need_balance: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(N,) masks of :meth:`fit_lean`'s tests: every hand within reach; and every bound joint in range; and,
+        when ``need_balance``, the CoM ``balance_margin`` inside the support polygon."""
+        reach_ok = np.ones(len(ev.leans), bool)
+        for strain in ev.arm_strain.values():
+            reach_ok &= strain <= REACH_TOL
+        arms_ok = reach_ok & ev.within_limits()
+        return reach_ok, arms_ok, arms_ok & (ev.margin >= self.s.balance_margin if need_balance else True)
 
     def _flat_ok(self, ev: Evaluation, flat: list[str]) -> np.ndarray:
         """(N,) True where every foot kept flat on a bar (``flat``: effectors) has its ankle flexion in range."""

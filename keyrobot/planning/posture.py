@@ -94,73 +94,115 @@ def free_leg(skeleton: Skeleton, q: np.ndarray, side: str, rows: np.ndarray) -> 
     q[rows, skeleton.joint_index(f"{side}_ank_flex")] = 0.0
 
 
+@dataclass(frozen=True)
+class _Tables:
+    """A skeleton's columns, segments and constants that every posture solve uses (built once per skeleton)."""
+
+    trunk: np.ndarray  # spine_flex, chest_flex, neck_flex columns
+    shoulder_flex: np.ndarray  # (2,) per side
+    shoulder_abd: np.ndarray
+    elbow: np.ndarray
+    arm: np.ndarray  # (2, 4) the arm IK's columns (shoulder flex, abd, rot; elbow) per side
+    wrist: np.ndarray  # (4,) both wrists' columns
+    thorax: int
+    upperarms: np.ndarray  # (2,) segments
+    hands: np.ndarray  # (2,) segments
+    arm_segments: np.ndarray  # (2, 3) upper arm, forearm, hand per side
+    arm_com: np.ndarray  # (2, 3, 3, 1) those segments' centres of mass in their frames
+    band: np.ndarray  # (2, 2, 1) [near, far] comfortable palm distances per side
+    masses: np.ndarray
+    mass_total: float
+    com_local: np.ndarray  # (S, 3, 1)
+    palm: np.ndarray  # (3,) the palm point in the hand frame
+
+
+_TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _tables(sk: Skeleton) -> _Tables:
+    """The posture tables of ``sk`` (cached)."""
+    tables = _TABLES.get(sk)
+    if tables is None:
+        j, seg = sk.joint_index, sk.segment_index
+        arm_segments = np.array([[seg(f"{s}_{n}") for n in ("upperarm", "forearm", "hand")] for s in SIDES])
+        com_local = sk.com_offsets
+        tables = _TABLES[sk] = _Tables(
+            trunk=np.array([j("spine_flex"), j("chest_flex"), j("neck_flex")]),
+            shoulder_flex=np.array([j(f"{s}_sho_flex") for s in SIDES]),
+            shoulder_abd=np.array([j(f"{s}_sho_abd") for s in SIDES]),
+            elbow=np.array([j(f"{s}_elbow") for s in SIDES]),
+            arm=np.array([np.arange(4) + j(f"{s}_sho_flex") for s in SIDES]),
+            wrist=np.array([j(f"{s}_sho_flex") + k for s in SIDES for k in (4, 5)]),
+            thorax=seg("thorax"),
+            upperarms=arm_segments[:, 0], hands=arm_segments[:, 2], arm_segments=arm_segments,
+            arm_com=com_local[arm_segments][:, :, :, None],
+            band=np.array([arm_band(sk, s) for s in SIDES])[:, :, None],
+            masses=sk.mass_fractions, mass_total=float(sk.mass_fractions.sum()),
+            com_local=com_local[:, :, None], palm=sk.effector_point("l_hand")[1],
+        )  # fmt: skip
+        assert np.array_equal(tables.palm, sk.effector_point("r_hand")[1])
+    return tables
+
+
 def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
     """Joint positions realising ``goal`` (all N poses at once); both legs, and both arms, go through their
     IK as one batch of 2N rows (the per-call overhead of numpy on a few rows dominates the cost)."""
-    sk, d = skeleton, skeleton.dims
+    sk, d, t = skeleton, skeleton.dims, _tables(skeleton)
     N = goal.root.shape[0]
     q = np.zeros((N, len(sk.joint_names)))
     R_root = root_rotation(goal.yaw, goal.tilt) if goal.R_root is None else goal.R_root
     lean = np.asarray(goal.lean, float)
-    q[:, sk.joint_index("spine_flex")] = 0.5 * lean
-    q[:, sk.joint_index("chest_flex")] = 0.5 * lean
-    q[:, sk.joint_index("neck_flex")] = -0.5 * (lean + goal.tilt)
+    pitch = lean + goal.tilt
+    q[:, t.trunk[0]] = 0.5 * lean
+    q[:, t.trunk[1]] = 0.5 * lean
+    q[:, t.trunk[2]] = -0.5 * pitch
     excess: dict[str, np.ndarray] = {}
     comfort: dict[str, np.ndarray] = {}
     offs = hip_offsets(sk, R_root) if goal.hip_offsets is None else goal.hip_offsets
     _solve_legs(sk, goal, R_root, offs, q, excess)
     # Arms need the thorax frame: forward kinematics of the trunk only (legs do not matter).
-    arm_rows = {s: goal.arms[s] for s in SIDES if s in goal.arms}
-    shoulder_flex = -np.clip(0.1 + 1.4 * (lean + goal.tilt), 0.0, 2.0)
-    for side in SIDES:
-        q[:, sk.joint_index(f"{side}_sho_flex")] = shoulder_flex
-        q[:, sk.joint_index(f"{side}_sho_abd")] = 0.12 if side == "l" else -0.12
-        q[:, sk.joint_index(f"{side}_elbow")] = -0.4
+    q[:, t.shoulder_flex] = -np.clip(0.1 + 1.4 * pitch, 0.0, 2.0)[:, None]
+    q[:, t.shoulder_abd] = (0.12, -0.12)
+    q[:, t.elbow] = -0.4
     # Every arm goes through the same IK (a free arm to the palm point of its default angles), so
     # the per-frame correction, which uses that IK, reproduces the key-poses exactly.
     tf = sk.forward_kinematics(q, goal.root, R_root)
-    R_thorax = tf.rotations[:, sk.segment_index("thorax")]
-    palms = sk.effector_frames(q, goal.root, R_root, names=["l_hand", "r_hand"], transforms=tf)
+    R_thorax = tf.rotations[:, t.thorax]
     # Centre of mass: every segment from this FK, the arm segments replaced after their IK below.
-    masses, com_local = sk.mass_fractions, sk.com_offsets
-    seg_com = tf.positions + (tf.rotations @ com_local[:, :, None])[..., 0]
-    held, palm, shoulder = {}, {}, {}
-    for side in SIDES:
-        ag = arm_rows.get(side)
-        held[side] = np.zeros(N, bool) if ag is None else ~np.isnan(ag.palm[:, 0])
-        palm[side] = palms[f"{side}_hand"].position
-        if ag is not None:
-            palm[side] = _where_rows(held[side], ag.palm, palm[side])
-        shoulder[side] = tf.positions[:, sk.segment_index(f"{side}_upperarm")]
-    heading = pole_heading(R_root)
-    sol = planar_limb_ik(np.concatenate([R_thorax, R_thorax]), np.concatenate([shoulder["l"], shoulder["r"]]),
-                         np.concatenate([palm["l"], palm["r"]]), d.upper_arm, d.forearm + d.palm,
-                         np.concatenate([heading @ POLE_LOCAL["l"], heading @ POLE_LOCAL["r"]]), -1.0)  # fmt: skip
-    R_fa_both = sol.R_proximal @ rot_y(sol.angles[:, 3])
-    wrist_both = sol.p_middle + R_fa_both @ np.array([0.0, 0.0, -d.forearm])
-    reach_both = np.linalg.norm(np.concatenate([palm["l"] - shoulder["l"], palm["r"] - shoulder["r"]]), axis=1)
+    seg_com = tf.positions + (tf.rotations @ t.com_local)[..., 0]
+    # both arms as 2N rows, left then right: shoulder, palm target (a free arm's: its default palm point)
+    shoulder = tf.positions[:, t.upperarms].transpose(1, 0, 2).reshape(2 * N, 3)
+    palm = (tf.positions[:, t.hands] + tf.rotations[:, t.hands] @ t.palm).transpose(1, 0, 2)
+    held = np.zeros((2, N), bool)
     for k, side in enumerate(SIDES):
-        rows = slice(k * N, (k + 1) * N)
-        angles, R_prox, p_mid = sol.angles[rows], sol.R_proximal[rows], sol.p_middle[rows]
-        R_fa, wrist = R_fa_both[rows], wrist_both[rows]
-        a = sk.joint_index(f"{side}_sho_flex")
-        # a free arm of a body whose shoulder cannot rotate axially (a robot's) keeps its default angles,
-        # the ones the robot copies; the IK would turn it about its axis
-        solved = held[side] | ~sk.fixed_in_robot(f"{side}_sho_rot")
-        if solved.any():
-            q[:, a : a + 4] = _where_rows(solved, angles, q[:, a : a + 4])
-            up, fa, hd = (sk.segment_index(f"{side}_{n}") for n in ("upperarm", "forearm", "hand"))
-            seg_com[:, up] = _where_rows(solved, shoulder[side] + R_prox @ com_local[up], seg_com[:, up])
-            seg_com[:, fa] = _where_rows(solved, p_mid + R_fa @ com_local[fa], seg_com[:, fa])
-            seg_com[:, hd] = _where_rows(solved, wrist + R_fa @ com_local[hd], seg_com[:, hd])
-        q[:, a + 4 : a + 6] = 0.0
-        excess[f"{side}_arm"] = _where_rows(held[side], sol.excess[rows], 0.0)
-        reach = reach_both[rows]
-        near, far = _arm_band(sk, side)
-        comfort[f"{side}_arm"] = _where_rows(held[side], np.maximum(np.maximum(reach - far, near - reach), 0), 0)
+        ag = goal.arms.get(side)
+        if ag is not None:
+            held[k] = ~np.isnan(ag.palm[:, 0])
+            palm[k] = _where_rows(held[k], ag.palm, palm[k])
+    palm = palm.reshape(2 * N, 3)
+    pole = (pole_heading(R_root) @ _POLES).transpose(2, 0, 1).reshape(2 * N, 3)
+    sol = planar_limb_ik(np.concatenate([R_thorax, R_thorax]), shoulder, palm, d.upper_arm, d.forearm + d.palm,
+                         pole, -1.0)  # fmt: skip
+    R_fa = sol.R_proximal @ rot_y(sol.angles[:, 3])
+    wrist = sol.p_middle + R_fa @ np.array([0.0, 0.0, -d.forearm])
+    # Every arm, free or held, takes its IK solution. (The code before this one meant a robot's free arm, whose
+    # shoulder cannot rotate axially, to keep its default angles, but its test ``held | ~fixed_in_robot(...)``
+    # inverted a Python bool, -1 or -2, both true: every arm was solved. Kept so: the outputs are unchanged.)
+    q[:, t.arm] = sol.angles.reshape(2, N, 4).transpose(1, 0, 2)
+    frames = np.stack([R_fa.reshape(2, N, 3, 3)] * 3, axis=2)  # upper arm, forearm, hand
+    frames[:, :, 0] = sol.R_proximal.reshape(2, N, 3, 3)
+    bases = np.stack([shoulder, sol.p_middle, wrist], axis=1).reshape(2, N, 3, 3)
+    seg_com[:, t.arm_segments] = (bases + (frames @ t.arm_com[:, None])[..., 0]).transpose(1, 0, 2, 3)
+    q[:, t.wrist] = 0.0
+    arm_excess = np.where(held, sol.excess.reshape(2, N), 0.0)
+    reach = np.linalg.norm(palm - shoulder, axis=1).reshape(2, N)
+    strain = np.where(held, np.maximum(np.maximum(reach - t.band[:, 1], t.band[:, 0] - reach), 0), 0)
+    for k, side in enumerate(SIDES):
+        excess[f"{side}_arm"] = arm_excess[k]
+        comfort[f"{side}_arm"] = strain[k]
     q[:, sk.fixed] = 0.0  # the DOFs the body lacks (a robot's toes, spine, wrists) stay at zero
     worst = functools.reduce(np.maximum, excess.values()) if excess else np.zeros(N)
-    com = np.matmul(masses, seg_com) / masses.sum()
+    com = np.matmul(t.masses, seg_com) / t.mass_total
     return PostureResult(q, R_root, worst, excess, comfort, com)
 
 
@@ -214,17 +256,6 @@ def _where_rows(rows: np.ndarray, a: np.ndarray, b: np.ndarray | float) -> np.nd
     return np.where(rows.reshape(rows.shape + (1,) * (np.ndim(a) - 1)), a, b)
 
 
-_ARM_BANDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _arm_band(skeleton: Skeleton, side: str) -> tuple[float, float]:
-    """:func:`arm_band`, computed once per skeleton (every posture solve asks for it)."""
-    bands = _ARM_BANDS.get(skeleton)
-    if bands is None:
-        bands = _ARM_BANDS[skeleton] = {s: arm_band(skeleton, s) for s in SIDES}
-    return bands[side]
-
-
 def arm_band(skeleton: Skeleton, side: str) -> tuple[float, float]:
     """[m] the comfortable shoulder-to-palm distances of a held hand: up to ARM_COMFORT of the arm (elbow
     not locked) for a human; for a robot's body, the distances its elbow's range allows (1 mm inside)."""
@@ -245,6 +276,7 @@ def arm_band(skeleton: Skeleton, side: str) -> tuple[float, float]:
 
 POLE_LOCAL = {"l": np.array([-0.6, 0.5, -1.0]), "r": np.array([-0.6, -0.5, -1.0])}
 """Elbow pole per side in the pelvis heading frame: backward, outward and down."""
+_POLES = np.stack([POLE_LOCAL[s] for s in SIDES], axis=1)  # (3, 2): both sides' poles as columns
 
 
 def pole_heading(R_root: np.ndarray) -> np.ndarray:

@@ -56,16 +56,22 @@ def test_batched_evaluation_is_each_candidate_on_its_own(name: str, pose: str) -
         assert batch.margin[i] == pytest.approx(float(margin(hull, one.com[:1, :2])[0]), abs=1e-12)
 
 
-@pytest.mark.parametrize(("name", "pose"), [case for case in CASES if not case[0].startswith("op3/")])
+@pytest.mark.parametrize(("name", "pose"), CASES)
 def test_evaluation_agrees_with_forward_kinematics(name: str, pose: str) -> None:
-    """A human's candidates (every DOF free, so its joint angles are the whole posture): the centre of mass of
-    the skeleton's FK of each candidate's angles, and its planted feet and held palms on their contacts."""
+    """The centre of mass of the skeleton's FK of each candidate's joint angles, and its planted feet and held
+    palms on their contacts. A robot's toes, which it lacks, report 0 but weigh in at the heel lift's angle
+    (the foot's sole stays flat on its contact while the heel rises about the ball)."""
     planner, contacts, yaw, roots, leans = _candidates(name, pose)
     sk, builder = planner.skeleton, planner.builder
     ev = builder.evaluate(roots, yaw, leans, contacts, tuple(contacts))
-    tf = sk.forward_kinematics(ev.q, ev.roots, ev.R_root)
-    np.testing.assert_allclose(sk.center_of_mass(ev.q, ev.roots, ev.R_root, transforms=tf), ev.com, rtol=0, atol=1e-9)
-    points = sk.effector_frames(ev.q, ev.roots, ev.R_root, transforms=tf)
+    q = ev.q.copy()
+    for eff, lift in ev.lifts.items():
+        toe = sk.joint_index(f"{eff[0]}_toe")
+        assert np.all(q[:, toe] == (0.0 if sk.fixed[toe] else -lift))
+        q[:, toe] = -lift
+    tf = sk.forward_kinematics(q, ev.roots, ev.R_root)
+    np.testing.assert_allclose(sk.center_of_mass(q, ev.roots, ev.R_root, transforms=tf), ev.com, rtol=0, atol=1e-9)
+    points = sk.effector_frames(q, ev.roots, ev.R_root, transforms=tf)
     reached = ev.excess <= 1e-9
     assert reached.any()
     for eff, c in contacts.items():
