@@ -215,11 +215,16 @@ class PoseBuilder:
     def _planted_leg(self, c: Contact, lift: np.ndarray) -> LegGoal:
         """Goal of a leg whose foot stands on contact ``c`` with heel lifts ``lift`` (N,) [rad]: the foot
         rotation and, from the same rotation, its ankle (what :meth:`ankle` gives)."""
+        return self._planted_feet([c], lift[None])[0]
+
+    def _planted_feet(self, feet: list[Contact], lift: np.ndarray) -> list[LegGoal]:
+        """:meth:`_planted_leg` of F feet at once: contacts ``feet``, heel lifts ``lift`` (F, N) [rad]."""
         d = self.sk.dims
-        assert c.ball is not None  # a planted foot has its ball point
-        R_foot = rot_zy(c.yaw, lift)
-        ankle = np.asarray(c.ball, float) - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
-        return LegGoal(ankle, R_foot, -lift, np.zeros(len(lift), bool))
+        yaws = np.array([[c.yaw] for c in feet])
+        balls = np.array([c.ball for c in feet], float)[:, None, :]  # a planted foot has its ball point
+        R_foot = rot_zy(yaws, lift)
+        ankle = balls - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
+        return [LegGoal(ankle[k], R_foot[k], -lift[k], np.zeros(lift.shape[1], bool)) for k in range(len(feet))]
 
     def _root_frames(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact]):
         """(roots, yaws, tilts, pelvis rotations, hip offsets) of N candidates: a seated pelvis rolls about its
@@ -231,23 +236,27 @@ class PoseBuilder:
         R_root = root_rotation(yaws, tilt)
         return roots, yaws, tilt, R_root, hip_offsets(self.sk, R_root)
 
-    def _reach_lift(self, c: Contact, hip: np.ndarray) -> np.ndarray:
-        """(N,) [rad] the least heel lift of the foot planted on ``c`` that brings its ankle within reach of the
-        hips (N,3) (0 for a sole kept flat); the ankle rule of :meth:`evaluate` may raise it further."""
-        N = len(hip)
-        if c.flat:
-            return np.zeros(N)
-        ank = self._grid_ankles(c)  # (L,3)
-        diff = hip[:, None, :] - ank[None]
-        dist = np.sqrt(np.einsum("nlk,nlk->nl", diff, diff))
+    def _reach_lifts(self, feet: list[Contact], hips: np.ndarray) -> np.ndarray:
+        """(F, N) [rad] the least heel lift of each foot planted on ``feet`` that brings its ankle within reach of
+        its hips (F, N, 3) (0 for a sole kept flat); the ankle rule of :meth:`evaluate` may raise it further."""
+        lifts = np.zeros(hips.shape[:2])
+        bent = [k for k, c in enumerate(feet) if not c.flat]
+        if not bent:
+            return lifts
+        ank = np.stack([self._grid_ankles(feet[k]) for k in bent])  # (B, L, 3)
+        diff = hips[bent][:, :, None, :] - ank[:, None]
+        dist = np.sqrt(np.einsum("bnlk,bnlk->bnl", diff, diff))
         ok = dist <= self.reach * (1 + 1e-9)
-        first = np.where(ok.any(1), np.argmax(ok, 1), len(self._lift_grid) - 1)
-        lift = self._lift_grid[first]
+        grid = self._lift_grid
+        first = np.where(ok.any(2), np.argmax(ok, 2), len(grid) - 1)
+        lift = grid[first]
         # refine linearly between grid points so the lift is the smallest reaching one
         prev = np.maximum(first - 1, 0)
-        d0, d1 = dist[np.arange(N), prev], dist[np.arange(N), first]
+        d0 = np.take_along_axis(dist, prev[..., None], 2)[..., 0]
+        d1 = np.take_along_axis(dist, first[..., None], 2)[..., 0]
         frac = np.minimum(np.maximum((d0 - self.reach) / np.maximum(d0 - d1, 1e-12), 0.0), 1.0)
-        return np.where(first > 0, self._lift_grid[prev] + frac * (lift - self._lift_grid[prev]), 0.0)
+        lifts[bent] = np.where(first > 0, grid[prev] + frac * (lift - grid[prev]), 0.0)
+        return lifts
 
     def planted_lifts(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],
                       support: tuple[str, ...]) -> dict[str, np.ndarray]:  # fmt: skip
@@ -263,13 +272,14 @@ class PoseBuilder:
         then the ankle rule below. ``solve_every``: every planted leg's goal carries its IK solution (both
         legs in one IK call, which the posture solve then reuses), not only the ones the ankle rule needs."""
         sk = self.sk
-        lifts: dict[str, np.ndarray] = {}
-        legs: dict[str, LegGoal] = {}
-        for side in "lr":
-            eff = f"{side}_foot"
-            if eff in contacts:
-                lifts[eff] = self._reach_lift(contacts[eff], roots + offs[side])
-                legs[eff] = self._planted_leg(contacts[eff], lifts[eff])
+        planted = [f"{side}_foot" for side in "lr" if f"{side}_foot" in contacts]
+        if not planted:
+            return {}, {}
+        feet = [contacts[eff] for eff in planted]
+        hips = np.stack([roots + offs[eff[0]] for eff in planted])  # (F, N, 3)
+        reach_lifts = self._reach_lifts(feet, hips)
+        lifts: dict[str, np.ndarray] = dict(zip(planted, reach_lifts, strict=True))
+        legs: dict[str, LegGoal] = dict(zip(planted, self._planted_feet(feet, reach_lifts), strict=True))
         # Our rule: a planted foot whose ankle would dorsiflex past its limit lifts its heel (about the
         # ball) by the excess, the way a person rises on the toes rather than over-bend the ankle, when
         # that does not shrink the polygon the balance relies on: the foot is not in ``support``, the
@@ -281,9 +291,10 @@ class PoseBuilder:
         if not solved:
             return lifts, legs
         N = len(roots)
-        feet = [legs[f"{side}_foot"] for side in solved]  # both feet through one IK call
-        both = leg_ik_pose(np.concatenate([R_root] * len(solved)), np.concatenate([roots + offs[s] for s in solved]),
-                           np.concatenate([lg.ankle for lg in feet]), np.concatenate([lg.R_foot for lg in feet]),
+        goals = [legs[f"{side}_foot"] for side in solved]  # both feet through one IK call
+        both = leg_ik_pose(np.concatenate([R_root] * len(solved)),
+                           np.concatenate([hips[planted.index(f"{s}_foot")] for s in solved]),
+                           np.concatenate([lg.ankle for lg in goals]), np.concatenate([lg.R_foot for lg in goals]),
                            sk.dims.thigh, sk.dims.shank, sk.hip_sequence)  # fmt: skip
         for k, side in enumerate(solved):
             eff = f"{side}_foot"
@@ -318,23 +329,24 @@ class PoseBuilder:
         if lifts is None:
             lifts, planted = self._planted_legs(roots, R_root, offs, contacts, support, solve_every=True)
         else:
-            planted = {eff: self._planted_leg(contacts[eff], lift) for eff, lift in lifts.items()}
+            feet = [contacts[eff] for eff in lifts]
+            planted = dict(zip(lifts, self._planted_feet(feet, np.stack(list(lifts.values()))), strict=True)) if feet else {}
         for side in "lr":
             eff = f"{side}_foot"
             if eff in contacts:
                 goal.legs[side] = planted[eff]
             elif eff in swing:
                 sw = swing[eff]
-                goal.legs[side] = LegGoal(np.tile(sw.ankle, (N, 1)), np.tile(sw.R_foot, (N, 1, 1)), np.zeros(N),
-                                          np.full(N, sw.planar))  # fmt: skip
+                goal.legs[side] = LegGoal(np.broadcast_to(sw.ankle, (N, 3)), np.broadcast_to(sw.R_foot, (N, 3, 3)),
+                                          np.zeros(N), np.full(N, sw.planar))  # fmt: skip
             else:
-                goal.legs[side] = LegGoal(np.full((N, 3), np.nan), np.tile(np.eye(3), (N, 1, 1)), np.zeros(N),
+                goal.legs[side] = LegGoal(np.full((N, 3), np.nan), np.broadcast_to(np.eye(3), (N, 3, 3)), np.zeros(N),
                                           np.zeros(N, bool))  # fmt: skip
         for side in "lr":
             eff = f"{side}_hand"
             palm = contacts[eff].point if eff in contacts else hand_air.get(eff)
             if palm is not None:
-                goal.arms[side] = ArmGoal(np.tile(palm, (N, 1)))
+                goal.arms[side] = ArmGoal(np.broadcast_to(palm, (N, 3)))
         res = solve_posture(sk, goal)
         com = res.com
         lift_now = {e: float(v[0]) for e, v in lifts.items()}
