@@ -142,6 +142,8 @@ def _valid_matrix_to_quat(m: np.ndarray) -> np.ndarray:
     q = np.empty((len(m), 4))  # x, y, z, w
     for c in range(4):
         rows = choice == c
+        if not rows.any():  # (few matrices, usually one or two of the four cases)
+            continue
         ms, tr = m[rows], trace[rows]
         if c < 3:
             i, j, k = c, (c + 1) % 3, (c + 2) % 3

@@ -107,6 +107,24 @@ def bezier_derivative(P: np.ndarray, s: np.ndarray | float) -> np.ndarray:
     return 3 * (u * u * (P[1] - P[0]) + 2 * u * s * (P[2] - P[1]) + s * s * (P[3] - P[2]))
 
 
+def _real_roots(a2: float, a1: float, a0: float) -> list[float]:
+    """The non-zero real roots of ``a2 s^2 + a1 s + a0`` that ``np.roots`` reports (a complex pair counts when its
+    imaginary part is below 1e-12), in closed form: np.roots takes the eigenvalues of the companion matrix, about
+    0.3 ms a call."""
+    a2, a1, a0 = float(a2), float(a1), float(a0)
+    if a2 != 0.0 and a0 != 0.0:
+        disc = a1 * a1 - 4.0 * a2 * a0
+        if abs(disc) <= 1e-6 * max(a1 * a1, 4.0 * abs(a2 * a0)):  # (nearly) a double root: real or a complex pair
+            return [float(r.real) for r in np.roots([a2, a1, a0]) if abs(r.imag) < 1e-12]  # is np.roots's call
+        if disc < 0.0:
+            return []
+        half = -0.5 * (a1 + np.copysign(np.sqrt(disc), a1))  # no cancellation between a1 and the root
+        return [half / a2, a0 / half]
+    if a2 != 0.0:  # a0 == 0: the roots -a1/a2 and 0
+        return [-a1 / a2] if a1 != 0.0 else []
+    return [-a0 / a1] if a1 != 0.0 and a0 != 0.0 else []
+
+
 def bezier_extreme(P: np.ndarray) -> float:
     """Parameter s* of the extreme point: the highest point (max z) of the curve.
 
@@ -117,10 +135,8 @@ def bezier_extreme(P: np.ndarray) -> float:
     # dz/ds = 3[(a) u^2 + 2 (b) u s + (c) s^2] with a = z1-z0, b = z2-z1, c = z3-z2.
     a, b, c = z[1] - z[0], z[2] - z[1], z[3] - z[2]
     # In powers of s: (a - 2b + c) s^2 + 2(b - a) s + a
-    roots = (
-        np.roots([a - 2 * b + c, 2 * (b - a), a]) if abs(a - 2 * b + c) + abs(b - a) > 1e-15 else np.array([])
-    )
-    cands = [float(r.real) for r in np.atleast_1d(roots) if abs(r.imag) < 1e-12 and 1e-9 < r.real < 1 - 1e-9]
+    roots = _real_roots(a - 2 * b + c, 2 * (b - a), a) if abs(a - 2 * b + c) + abs(b - a) > 1e-15 else []
+    cands = [r for r in roots if 1e-9 < r < 1 - 1e-9]
     best, best_z = None, -np.inf
     for s in cands:
         zs = float(bezier(P, s)[2])

@@ -102,3 +102,21 @@ def test_knee_angle_three_lengths():
     assert knee_angle(0.42, 0.42, 0.84) == pytest.approx(0.0)
     # Thigh 0.4, shank 0.4, hip-ankle 0.4 * sqrt(2): a right angle at the knee.
     assert knee_angle(0.4, 0.4, 0.4 * np.sqrt(2)) == pytest.approx(np.pi / 2)
+
+
+def test_closed_form_roots_are_those_of_np_roots() -> None:
+    """bezier_extreme's quadratic roots in (0, 1), in closed form, are the real roots np.roots reports (near a
+    double root, where rounding decides between a real pair and a complex one, it asks np.roots itself)."""
+    from keyrobot.planning.rules import _real_roots
+
+    rng = np.random.default_rng(7)
+    for k in range(3000):
+        a2, a1, a0 = rng.normal(size=3) * rng.choice([1.0, 1e-3, 1e-8], 3)
+        if k % 5 == 0:  # a (nearly) double root
+            a1 = float(np.sign(a1) * 2 * np.sqrt(abs(a2 * a0)) * (1 + rng.normal() * 1e-9)) * (a2 * a0 > 0) or a1
+        if k % 7 == 0:
+            a0 = 0.0
+        expected = sorted(float(r.real) for r in np.roots([a2, a1, a0]) if abs(r.imag) < 1e-12 and 1e-9 < r.real < 1 - 1e-9)
+        found = sorted(r for r in _real_roots(a2, a1, a0) if 1e-9 < r < 1 - 1e-9)
+        assert len(found) == len(expected)
+        np.testing.assert_allclose(found, expected, rtol=0, atol=1e-12)
