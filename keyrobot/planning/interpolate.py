@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
+from scipy.interpolate import PchipInterpolator
 
 from keyrobot.character.ik import leg_ik_pose, planar_limb_ik
 from keyrobot.character.rotations import (
@@ -92,7 +92,23 @@ def swing_parameter(t_key: np.ndarray, s_ext: float, t: np.ndarray) -> np.ndarra
     t0, t1, t2 = (float(v) for v in t_key)
     m1, m2 = s_ext / max(t1 - t0, 1e-9), (1 - s_ext) / max(t2 - t1, 1e-9)
     mid = 0.0 if m1 * m2 <= 0 else 2 * m1 * m2 / (m1 + m2)
-    return np.clip(CubicHermiteSpline([t0, t1, t2], [0.0, s_ext, 1.0], [0.0, mid, 0.0])(t), 0.0, 1.0)
+    return np.clip(_hermite([t0, t1, t2], [0.0, s_ext, 1.0], [0.0, mid, 0.0], t), 0.0, 1.0)
+
+
+def _hermite(x: list[float], y: list[float], dydx: list[float], t: np.ndarray) -> np.ndarray:
+    """``scipy.interpolate.CubicHermiteSpline(x, y, dydx)(t)`` with its coefficients and its sum of powers
+    (extrapolating past the ends), without its construction (~0.5 ms, asked once per swing)."""
+    x, y, dydx = (np.asarray(v, float) for v in (x, y, dydx))
+    dx = np.diff(x)
+    if not np.all(dx > 0):
+        raise ValueError("`x` must be strictly increasing sequence.")
+    slope = np.diff(y) / dx
+    tt = (dydx[:-1] + dydx[1:] - 2 * slope) / dx
+    c3, c2, c1, c0 = tt / dx, (slope - dydx[:-1]) / dx - tt, dydx[:-1], y[:-1]  # of s^3, s^2, s, 1
+    k = np.clip(np.searchsorted(x, t, side="right") - 1, 0, len(dx) - 1)
+    s = np.asarray(t, float) - x[k]
+    s2 = s * s
+    return c0[k] + c1[k] * s + c2[k] * s2 + c3[k] * (s2 * s)
 
 
 def trunk_frames(sk: Skeleton, q: np.ndarray, root: np.ndarray, R_root: np.ndarray):

@@ -122,7 +122,7 @@ class Planner:
         stance = current.contacts
 
         def unload(ch: Change) -> float:
-            hull = support_polygon([c for e, c in stance.items() if e != ch.effector], self.skeleton, {})
+            hull = self.builder.hull(stance, tuple(e for e in stance if e != ch.effector), {})
             return float(margin(hull, current.com[:2])) if len(hull) else -np.inf
 
         first = [ch for ch in changes if ch.effector == "pelvis" and ch.old is not None]

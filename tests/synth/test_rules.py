@@ -120,3 +120,20 @@ def test_closed_form_roots_are_those_of_np_roots() -> None:
         found = sorted(r for r in _real_roots(a2, a1, a0) if 1e-9 < r < 1 - 1e-9)
         assert len(found) == len(expected)
         np.testing.assert_allclose(found, expected, rtol=0, atol=1e-12)
+
+
+def test_swing_parameter_curve_is_scipys_cubic_hermite() -> None:
+    """The swing parameter's cubic Hermite (written out) gives scipy's CubicHermiteSpline values, inside the
+    key times and extrapolated past them."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    from keyrobot.planning.interpolate import _hermite
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        x = np.cumsum(rng.uniform(0.05, 2.0, 3))
+        y, slopes = [0.0, rng.uniform(0.1, 0.9), 1.0], [0.0, rng.uniform(0.0, 3.0), 0.0]
+        t = np.concatenate([np.linspace(x[0] - 0.1, x[2] + 0.1, 57), x])
+        np.testing.assert_allclose(_hermite(list(x), y, slopes, t), CubicHermiteSpline(x, y, slopes)(t), rtol=0, atol=1e-15)
+    with pytest.raises(ValueError):
+        _hermite([0.0, 1.0, 1.0], [0.0, 0.5, 1.0], [0.0, 1.0, 0.0], np.zeros(1))
