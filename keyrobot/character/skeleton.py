@@ -236,36 +236,42 @@ class Skeleton:
     # ------------------------------------------------------------------ kinematics
     def _prepare_tables(self) -> None:
         """Index tables that let FK run as a few batched numpy operations: every DOF's elementary rotation
-        written into a (J, 9) table, each joint's rotation the product of its DOFs', and the tree walked
-        level by level as 3x4 transforms times 4x4 joint transforms (rotation and offset in one product)."""
-        axes = np.array(["xyz".index(a) for seg in self.segments for a in seg.order], dtype=int)
-        J = len(axes)
-        # Elementary rotation of DOF k (flattened 3x3): 1 on its axis, cos(q) at two slots, -sin/+sin at two.
-        self._rot_const = np.zeros((J, 9))
-        cos_slots, sin_slots = [], []
-        for k, axis in enumerate(axes):
-            i, j = [(1, 2), (2, 0), (0, 1)][axis]
-            self._rot_const[k, 4 * axis] = 1.0
-            cos_slots += [9 * k + 4 * i, 9 * k + 4 * j]
-            sin_slots += [9 * k + 3 * i + j, 9 * k + 3 * j + i]
-        self._rot_const = self._rot_const.reshape(-1)
-        self._cos_slots, self._sin_slots = np.array(cos_slots), np.array(sin_slots)
-        self._slot_dofs = np.repeat(np.arange(J), 2)
-        self._sin_signs = np.tile([-1.0, 1.0], J)
-        # per DOF count: (segment indices, (S, n) DOF columns of each in composition order)
-        self._by_count = {}
-        for n in (1, 2, 3):
-            segs = [i for i, seg in enumerate(self.segments) if len(seg.dofs) == n]
-            columns = [[self._dof_slices[i][0] + k for k in self.segments[i].permutation] for i in segs]
-            self._by_count[n] = (np.array(segs, int), np.array(columns, int).reshape(len(segs), n))
-        # Tree levels: every segment of a level has its parent in an earlier level. The FK keeps the segments
-        # in level order (each level one slice); ``_parent_rows`` are the parents' rows in that order.
+        written into one table, each joint's rotation the product of its DOFs', and the tree walked level by
+        level as 3x4 transforms times 4x4 joint transforms (rotation and offset in one product).
+
+        The table's rows are in *slot order*: the joints grouped by DOF count, and within a group of joints with
+        n DOFs, n blocks (every joint's first DOF in composition order, then every second, ...), so that each
+        group's rotations are products of slices."""
         depth = [0] * len(self.segments)
         for i, seg in enumerate(self.segments):
             depth[i] = 0 if seg.parent < 0 else depth[seg.parent] + 1
         by_level = sorted(range(len(self.segments)), key=lambda i: depth[i])
         row = {seg: r for r, seg in enumerate(by_level)}
-        self._level_order = np.array(by_level, int)
+        slots: list[int] = []  # the DOF column of each slot
+        self._groups = []  # (first slot, joints in the group, DOFs per joint, their segments, their level rows)
+        for n in (3, 2, 1):
+            segs = [i for i, seg in enumerate(self.segments) if len(seg.dofs) == n]
+            if not segs:
+                continue
+            self._groups.append((len(slots), len(segs), n, np.array(segs), np.array([row[i] - 1 for i in segs])))
+            for k in range(n):
+                slots += [self._dof_slices[i][0] + self.segments[i].permutation[k] for i in segs]
+        axes = ["xyz".index(a) for seg in self.segments for a in seg.order]
+        # Elementary rotation of each slot (flattened 3x3): 1 on its axis, cos(q) at two entries, -sin/+sin at two.
+        self._rot_const = np.zeros((len(slots), 9))
+        cos_entries, sin_entries = [], []
+        for k, dof in enumerate(slots):
+            axis = axes[dof]
+            i, j = [(1, 2), (2, 0), (0, 1)][axis]
+            self._rot_const[k, 4 * axis] = 1.0
+            cos_entries += [9 * k + 4 * i, 9 * k + 4 * j]
+            sin_entries += [9 * k + 3 * i + j, 9 * k + 3 * j + i]
+        self._rot_const = self._rot_const.reshape(-1)
+        self._cos_entries, self._sin_entries = np.array(cos_entries), np.array(sin_entries)
+        self._entry_dofs = np.repeat(np.array(slots, int), 2)
+        self._sin_signs = np.tile([-1.0, 1.0], len(slots))
+        # Tree levels: every segment of a level has its parent in an earlier level. The FK keeps the segments
+        # in level order (each level one slice), with the parents' rows in that order.
         self._segment_rows = np.array([row[i] for i in range(len(self.segments))], int)
         self._levels = []
         for level in range(1, max(depth) + 1):
@@ -277,28 +283,37 @@ class Skeleton:
         self._joint_template[:, :3, 3] = [self.segments[i].offset for i in by_level[1:]]
         self._joint_template[:, 3, 3] = 1.0
 
-    def local_rotations(self, joint_positions: np.ndarray) -> np.ndarray:
-        """Joint rotations in their parent frames: (T, J) [rad] -> (T, S, 3, 3) (root = identity)."""
-        q = np.asarray(joint_positions, dtype=float)
+    def _joint_rotations(self, q: np.ndarray):
+        """Per group of joints with the same DOF count: (segments, level rows, rotations (T, n, 3, 3)) of q (T, J)."""
         T = q.shape[0]
         E = np.empty((T, self._rot_const.size))
         E[:] = self._rot_const
-        E[:, self._cos_slots] = np.cos(q)[:, self._slot_dofs]
-        E[:, self._sin_slots] = np.sin(q)[:, self._slot_dofs] * self._sin_signs
+        E[:, self._cos_entries] = np.cos(q)[:, self._entry_dofs]
+        E[:, self._sin_entries] = np.sin(q)[:, self._entry_dofs] * self._sin_signs
         E = E.reshape(T, -1, 3, 3)
-        out = np.empty((T, len(self.segments), 3, 3))
+        out = []
+        for first, count, n, segs, rows in self._groups:
+            R = E[:, first : first + count]
+            for k in range(1, n):
+                R = R @ E[:, first + k * count : first + (k + 1) * count]
+            out.append((segs, rows, R))
+        return out
+
+    def local_rotations(self, joint_positions: np.ndarray) -> np.ndarray:
+        """Joint rotations in their parent frames: (T, J) [rad] -> (T, S, 3, 3) (root = identity)."""
+        q = np.asarray(joint_positions, dtype=float)
+        out = np.empty((q.shape[0], len(self.segments), 3, 3))
         out[:, 0] = np.eye(3)
-        segs, cols = self._by_count[1]
-        out[:, segs] = E[:, cols[:, 0]]
-        segs, cols = self._by_count[2]
-        out[:, segs] = E[:, cols[:, 0]] @ E[:, cols[:, 1]]
-        segs, cols = self._by_count[3]
-        out[:, segs] = E[:, cols[:, 0]] @ E[:, cols[:, 1]] @ E[:, cols[:, 2]]
+        for segs, _, R in self._joint_rotations(q):
+            out[:, segs] = R
         return out
 
     def _check(self, joint_positions, root_position, root_orientation):
-        q = np.atleast_2d(np.asarray(joint_positions, dtype=float))
-        p = np.atleast_2d(np.asarray(root_position, dtype=float))
+        q, p = joint_positions, root_position
+        if not (isinstance(q, np.ndarray) and q.ndim == 2 and q.dtype == float):  # (the planner's own arrays)
+            q = np.atleast_2d(np.asarray(q, dtype=float))
+        if not (isinstance(p, np.ndarray) and p.ndim == 2 and p.dtype == float):
+            p = np.atleast_2d(np.asarray(p, dtype=float))
         r = np.asarray(root_orientation, dtype=float)
         R = r.reshape(-1, 3, 3) if r.shape[-2:] == (3, 3) else quat_to_matrix(np.atleast_2d(r))
         if q.shape[1] != len(self.joint_names):
@@ -323,7 +338,8 @@ class Skeleton:
         T = q.shape[0]
         joints = np.empty((T, *self._joint_template.shape))
         joints[:] = self._joint_template
-        joints[:, :, :3, :3] = self.local_rotations(q)[:, self._level_order[1:]]
+        for _, rows, R in self._joint_rotations(q):
+            joints[:, rows, :3, :3] = R
         frames = np.empty((T, len(self.segments), 3, 4))  # [rotation | position], segments in level order
         frames[:, 0, :, :3], frames[:, 0, :, 3] = R_root, p
         for rows, parents in self._levels:
