@@ -129,8 +129,11 @@ def leg_ik_pose(
 def _rot_xy(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """``rot_x(x) @ rot_y(y)`` (T,) -> (T,3,3), written out (one array, not two and a product)."""
     cx, sx, cy, sy = np.cos(x), np.sin(x), np.cos(y), np.sin(y)
-    zero = np.zeros_like(x)
-    return _columns(cy, zero, sy, sx * sy, cx, -sx * cy, -cx * sy, sx, cx * cy).reshape(-1, 3, 3)
+    out = np.empty((len(x), 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = cy, 0.0, sy
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = sx * sy, cx, -sx * cy
+    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = -cx * sy, sx, cx * cy
+    return out
 
 
 def planar_limb_ik(

@@ -11,6 +11,8 @@ new x, then about the new z). This is also how BVH reads its channel lists.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -70,6 +72,17 @@ def euler_to_matrix(angles: np.ndarray, order: str) -> np.ndarray:
     return out
 
 
+@functools.cache
+def _euler_axes(order: str) -> tuple[int, int, int, float]:
+    """(i, j, k, sign) of an intrinsic Euler order: its axes completed to three, and +1 for a cyclic order."""
+    axes = [_AXIS[c] for c in order]
+    for c in range(3):
+        if c not in axes:
+            axes.append(c)
+    i, j, k = axes
+    return i, j, k, 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
+
+
 def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
     """Intrinsic Euler angles of rotation matrices; R (..., 3, 3) -> (..., len(order)) [rad].
 
@@ -79,12 +92,7 @@ def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
     order lies in [-pi/2, pi/2].
     """
     R = np.asarray(R, dtype=float)
-    axes = [_AXIS[c] for c in order]
-    for c in range(3):
-        if c not in axes:
-            axes.append(c)
-    i, j, k = axes
-    sign = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
+    i, j, k, sign = _euler_axes(order)
     b = np.arcsin(np.minimum(np.maximum(sign * R[..., i, k], -1.0), 1.0))
     a = np.arctan2(-sign * R[..., j, k], R[..., k, k])
     c = np.arctan2(-sign * R[..., i, j], R[..., i, i])

@@ -85,12 +85,29 @@ def centroid(hull: np.ndarray) -> np.ndarray:
     return np.array([np.sum((x + xs) * c), np.sum((y + ys) * c)]) / (6 * area)
 
 
+_CENTROIDS: dict[tuple, tuple[np.ndarray, float]] = {}
+"""Centroid and its margin of the polygons already seen, by their vertices (like ``_EDGES``)."""
+
+
+def _centroid_margin(hull: np.ndarray) -> tuple[np.ndarray, float]:
+    """(centroid (2,), its margin) of a polygon, computed once per polygon."""
+    key = (hull.shape, hull.dtype.str, hull.tobytes())
+    hit = _CENTROIDS.get(key)
+    if hit is None:
+        c = centroid(hull)
+        hit = (c, float(margin(hull, c)))
+        if len(_CENTROIDS) > 1024:
+            _CENTROIDS.clear()
+        _CENTROIDS[key] = hit
+    return hit[0].copy(), hit[1]
+
+
 def balance_target(hull: np.ndarray, point: np.ndarray, required: float) -> np.ndarray:
     """The point (2,) nearest ``point`` on the way to the centroid whose margin reaches ``required``
     (or the centroid's own margin when the polygon is too small)."""
     p = np.asarray(point, float)[:2]
-    c = centroid(hull)
-    need = min(required, float(margin(hull, c)))
+    c, deepest = _centroid_margin(hull)
+    need = min(required, deepest)
     if margin(hull, p) >= need:
         return p
     ts = np.linspace(0.0, 1.0, 65)
