@@ -66,8 +66,10 @@ def rot_zy(yaw: np.ndarray | float, pitch: np.ndarray | float) -> np.ndarray:
 def euler_to_matrix(angles: np.ndarray, order: str) -> np.ndarray:
     """Intrinsic Euler angles to matrices; angles (..., len(order)) [rad] -> (..., 3, 3)."""
     angles = np.asarray(angles, dtype=float)
-    out = np.broadcast_to(np.eye(3), (*angles.shape[:-1], 3, 3)).copy()
-    for k, name in enumerate(order):
+    if not order:
+        return np.broadcast_to(np.eye(3), (*angles.shape[:-1], 3, 3)).copy()
+    out = axis_rotation(angles[..., 0], _AXIS[order[0]])  # (the identity's product with it, exactly)
+    for k, name in enumerate(order[1:], start=1):
         out = out @ axis_rotation(angles[..., k], _AXIS[name])
     return out
 
@@ -200,13 +202,15 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndar
     w0 = np.where(small, 1 - t, np.sin((1 - t) * theta) / sin_theta)
     w1 = np.where(small, t, np.sin(t * theta) / sin_theta)
     q = w0 * q0 + w1 * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return q / np.sqrt(np.add.reduce(q * q, axis=-1, keepdims=True))  # np.linalg.norm's arithmetic
 
 
 def slerp_matrix(R0: np.ndarray, R1: np.ndarray, t: np.ndarray | float) -> np.ndarray:
     """Slerp between rotation matrices (..., 3, 3) at t (...) -> (..., 3, 3); the ends broadcast against ``t``,
     so pass fixed ends as single (3, 3) matrices (each is converted to a quaternion once)."""
-    ends = matrix_to_quat(np.stack(np.broadcast_arrays(R0, R1)), orthonormal=True)
+    R0, R1 = np.asarray(R0, float), np.asarray(R1, float)
+    pair = np.stack([R0, R1]) if R0.shape == R1.shape else np.stack(np.broadcast_arrays(R0, R1))
+    ends = matrix_to_quat(pair, orthonormal=True)
     return quat_to_matrix(quat_slerp(ends[0], ends[1], t))
 
 

@@ -86,6 +86,17 @@ def _swings(keyposes: list[KeyPose], key_frames: np.ndarray, effector: str):
     return out
 
 
+def _unwrap_columns(q: np.ndarray) -> np.ndarray:
+    """``np.unwrap(q, axis=0)``, run only on the columns that step by pi or more somewhere (unwrap leaves the
+    others as they are, and over thousands of frames its passes over every column are most of its cost)."""
+    jumps = ~(np.abs(np.diff(q, axis=0)).max(axis=0, initial=0.0) < np.pi)  # (NaN steps count: unwrap spreads them)
+    if not jumps.any():
+        return q
+    out = q.copy()
+    out[:, jumps] = np.unwrap(q[:, jumps], axis=0)
+    return out
+
+
 def swing_parameter(t_key: np.ndarray, s_ext: float, t: np.ndarray) -> np.ndarray:
     """Curve parameter s(t) through (t0, 0), (t1, s_ext), (t2, 1): monotone cubic Hermite, zero speed at
     both ends (the swing starts and lands softly), harmonic-mean slope at the transit."""
@@ -260,7 +271,7 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             q[held, a : a + 4] = sol.angles
             q[held, a + 4 : a + 6] = 0.0
 
-    q = np.unwrap(q, axis=0)  # analytic IK answers in (-pi, pi]: keep every joint continuous
+    q = _unwrap_columns(q)  # analytic IK answers in (-pi, pi]: keep every joint continuous
     q[:, sk.fixed] = 0.0  # the DOFs the body lacks stay at zero
 
     # Contact table.

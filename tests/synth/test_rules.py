@@ -137,3 +137,18 @@ def test_swing_parameter_curve_is_scipys_cubic_hermite() -> None:
         np.testing.assert_allclose(_hermite(list(x), y, slopes, t), CubicHermiteSpline(x, y, slopes)(t), rtol=0, atol=1e-15)
     with pytest.raises(ValueError):
         _hermite([0.0, 1.0, 1.0], [0.0, 0.5, 1.0], [0.0, 1.0, 0.0], np.zeros(1))
+
+
+def test_unwrapping_only_the_columns_that_jump_is_np_unwrap() -> None:
+    """The interpolation unwraps only the joint columns that step by pi or more: the same array as np.unwrap."""
+    from keyrobot.planning.interpolate import _unwrap_columns
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        q = np.angle(np.exp(1j * np.cumsum(rng.normal(size=(300, 7)) * rng.choice([0.1, 1.0, 3.0], 7), axis=0)))
+        q[:, 2] = np.pi * np.sign(rng.normal(size=300))  # steps of exactly 2 pi
+        q[:, 4] = 0.1 * rng.normal(size=300)  # never jumps
+        np.testing.assert_array_equal(_unwrap_columns(q), np.unwrap(q, axis=0))
+    with_nan = np.zeros((5, 2))
+    with_nan[2, 1] = np.nan
+    np.testing.assert_array_equal(_unwrap_columns(with_nan), np.unwrap(with_nan, axis=0))
