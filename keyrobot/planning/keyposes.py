@@ -249,13 +249,16 @@ class PoseBuilder:
         ok = dist <= self.reach * (1 + 1e-9)
         grid = self._lift_grid
         first = np.where(ok.any(2), np.argmax(ok, 2), len(grid) - 1)
+        lifted = first > 0
+        if not lifted.any():  # every flat foot reaches (the usual case): no lift to refine
+            return lifts
         lift = grid[first]
         # refine linearly between grid points so the lift is the smallest reaching one
         prev = np.maximum(first - 1, 0)
-        d0 = np.take_along_axis(dist, prev[..., None], 2)[..., 0]
-        d1 = np.take_along_axis(dist, first[..., None], 2)[..., 0]
+        feet_rows, candidates = np.arange(len(bent))[:, None], np.arange(hips.shape[1])
+        d0, d1 = dist[feet_rows, candidates, prev], dist[feet_rows, candidates, first]
         frac = np.minimum(np.maximum((d0 - self.reach) / np.maximum(d0 - d1, 1e-12), 0.0), 1.0)
-        lifts[bent] = np.where(first > 0, grid[prev] + frac * (lift - grid[prev]), 0.0)
+        lifts[bent] = np.where(lifted, grid[prev] + frac * (lift - grid[prev]), 0.0)
         return lifts
 
     def planted_lifts(self, roots: np.ndarray, yaw: float, leans: np.ndarray, contacts: dict[str, Contact],

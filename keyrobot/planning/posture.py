@@ -224,7 +224,8 @@ def _solve_legs(sk: Skeleton, goal: PostureGoal, R_root: np.ndarray, offs: dict[
         hip = goal.root + offs[side]
         reuse = lg.solution is not None and not free.any()
         legs[side] = (lg, free, ankle, hip, lg.solution if reuse else None)
-    todo = [side for side, leg in legs.items() if leg[4] is None]
+    # a leg swinging in its plane on every row takes the planar solution only: its 6-DOF one is not needed
+    todo = [side for side, leg in legs.items() if leg[4] is None and not leg[0].planar.all()]
     if todo:
         six = leg_ik_pose(np.concatenate([R_root] * len(todo)), np.concatenate([legs[s][3] for s in todo]),
                           np.concatenate([legs[s][2] for s in todo]), np.concatenate([legs[s][0].R_foot for s in todo]),
@@ -233,13 +234,17 @@ def _solve_legs(sk: Skeleton, goal: PostureGoal, R_root: np.ndarray, offs: dict[
             rows = slice(k * N, (k + 1) * N)
             legs[side] = (*legs[side][:4], LimbSolution(six.angles[rows], six.excess[rows]))
     for side, (lg, free, ankle, hip, six) in legs.items():
-        angles, leg_excess = six.angles, six.excess
         if lg.planar.any():
             pole = lg.R_foot[:, :, 0] * np.array([1.0, 1.0, 0.0])
             planar = planar_limb_ik(R_root, hip, ankle, d.thigh, d.shank, pole, 1.0, sk.hip_sequence)
             flat = np.concatenate([planar.angles, np.zeros((N, 2))], 1)
-            angles = np.where(lg.planar[:, None], flat, angles)
-            leg_excess = np.where(lg.planar, planar.excess, leg_excess)
+            if six is None:  # planar on every row
+                angles, leg_excess = flat, planar.excess
+            else:
+                angles = np.where(lg.planar[:, None], flat, six.angles)
+                leg_excess = np.where(lg.planar, planar.excess, six.excess)
+        else:
+            angles, leg_excess = six.angles, six.excess
         a = sk.joint_index(f"{side}_hip_flex")
         q[:, a : a + 6] = angles
         q[:, sk.joint_index(f"{side}_toe")] = np.where(lg.planar, 0.0, lg.toe)
