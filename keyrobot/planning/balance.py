@@ -33,6 +33,8 @@ def margin(hull: np.ndarray, points: np.ndarray) -> np.ndarray:
     rel = p[..., None, :] - a  # (..., M, 2)
     signed = (rel * normal).sum(-1)
     inside = -np.maximum.reduce(signed, axis=-1)
+    if np.all(inside >= 0):  # every point inside (the usual case for a search's candidates): no outside distance
+        return inside
     t = np.minimum(np.maximum((rel * edge).sum(-1) / edge_sq, 0.0), 1.0)
     gap = rel - t[..., None] * edge
     outside_dist = np.sqrt(np.minimum.reduce((gap * gap).sum(-1), axis=-1))
