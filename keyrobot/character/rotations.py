@@ -11,6 +11,8 @@ new x, then about the new z). This is also how BVH reads its channel lists.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -49,13 +51,38 @@ def rot_z(angle: np.ndarray | float) -> np.ndarray:
     return axis_rotation(angle, 2)
 
 
+def rot_zy(yaw: np.ndarray | float, pitch: np.ndarray | float) -> np.ndarray:
+    """``rot_z(yaw) @ rot_y(pitch)`` written out (a heading, then a pitch: a pelvis, a planted foot); yaw and
+    pitch (...) broadcast [rad] -> (..., 3, 3). The same entries as the product, in a third of the calls."""
+    yaw, pitch = np.asarray(yaw, dtype=float), np.asarray(pitch, dtype=float)
+    cz, sz, cy, sy = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    out = np.empty((*np.broadcast_shapes(yaw.shape, pitch.shape), 3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = cz * cy, -sz, cz * sy
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = sz * cy, cz, sz * sy
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = -sy, 0.0, cy
+    return out
+
+
 def euler_to_matrix(angles: np.ndarray, order: str) -> np.ndarray:
     """Intrinsic Euler angles to matrices; angles (..., len(order)) [rad] -> (..., 3, 3)."""
     angles = np.asarray(angles, dtype=float)
-    out = np.broadcast_to(np.eye(3), (*angles.shape[:-1], 3, 3)).copy()
-    for k, name in enumerate(order):
+    if not order:
+        return np.broadcast_to(np.eye(3), (*angles.shape[:-1], 3, 3)).copy()
+    out = axis_rotation(angles[..., 0], _AXIS[order[0]])  # (the identity's product with it, exactly)
+    for k, name in enumerate(order[1:], start=1):
         out = out @ axis_rotation(angles[..., k], _AXIS[name])
     return out
+
+
+@functools.cache
+def _euler_axes(order: str) -> tuple[int, int, int, float]:
+    """(i, j, k, sign) of an intrinsic Euler order: its axes completed to three, and +1 for a cyclic order."""
+    axes = [_AXIS[c] for c in order]
+    for c in range(3):
+        if c not in axes:
+            axes.append(c)
+    i, j, k = axes
+    return i, j, k, 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
 
 
 def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
@@ -67,12 +94,7 @@ def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
     order lies in [-pi/2, pi/2].
     """
     R = np.asarray(R, dtype=float)
-    axes = [_AXIS[c] for c in order]
-    for c in range(3):
-        if c not in axes:
-            axes.append(c)
-    i, j, k = axes
-    sign = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
+    i, j, k, sign = _euler_axes(order)
     b = np.arcsin(np.minimum(np.maximum(sign * R[..., i, k], -1.0), 1.0))
     a = np.arctan2(-sign * R[..., j, k], R[..., k, k])
     c = np.arctan2(-sign * R[..., i, j], R[..., i, i])
@@ -130,6 +152,8 @@ def _valid_matrix_to_quat(m: np.ndarray) -> np.ndarray:
     q = np.empty((len(m), 4))  # x, y, z, w
     for c in range(4):
         rows = choice == c
+        if not rows.any():  # (few matrices, usually one or two of the four cases)
+            continue
         ms, tr = m[rows], trace[rows]
         if c < 3:
             i, j, k = c, (c + 1) % 3, (c + 2) % 3
@@ -178,13 +202,15 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndar
     w0 = np.where(small, 1 - t, np.sin((1 - t) * theta) / sin_theta)
     w1 = np.where(small, t, np.sin(t * theta) / sin_theta)
     q = w0 * q0 + w1 * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return q / np.sqrt(np.add.reduce(q * q, axis=-1, keepdims=True))  # np.linalg.norm's arithmetic
 
 
 def slerp_matrix(R0: np.ndarray, R1: np.ndarray, t: np.ndarray | float) -> np.ndarray:
     """Slerp between rotation matrices (..., 3, 3) at t (...) -> (..., 3, 3); the ends broadcast against ``t``,
     so pass fixed ends as single (3, 3) matrices (each is converted to a quaternion once)."""
-    ends = matrix_to_quat(np.stack(np.broadcast_arrays(R0, R1)), orthonormal=True)
+    R0, R1 = np.asarray(R0, float), np.asarray(R1, float)
+    pair = np.stack([R0, R1]) if R0.shape == R1.shape else np.stack(np.broadcast_arrays(R0, R1))
+    ends = matrix_to_quat(pair, orthonormal=True)
     return quat_to_matrix(quat_slerp(ends[0], ends[1], t))
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
+from scipy.interpolate import PchipInterpolator
 
 from keyrobot.character.ik import leg_ik_pose, planar_limb_ik
 from keyrobot.character.rotations import (
@@ -31,8 +31,7 @@ from keyrobot.character.rotations import (
     matrix_to_quat,
     quat_slerp,
     quat_to_matrix,
-    rot_y,
-    rot_z,
+    rot_zy,
     slerp_matrix,
 )
 from keyrobot.character.skeleton import Skeleton
@@ -87,13 +86,40 @@ def _swings(keyposes: list[KeyPose], key_frames: np.ndarray, effector: str):
     return out
 
 
+def _unwrap_columns(q: np.ndarray) -> np.ndarray:
+    """``np.unwrap(q, axis=0)``, run only on the columns that step by pi or more somewhere (unwrap leaves the
+    others as they are, and over thousands of frames its passes over every column are most of its cost)."""
+    jumps = ~(np.abs(np.diff(q, axis=0)).max(axis=0, initial=0.0) < np.pi)  # (NaN steps count: unwrap spreads them)
+    if not jumps.any():
+        return q
+    out = q.copy()
+    out[:, jumps] = np.unwrap(q[:, jumps], axis=0)
+    return out
+
+
 def swing_parameter(t_key: np.ndarray, s_ext: float, t: np.ndarray) -> np.ndarray:
     """Curve parameter s(t) through (t0, 0), (t1, s_ext), (t2, 1): monotone cubic Hermite, zero speed at
     both ends (the swing starts and lands softly), harmonic-mean slope at the transit."""
     t0, t1, t2 = (float(v) for v in t_key)
     m1, m2 = s_ext / max(t1 - t0, 1e-9), (1 - s_ext) / max(t2 - t1, 1e-9)
     mid = 0.0 if m1 * m2 <= 0 else 2 * m1 * m2 / (m1 + m2)
-    return np.clip(CubicHermiteSpline([t0, t1, t2], [0.0, s_ext, 1.0], [0.0, mid, 0.0])(t), 0.0, 1.0)
+    return np.clip(_hermite([t0, t1, t2], [0.0, s_ext, 1.0], [0.0, mid, 0.0], t), 0.0, 1.0)
+
+
+def _hermite(x: list[float], y: list[float], dydx: list[float], t: np.ndarray) -> np.ndarray:
+    """``scipy.interpolate.CubicHermiteSpline(x, y, dydx)(t)`` with its coefficients and its sum of powers
+    (extrapolating past the ends), without its construction (~0.5 ms, asked once per swing)."""
+    x, y, dydx = (np.asarray(v, float) for v in (x, y, dydx))
+    dx = np.diff(x)
+    if not np.all(dx > 0):
+        raise ValueError("`x` must be strictly increasing sequence.")
+    slope = np.diff(y) / dx
+    tt = (dydx[:-1] + dydx[1:] - 2 * slope) / dx
+    c3, c2, c1, c0 = tt / dx, (slope - dydx[:-1]) / dx - tt, dydx[:-1], y[:-1]  # of s^3, s^2, s, 1
+    k = np.clip(np.searchsorted(x, t, side="right") - 1, 0, len(dx) - 1)
+    s = np.asarray(t, float) - x[k]
+    s2 = s * s
+    return c0[k] + c1[k] * s + c2[k] * s2 + c3[k] * (s2 * s)
 
 
 def trunk_frames(sk: Skeleton, q: np.ndarray, root: np.ndarray, R_root: np.ndarray):
@@ -183,7 +209,7 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             balls = held.per_frame([c.ball for c in held.contacts])
             yaws = held.per_frame([c.yaw for c in held.contacts])
             lift = np.maximum(lifts[frames], 0.0)
-            R_foot = rot_z(yaws) @ rot_y(lift)
+            R_foot = rot_zy(yaws, lift)
             ankle = balls - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
             sol = leg_ik_pose(
                 R_root[frames], root[frames] + offs[side][frames], ankle, R_foot, d.thigh, d.shank, sk.hip_sequence
@@ -245,7 +271,7 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             q[held, a : a + 4] = sol.angles
             q[held, a + 4 : a + 6] = 0.0
 
-    q = np.unwrap(q, axis=0)  # analytic IK answers in (-pi, pi]: keep every joint continuous
+    q = _unwrap_columns(q)  # analytic IK answers in (-pi, pi]: keep every joint continuous
     q[:, sk.fixed] = 0.0  # the DOFs the body lacks stay at zero
 
     # Contact table.

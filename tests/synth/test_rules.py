@@ -102,3 +102,53 @@ def test_knee_angle_three_lengths():
     assert knee_angle(0.42, 0.42, 0.84) == pytest.approx(0.0)
     # Thigh 0.4, shank 0.4, hip-ankle 0.4 * sqrt(2): a right angle at the knee.
     assert knee_angle(0.4, 0.4, 0.4 * np.sqrt(2)) == pytest.approx(np.pi / 2)
+
+
+def test_closed_form_roots_are_those_of_np_roots() -> None:
+    """bezier_extreme's quadratic roots in (0, 1), in closed form, are the real roots np.roots reports (near a
+    double root, where rounding decides between a real pair and a complex one, it asks np.roots itself)."""
+    from keyrobot.planning.rules import _real_roots
+
+    rng = np.random.default_rng(7)
+    for k in range(3000):
+        a2, a1, a0 = rng.normal(size=3) * rng.choice([1.0, 1e-3, 1e-8], 3)
+        if k % 5 == 0:  # a (nearly) double root
+            a1 = float(np.sign(a1) * 2 * np.sqrt(abs(a2 * a0)) * (1 + rng.normal() * 1e-9)) * (a2 * a0 > 0) or a1
+        if k % 7 == 0:
+            a0 = 0.0
+        expected = sorted(float(r.real) for r in np.roots([a2, a1, a0]) if abs(r.imag) < 1e-12 and 1e-9 < r.real < 1 - 1e-9)
+        found = sorted(r for r in _real_roots(a2, a1, a0) if 1e-9 < r < 1 - 1e-9)
+        assert len(found) == len(expected)
+        np.testing.assert_allclose(found, expected, rtol=0, atol=1e-12)
+
+
+def test_swing_parameter_curve_is_scipys_cubic_hermite() -> None:
+    """The swing parameter's cubic Hermite (written out) gives scipy's CubicHermiteSpline values, inside the
+    key times and extrapolated past them."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    from keyrobot.planning.interpolate import _hermite
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        x = np.cumsum(rng.uniform(0.05, 2.0, 3))
+        y, slopes = [0.0, rng.uniform(0.1, 0.9), 1.0], [0.0, rng.uniform(0.0, 3.0), 0.0]
+        t = np.concatenate([np.linspace(x[0] - 0.1, x[2] + 0.1, 57), x])
+        np.testing.assert_allclose(_hermite(list(x), y, slopes, t), CubicHermiteSpline(x, y, slopes)(t), rtol=0, atol=1e-15)
+    with pytest.raises(ValueError):
+        _hermite([0.0, 1.0, 1.0], [0.0, 0.5, 1.0], [0.0, 1.0, 0.0], np.zeros(1))
+
+
+def test_unwrapping_only_the_columns_that_jump_is_np_unwrap() -> None:
+    """The interpolation unwraps only the joint columns that step by pi or more: the same array as np.unwrap."""
+    from keyrobot.planning.interpolate import _unwrap_columns
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        q = np.angle(np.exp(1j * np.cumsum(rng.normal(size=(300, 7)) * rng.choice([0.1, 1.0, 3.0], 7), axis=0)))
+        q[:, 2] = np.pi * np.sign(rng.normal(size=300))  # steps of exactly 2 pi
+        q[:, 4] = 0.1 * rng.normal(size=300)  # never jumps
+        np.testing.assert_array_equal(_unwrap_columns(q), np.unwrap(q, axis=0))
+    with_nan = np.zeros((5, 2))
+    with_nan[2, 1] = np.nan
+    np.testing.assert_array_equal(_unwrap_columns(with_nan), np.unwrap(with_nan, axis=0))
