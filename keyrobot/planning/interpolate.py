@@ -122,14 +122,14 @@ def _hermite(x: list[float], y: list[float], dydx: list[float], t: np.ndarray) -
     return c0[k] + c1[k] * s + c2[k] * s2 + c3[k] * (s2 * s)
 
 
-def trunk_frames(sk: Skeleton, q: np.ndarray, root: np.ndarray, R_root: np.ndarray):
+def trunk_frames(skeleton: Skeleton, q: np.ndarray, root: np.ndarray, R_root: np.ndarray):
     """Thorax rotation (T,3,3) and shoulder centres {side: (T,3)}: the part of the FK the arms need."""
     R, p = R_root, root
     for name in ("abdomen", "thorax"):
-        seg = sk.segments[sk.segment_index(name)]
+        seg = skeleton.segments[skeleton.segment_index(name)]
         p = p + R @ seg.offset
-        R = R @ euler_to_matrix(q[:, sk.dof_slice(name)], seg.order)
-    shoulders = {side: p + R @ sk.segments[sk.segment_index(f"{side}_upperarm")].offset for side in "lr"}
+        R = R @ euler_to_matrix(q[:, skeleton.dof_slice(name)], seg.order)
+    shoulders = {side: p + R @ skeleton.segments[skeleton.segment_index(f"{side}_upperarm")].offset for side in "lr"}
     return R, shoulders
 
 
@@ -158,8 +158,8 @@ class _Held:
 def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
                 target_names: tuple[str, ...]) -> Trajectory:  # fmt: skip
     """Sample the key-poses at ``fps`` and apply the contact correction (module docstring)."""
-    sk: Skeleton = builder.sk
-    d = sk.dims
+    skeleton: Skeleton = builder.skeleton
+    d = skeleton.dims
     t_k = np.array([kp.time for kp in keyposes])
     key_frames = np.round(t_k * fps).astype(int)
     n = int(key_frames[-1]) + 1
@@ -189,19 +189,19 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
     # Seated pelvis: roll about the seat point.
     held = _Held(intervals["pelvis"])
     if len(held.frames):
-        seat = sk.effector_point("pelvis")[1]
+        seat = skeleton.effector_point("pelvis")[1]
         pts = held.per_frame([c.point for c in held.contacts])
         root[held.frames] = pts - R_root[held.frames] @ seat
 
     # Legs.
-    offs = hip_offsets(sk, R_root)
-    tf_k = sk.forward_kinematics(
+    offs = hip_offsets(skeleton, R_root)
+    tf_k = skeleton.forward_kinematics(
         Qk, np.stack([kp.root for kp in keyposes]), np.stack([kp.R_root for kp in keyposes])
     )
-    Rk_foot = {side: tf_k.rotations[:, sk.segment_index(f"{side}_foot")] for side in "lr"}
+    Rk_foot = {side: tf_k.rotations[:, skeleton.segment_index(f"{side}_foot")] for side in "lr"}
     for side in "lr":
         eff = f"{side}_foot"
-        a = sk.joint_index(f"{side}_hip_flex")
+        a = skeleton.joint_index(f"{side}_hip_flex")
         lifts = lift_t[side]
         held = _Held(intervals[eff])
         frames = held.frames
@@ -212,11 +212,11 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             R_foot = rot_zy(yaws, lift)
             ankle = balls - R_foot @ np.array([d.ball_front, 0.0, -d.ankle_height])
             sol = leg_ik_pose(
-                R_root[frames], root[frames] + offs[side][frames], ankle, R_foot, d.thigh, d.shank, sk.hip_sequence
+                R_root[frames], root[frames] + offs[side][frames], ankle, R_foot, d.thigh, d.shank, skeleton.hip_sequence
             )
             q[frames, a : a + 6] = sol.angles
-            toe = sk.joint_index(f"{side}_toe")
-            q[frames, toe] = 0.0 if sk.fixed[toe] else -lift
+            toe = skeleton.joint_index(f"{side}_toe")
+            q[frames, toe] = 0.0 if skeleton.fixed[toe] else -lift
         for f0, f1, f2, P, s_ext in _swings(keyposes, key_frames, eff):
             fr = np.arange(f0, f2 + 1)
             s = swing_parameter(times[[f0, f1, f2]], s_ext, times[fr])
@@ -231,20 +231,20 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
                 if half.any():
                     R_foot[half] = slerp_matrix(R0, R1, u[half])
             sol = leg_ik_pose(R_root[fr], root[fr] + offs[side][fr], bezier(P, s), R_foot, d.thigh, d.shank,
-                              sk.hip_sequence)  # fmt: skip
+                              skeleton.hip_sequence)  # fmt: skip
             q[fr, a : a + 6] = sol.angles
             # In the air the ankle angles do not move the ankle: keep them within the joint limits
             # (or within the swing's end values, so the ends stay continuous).
             for j in (a + 4, a + 5):
-                lo = min(sk.lower[j], q[f0, j], q[f2, j])
-                hi = max(sk.upper[j], q[f0, j], q[f2, j])
+                lo = min(skeleton.lower[j], q[f0, j], q[f2, j])
+                hi = max(skeleton.upper[j], q[f0, j], q[f2, j])
                 q[fr, j] = np.minimum(np.maximum(q[fr, j], lo), hi)
 
     # Arms (need the thorax frame of the interpolated trunk).
-    R_thorax, shoulders = trunk_frames(sk, q, root, R_root)
+    R_thorax, shoulders = trunk_frames(skeleton, q, root, R_root)
     for side in "lr":
         eff = f"{side}_hand"
-        a = sk.joint_index(f"{side}_sho_flex")
+        a = skeleton.joint_index(f"{side}_sho_flex")
         shoulder = shoulders[side]
         palms = np.full((n, 3), np.nan)
         holds = _Held(intervals[eff])
@@ -272,7 +272,7 @@ def interpolate(keyposes: list[KeyPose], builder: PoseBuilder, fps: float,
             q[held, a + 4 : a + 6] = 0.0
 
     q = _unwrap_columns(q)  # analytic IK answers in (-pi, pi]: keep every joint continuous
-    q[:, sk.fixed] = 0.0  # the DOFs the body lacks stay at zero
+    q[:, skeleton.fixed] = 0.0  # the DOFs the body lacks stay at zero
 
     # Contact table.
     names = tuple(e for e in CONTACT_ORDER if any(e in kp.contacts for kp in keyposes))

@@ -135,7 +135,7 @@ class PoseBuilder:
     """Builds key-poses of one skeleton with one set of planner settings."""
 
     def __init__(self, skeleton: Skeleton, settings: PlannerSettings) -> None:
-        self.sk = skeleton
+        self.skeleton = skeleton
         self.s = settings
         self.tilt_share = tilt_share(skeleton)
         d = skeleton.dims
@@ -156,7 +156,7 @@ class PoseBuilder:
     # -------------------------------------------------------------- geometry helpers
     def ankle(self, c: Contact, lift: float | np.ndarray) -> np.ndarray:
         """Ankle position of a planted foot with heel lift ``lift`` [rad]."""
-        d = self.sk.dims
+        d = self.skeleton.dims
         assert c.ball is not None  # a planted foot has its ball point
         return ankle_from_ball(c.ball, c.yaw, lift, d.ball_front, d.ankle_height)
 
@@ -178,7 +178,7 @@ class PoseBuilder:
         """(3,) hip centre relative to an untilted pelvis root facing ``yaw`` (cached: few headings recur)."""
         key = (side, float(yaw))
         if key not in self._level_offsets:
-            self._level_offsets[key] = hip_offsets(self.sk, root_rotation(np.array([yaw]), np.zeros(1)))[side][0]
+            self._level_offsets[key] = hip_offsets(self.skeleton, root_rotation(np.array([yaw]), np.zeros(1)))[side][0]
         return self._level_offsets[key]
 
     def _fixed_ankle(self, c: Contact, lift: float) -> np.ndarray:
@@ -201,7 +201,7 @@ class PoseBuilder:
         used = [e for e in support if e in contacts]
         key = tuple((e, id(contacts[e]), lifts.get(e, 0.0) < 1e-3) for e in used)
         if key not in self._hulls:
-            hull = support_polygon([contacts[e] for e in used], self.sk, lifts)
+            hull = support_polygon([contacts[e] for e in used], self.skeleton, lifts)
             self._hulls[key] = (hull, [contacts[e] for e in used])  # the contacts keep their ids alive
         return self._hulls[key][0]
 
@@ -219,7 +219,7 @@ class PoseBuilder:
 
     def _planted_feet(self, feet: list[Contact], lift: np.ndarray) -> list[LegGoal]:
         """:meth:`_planted_leg` of F feet at once: contacts ``feet``, heel lifts ``lift`` (F, N) [rad]."""
-        d = self.sk.dims
+        d = self.skeleton.dims
         yaws = np.array([[c.yaw] for c in feet])
         balls = np.array([c.ball for c in feet], float)[:, None, :]  # a planted foot has its ball point
         R_foot = rot_zy(yaws, lift)
@@ -234,7 +234,7 @@ class PoseBuilder:
             roots = self.seat_root(contacts["pelvis"], leans)
         tilt = self.tilt_share * leans
         R_root = root_rotation(yaws, tilt)
-        return roots, yaws, tilt, R_root, hip_offsets(self.sk, R_root)
+        return roots, yaws, tilt, R_root, hip_offsets(self.skeleton, R_root)
 
     def _reach_lifts(self, feet: list[Contact], hips: np.ndarray) -> np.ndarray:
         """(F, N) [rad] the least heel lift of each foot planted on ``feet`` that brings its ankle within reach of
@@ -274,7 +274,7 @@ class PoseBuilder:
         """Heel lifts (N,) and leg goals of the planted feet of N candidates: the least lift that reaches,
         then the ankle rule below. ``solve_every``: every planted leg's goal carries its IK solution (both
         legs in one IK call, which the posture solve then reuses), not only the ones the ankle rule needs."""
-        sk = self.sk
+        skeleton = self.skeleton
         planted = [f"{side}_foot" for side in "lr" if f"{side}_foot" in contacts]
         if not planted:
             return {}, {}
@@ -298,15 +298,15 @@ class PoseBuilder:
         both = leg_ik_pose(np.concatenate([R_root] * len(solved)),
                            np.concatenate([hips[planted.index(f"{s}_foot")] for s in solved]),
                            np.concatenate([lg.ankle for lg in goals]), np.concatenate([lg.R_foot for lg in goals]),
-                           sk.dims.thigh, sk.dims.shank, sk.hip_sequence)  # fmt: skip
+                           skeleton.dims.thigh, skeleton.dims.shank, skeleton.hip_sequence)  # fmt: skip
         for k, side in enumerate(solved):
             eff = f"{side}_foot"
             rows = slice(k * N, (k + 1) * N)
             legs[eff].solution = LimbSolution(both.angles[rows], both.excess[rows])
             if side not in ruled:
                 continue
-            col = sk.joint_index(f"{side}_ank_flex")
-            deficit = np.maximum(sk.lower[col] + ANKLE_SLACK - both.angles[rows, 4], 0.0)
+            col = skeleton.joint_index(f"{side}_ank_flex")
+            deficit = np.maximum(skeleton.lower[col] + ANKLE_SLACK - both.angles[rows, 4], 0.0)
             if np.any(deficit > 1e-4):
                 c = contacts[eff]
                 # On a pedal or a rung (ball contact) the foot may pitch further than a tip-toe.
@@ -323,7 +323,7 @@ class PoseBuilder:
         """Solve N candidate poses (roots (N,3), leans (N,)) with these contacts. ``lifts``: the planted feet's
         heel lifts (N,) from :meth:`planted_lifts` when the caller has them (for rows it picked from a larger
         set of candidates, whose first row it keeps: the support polygon is that of the first row's lifts)."""
-        sk = self.sk
+        skeleton = self.skeleton
         swing = swing or {}
         hand_air = hand_air or {}
         N = len(roots)
@@ -350,7 +350,7 @@ class PoseBuilder:
             palm = contacts[eff].point if eff in contacts else hand_air.get(eff)
             if palm is not None:
                 goal.arms[side] = ArmGoal(np.broadcast_to(palm, (N, 3)))
-        res = solve_posture(sk, goal)
+        res = solve_posture(skeleton, goal)
         com = res.com
         lift_now = {e: float(v[0]) for e, v in lifts.items()}
         hull = self.hull(contacts, support, lift_now)
@@ -407,19 +407,19 @@ class PoseBuilder:
         Such a sole cannot lift its heel to spare the ankle (it would roll off the bar), so the retargeting
         could only miss the contact or shift the seat (op3/bicycle_mount's rear pedal once asked for
         l_ank_flex -1.00 rad against a range ending at -0.69: the saddle then missed by 50 mm)."""
-        sk = self.sk
-        if sk.body is None or sk.body.robot is None:
+        skeleton = self.skeleton
+        if skeleton.body is None or skeleton.body.robot is None:
             return None
         worst: tuple[float, str] | None = None
         for eff, c in contacts.items():
             if not (c.kind == "foot" and c.flat):
                 continue
-            j = sk.joint_index(f"{eff[0]}_ank_flex")
-            excess = max(float(sk.lower[j] - q[j]), float(q[j] - sk.upper[j]))
+            j = skeleton.joint_index(f"{eff[0]}_ank_flex")
+            excess = max(float(skeleton.lower[j] - q[j]), float(q[j] - skeleton.upper[j]))
             if excess <= LIMIT_TOL:
                 continue
-            line = (f"{eff}: {c.target} needs {sk.joint_names[j]} = {q[j]:.2f} rad at the {what} key-pose, past its "
-                    f"range [{sk.lower[j]:.2f}, {sk.upper[j]:.2f}] rad by {excess:.2f} rad (a flat sole on a bar cannot "
+            line = (f"{eff}: {c.target} needs {skeleton.joint_names[j]} = {q[j]:.2f} rad at the {what} key-pose, past its "
+                    f"range [{skeleton.lower[j]:.2f}, {skeleton.upper[j]:.2f}] rad by {excess:.2f} rad (a flat sole on a bar cannot "
                     f"lift its heel); move the target or the seat")  # fmt: skip
             if worst is None or excess > worst[0]:
                 worst = (excess, line)
@@ -429,16 +429,16 @@ class PoseBuilder:
         """For a robot's body: one line naming the contact whose limb's hinge (elbow, knee) would leave its
         range to reach it (the target is too close or too far for the limb), with the shortfall; None when
         no contact limb's hinge is past its range (other joints are the retargeting's to keep)."""
-        sk, d = self.sk, self.sk.dims
+        skeleton, d = self.skeleton, self.skeleton.dims
         hinges = {"elbow": ("hand", d.upper_arm, d.forearm + d.palm), "knee": ("foot", d.thigh, d.shank)}
         worst: tuple[float, str] | None = None
         for j in self._limited:
-            name = sk.joint_names[j]
+            name = skeleton.joint_names[j]
             kind = hinges.get(name[2:])
             if kind is None or f"{name[0]}_{kind[0]}" not in contacts:
                 continue
-            bound = sk.lower[j] if q[j] < sk.lower[j] else sk.upper[j]
-            if abs(q[j] - bound) <= LIMIT_TOL or sk.lower[j] <= q[j] <= sk.upper[j]:
+            bound = skeleton.lower[j] if q[j] < skeleton.lower[j] else skeleton.upper[j]
+            if abs(q[j] - bound) <= LIMIT_TOL or skeleton.lower[j] <= q[j] <= skeleton.upper[j]:
                 continue
             _, a, b = kind
 
@@ -448,7 +448,7 @@ class PoseBuilder:
             gap = span(abs(q[j])) - span(abs(bound))
             eff = f"{name[0]}_{kind[0]}"
             line = (f"{eff}: {contacts[eff].target} {1e3 * abs(gap):.0f} mm {'too close' if gap < 0 else 'beyond reach'} "
-                    f"at the {what} key-pose ({name} would pass its range [{sk.lower[j]:.2f}, {sk.upper[j]:.2f}] rad "
+                    f"at the {what} key-pose ({name} would pass its range [{skeleton.lower[j]:.2f}, {skeleton.upper[j]:.2f}] rad "
                     f"by {abs(q[j] - bound):.2f} rad); move the target or the other contacts")  # fmt: skip
             if worst is None or abs(gap) > worst[0]:
                 worst = (abs(gap), line)
@@ -457,20 +457,20 @@ class PoseBuilder:
     def _joint_excess(self, q: np.ndarray) -> np.ndarray:
         """(..., L) [rad] how far each range-kept joint (``_limited``) of configurations q (..., J) is past its
         range (negative inside)."""
-        sk, limited = self.sk, self._limited
-        return np.maximum(sk.lower[limited] - q[..., limited], q[..., limited] - sk.upper[limited])
+        skeleton, limited = self.skeleton, self._limited
+        return np.maximum(skeleton.lower[limited] - q[..., limited], q[..., limited] - skeleton.upper[limited])
 
     def _seated_joint_shortfall(self, q: np.ndarray, contacts: dict[str, Contact], what: str) -> str:
         """One line naming the joint of a robot's body furthest past its range in a seated key-pose: with the
         pelvis held on its seat and the feet on theirs, no lean keeps it in range, and the retargeting could
         only slide the pelvis off its seat point (op3/chair_sit with the chair moved: 11-25 mm misses)."""
-        sk = self.sk
+        skeleton = self.skeleton
         over = self._joint_excess(q)
         j = int(np.asarray(self._limited)[int(np.argmax(over))])
         held = ", ".join(f"{e} on {c.target}" for e, c in contacts.items())
-        return (f"pelvis: {contacts['pelvis'].target} cannot be held at the {what} key-pose: {sk.joint_names[j]} would "
-                f"need {q[j]:.2f} rad, {float(over.max()):.2f} rad past its range [{sk.lower[j]:.2f}, "
-                f"{sk.upper[j]:.2f}] rad, with {held}; move the feet or the seat point")  # fmt: skip
+        return (f"pelvis: {contacts['pelvis'].target} cannot be held at the {what} key-pose: {skeleton.joint_names[j]} would "
+                f"need {q[j]:.2f} rad, {float(over.max()):.2f} rad past its range [{skeleton.lower[j]:.2f}, "
+                f"{skeleton.upper[j]:.2f}] rad, with {held}; move the feet or the seat point")  # fmt: skip
 
     def fit_lean(self, root: np.ndarray, yaw: float, lean0: float, contacts, support, need_balance: bool,
                  swing=None, hand_air=None) -> tuple[Evaluation, int]:  # fmt: skip
@@ -511,10 +511,10 @@ class PoseBuilder:
 
     def _flat_ok(self, ev: Evaluation, flat: list[str]) -> np.ndarray:
         """(N,) True where every foot kept flat on a bar (``flat``: effectors) has its ankle flexion in range."""
-        sk = self.sk
-        cols = [sk.joint_index(f"{e[0]}_ank_flex") for e in flat]
+        skeleton = self.skeleton
+        cols = [skeleton.joint_index(f"{e[0]}_ank_flex") for e in flat]
         q = ev.q[:, cols]
-        return np.all((q >= sk.lower[cols] - LIMIT_TOL) & (q <= sk.upper[cols] + LIMIT_TOL), axis=1)
+        return np.all((q >= skeleton.lower[cols] - LIMIT_TOL) & (q <= skeleton.upper[cols] + LIMIT_TOL), axis=1)
 
     def _cannot_balance(self, contacts: dict[str, Contact], support: tuple[str, ...]) -> bool:
         """True when no candidate with these contacts can have its CoM ``balance_margin`` inside the support

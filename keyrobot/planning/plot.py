@@ -39,17 +39,17 @@ def _draw_geom(ax, g: Geom) -> None:
 def plot_synthesis(result, path: str | Path) -> Path:
     """Write the figure of a :class:`~keyrobot.planning.synthesize.Synthesis` to ``path`` (atomic)."""
     plt = pyplot()
-    sk, m, kps = result.skeleton, result.motion, result.keyposes
+    skeleton, m, kps = result.skeleton, result.motion, result.keyposes
     fig = plt.figure(figsize=(14, 6.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     for g in result.scenario.scene.geoms():
         _draw_geom(ax, g)
     q = np.stack([kp.q for kp in kps])
-    tf = sk.forward_kinematics(q, np.stack([kp.root for kp in kps]), np.stack([kp.R_root for kp in kps]))
+    tf = skeleton.forward_kinematics(q, np.stack([kp.root for kp in kps]), np.stack([kp.R_root for kp in kps]))
     colors = plt.cm.viridis(np.linspace(0, 1, len(kps)))
     for k, kp in enumerate(kps):
         P = tf.positions[k]
-        for i, seg in enumerate(sk.segments):
+        for i, seg in enumerate(skeleton.segments):
             if seg.parent >= 0:
                 ax.plot(*P[[seg.parent, i]].T, color=colors[k], lw=1.6)
         ax.scatter(*kp.com, color=colors[k], s=12, marker="x")
@@ -65,7 +65,7 @@ def plot_synthesis(result, path: str | Path) -> Path:
     ax.set_title(f"{result.scenario.name}: {len(kps)} key-poses (dark = first, x = CoM)")
     ax2 = fig.add_subplot(1, 2, 2)
     for name in _CURVES:
-        ax2.plot(m.times, np.degrees(m.joint_positions[:, sk.joint_index(name)]), label=name, lw=1.2)
+        ax2.plot(m.times, np.degrees(m.joint_positions[:, skeleton.joint_index(name)]), label=name, lw=1.2)
     for kp in kps:
         ax2.axvline(kp.time, color="0.8", lw=0.8, zorder=0)
         ax2.text(kp.time, 0.0, kp.name[:4], rotation=90, fontsize=6, color="0.4")

@@ -119,14 +119,14 @@ class _Tables:
 _TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _tables(sk: Skeleton) -> _Tables:
-    """The posture tables of ``sk`` (cached)."""
-    tables = _TABLES.get(sk)
+def _tables(skeleton: Skeleton) -> _Tables:
+    """The posture tables of ``skeleton`` (cached)."""
+    tables = _TABLES.get(skeleton)
     if tables is None:
-        j, seg = sk.joint_index, sk.segment_index
+        j, seg = skeleton.joint_index, skeleton.segment_index
         arm_segments = np.array([[seg(f"{s}_{n}") for n in ("upperarm", "forearm", "hand")] for s in SIDES])
-        com_local = sk.com_offsets
-        tables = _TABLES[sk] = _Tables(
+        com_local = skeleton.com_offsets
+        tables = _TABLES[skeleton] = _Tables(
             trunk=np.array([j("spine_flex"), j("chest_flex"), j("neck_flex")]),
             shoulder_flex=np.array([j(f"{s}_sho_flex") for s in SIDES]),
             shoulder_abd=np.array([j(f"{s}_sho_abd") for s in SIDES]),
@@ -136,20 +136,20 @@ def _tables(sk: Skeleton) -> _Tables:
             thorax=seg("thorax"),
             upperarms=arm_segments[:, 0], hands=arm_segments[:, 2], arm_segments=arm_segments,
             arm_com=com_local[arm_segments][:, :, :, None],
-            band=np.array([arm_band(sk, s) for s in SIDES])[:, :, None],
-            masses=sk.mass_fractions, mass_total=float(sk.mass_fractions.sum()),
-            com_local=com_local[:, :, None], palm=sk.effector_point("l_hand")[1],
+            band=np.array([arm_band(skeleton, s) for s in SIDES])[:, :, None],
+            masses=skeleton.mass_fractions, mass_total=float(skeleton.mass_fractions.sum()),
+            com_local=com_local[:, :, None], palm=skeleton.effector_point("l_hand")[1],
         )  # fmt: skip
-        assert np.array_equal(tables.palm, sk.effector_point("r_hand")[1])
+        assert np.array_equal(tables.palm, skeleton.effector_point("r_hand")[1])
     return tables
 
 
 def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
     """Joint positions realising ``goal`` (all N poses at once); both legs, and both arms, go through their
     IK as one batch of 2N rows (the per-call overhead of numpy on a few rows dominates the cost)."""
-    sk, d, t = skeleton, skeleton.dims, _tables(skeleton)
+    skeleton, d, t = skeleton, skeleton.dims, _tables(skeleton)
     N = goal.root.shape[0]
-    q = np.zeros((N, len(sk.joint_names)))
+    q = np.zeros((N, len(skeleton.joint_names)))
     R_root = root_rotation(goal.yaw, goal.tilt) if goal.R_root is None else goal.R_root
     lean = np.asarray(goal.lean, float)
     pitch = lean + goal.tilt
@@ -158,15 +158,15 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
     q[:, t.trunk[2]] = -0.5 * pitch
     excess: dict[str, np.ndarray] = {}
     comfort: dict[str, np.ndarray] = {}
-    offs = hip_offsets(sk, R_root) if goal.hip_offsets is None else goal.hip_offsets
-    _solve_legs(sk, goal, R_root, offs, q, excess)
+    offs = hip_offsets(skeleton, R_root) if goal.hip_offsets is None else goal.hip_offsets
+    _solve_legs(skeleton, goal, R_root, offs, q, excess)
     # Arms need the thorax frame: forward kinematics of the trunk only (legs do not matter).
     q[:, t.shoulder_flex] = -np.clip(0.1 + 1.4 * pitch, 0.0, 2.0)[:, None]
     q[:, t.shoulder_abd] = (0.12, -0.12)
     q[:, t.elbow] = -0.4
     # Every arm goes through the same IK (a free arm to the palm point of its default angles), so
     # the per-frame correction, which uses that IK, reproduces the key-poses exactly.
-    tf = sk.forward_kinematics(q, goal.root, R_root)
+    tf = skeleton.forward_kinematics(q, goal.root, R_root)
     R_thorax = tf.rotations[:, t.thorax]
     # Centre of mass: every segment from this FK, the arm segments replaced after their IK below.
     seg_com = tf.positions + (tf.rotations @ t.com_local)[..., 0]
@@ -200,23 +200,23 @@ def solve_posture(skeleton: Skeleton, goal: PostureGoal) -> PostureResult:
     for k, side in enumerate(SIDES):
         excess[f"{side}_arm"] = arm_excess[k]
         comfort[f"{side}_arm"] = strain[k]
-    q[:, sk.fixed] = 0.0  # the DOFs the body lacks (a robot's toes, spine, wrists) stay at zero
+    q[:, skeleton.fixed] = 0.0  # the DOFs the body lacks (a robot's toes, spine, wrists) stay at zero
     worst = functools.reduce(np.maximum, excess.values()) if excess else np.zeros(N)
     com = np.matmul(t.masses, seg_com) / t.mass_total
     return PostureResult(q, R_root, worst, excess, comfort, com)
 
 
-def _solve_legs(sk: Skeleton, goal: PostureGoal, R_root: np.ndarray, offs: dict[str, np.ndarray], q: np.ndarray,
+def _solve_legs(skeleton: Skeleton, goal: PostureGoal, R_root: np.ndarray, offs: dict[str, np.ndarray], q: np.ndarray,
                 excess: dict[str, np.ndarray]) -> None:  # fmt: skip
     """Write both legs' angles into q and their reach shortfalls into ``excess`` (in place); the legs still
     to solve go through one 6-DOF IK call together."""
-    d = sk.dims
+    d = skeleton.dims
     N = goal.root.shape[0]
     legs = {}
     for side in SIDES:
         lg = goal.legs.get(side)
         if lg is None:
-            free_leg(sk, q, side, np.ones(N, bool))
+            free_leg(skeleton, q, side, np.ones(N, bool))
             continue
         free = np.isnan(lg.ankle[:, 0])
         ankle = np.where(free[:, None], goal.root + offs[side] - np.array([0, 0, d.leg]), lg.ankle) if free.any() \
@@ -229,14 +229,14 @@ def _solve_legs(sk: Skeleton, goal: PostureGoal, R_root: np.ndarray, offs: dict[
     if todo:
         six = leg_ik_pose(np.concatenate([R_root] * len(todo)), np.concatenate([legs[s][3] for s in todo]),
                           np.concatenate([legs[s][2] for s in todo]), np.concatenate([legs[s][0].R_foot for s in todo]),
-                          d.thigh, d.shank, sk.hip_sequence)  # fmt: skip
+                          d.thigh, d.shank, skeleton.hip_sequence)  # fmt: skip
         for k, side in enumerate(todo):
             rows = slice(k * N, (k + 1) * N)
             legs[side] = (*legs[side][:4], LimbSolution(six.angles[rows], six.excess[rows]))
     for side, (lg, free, ankle, hip, six) in legs.items():
         if lg.planar.any():
             pole = lg.R_foot[:, :, 0] * np.array([1.0, 1.0, 0.0])
-            planar = planar_limb_ik(R_root, hip, ankle, d.thigh, d.shank, pole, 1.0, sk.hip_sequence)
+            planar = planar_limb_ik(R_root, hip, ankle, d.thigh, d.shank, pole, 1.0, skeleton.hip_sequence)
             flat = np.concatenate([planar.angles, np.zeros((N, 2))], 1)
             if six is None:  # planar on every row
                 angles, leg_excess = flat, planar.excess
@@ -245,11 +245,11 @@ def _solve_legs(sk: Skeleton, goal: PostureGoal, R_root: np.ndarray, offs: dict[
                 leg_excess = np.where(lg.planar, planar.excess, six.excess)
         else:
             angles, leg_excess = six.angles, six.excess
-        a = sk.joint_index(f"{side}_hip_flex")
+        a = skeleton.joint_index(f"{side}_hip_flex")
         q[:, a : a + 6] = angles
-        q[:, sk.joint_index(f"{side}_toe")] = np.where(lg.planar, 0.0, lg.toe)
+        q[:, skeleton.joint_index(f"{side}_toe")] = np.where(lg.planar, 0.0, lg.toe)
         if free.any():
-            free_leg(sk, q, side, free)
+            free_leg(skeleton, q, side, free)
         excess[f"{side}_leg"] = _where_rows(~free, leg_excess, 0.0)
 
 
