@@ -5,6 +5,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -50,12 +51,34 @@ def make_motion_fixture():
 
 
 @pytest.fixture(scope="session")
-def shipped_pipeline(tmp_path_factory: pytest.TempPathFactory):
+def once_per_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str, Callable[[Path], object]], Path]:
+    """``once_per_run(key, fill)`` -> a folder every pytest-xdist worker of the run shares, filled by ``fill(folder)``.
+
+    The first worker to ask fills it under a file lock (one asking meanwhile waits), the others only read it:
+    an expensive result is computed once per run however the tests that use it are spread over the workers.
+    """
+    root = tmp_path_factory.getbasetemp()
+    root = root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root  # the parent of the workers' folders
+
+    def get(key: str, fill: Callable[[Path], object]) -> Path:
+        folder, done = root / key, root / f"{key}.done"  # done is written once fill has returned
+        with (root / f"{key}.lock").open("w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not done.is_file():
+                folder.mkdir(exist_ok=True)
+                fill(folder)
+                done.touch()
+        return folder
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def shipped_pipeline(once_per_run: Callable[[str, Callable[[Path], object]], Path]):
     """``get(name)`` -> (character path, robot motion path, retarget report) of a shipped scenario.
 
-    Synthesised, saved, loaded and retargeted onto the OP3 the way the CLI does it, once per test run:
-    the first pytest-xdist worker to ask computes it under a file lock in a folder every worker of
-    the run shares (the parent of the workers' own temporary folders), the others load its files.
+    Synthesised, saved, loaded and retargeted onto the OP3 the way the CLI does it, once per test run
+    (``once_per_run``: the first pytest-xdist worker to ask computes it, the others load its files).
     """
     from keyrobot.motion import load_motion, save_motion
     from keyrobot.planning.scenario import load_scenario
@@ -63,28 +86,22 @@ def shipped_pipeline(tmp_path_factory: pytest.TempPathFactory):
     from keyrobot.retarget import RetargetOptions, retarget
     from keyrobot.robot_config import load_robot_config
 
-    root = tmp_path_factory.getbasetemp()
-    folder = (root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root) / "shipped"
-    folder.mkdir(exist_ok=True)
     cache: dict[str, tuple[Path, Path, dict]] = {}
 
     def get(name: str) -> tuple[Path, Path, dict]:
         if name not in cache:
-            stem = name.replace("/", "+")  # op3/chair_sit -> op3+chair_sit
-            character, robot_path = folder / f"{stem}.npz", folder / f"{stem}.robot.npz"
-            report_path = folder / f"{stem}.report.json"  # written last: its presence means complete
-            with (folder / f"{stem}.lock").open("w") as lock:
-                fcntl.flock(lock, fcntl.LOCK_EX)
-                if not report_path.is_file():
-                    save_motion(synthesize(load_scenario(name)).motion, character)
-                    robot_motion, report = retarget(
-                        load_motion(character),
-                        load_robot_config("op3"),
-                        RetargetOptions(input_path=character),
-                    )
-                    save_motion(robot_motion, robot_path)
-                    report_path.write_text(json.dumps(report))
-            cache[name] = (character, robot_path, json.loads(report_path.read_text()))
+
+            def fill(folder: Path) -> None:
+                character = save_motion(synthesize(load_scenario(name)).motion, folder / "motion.npz")
+                robot_motion, report = retarget(
+                    load_motion(character), load_robot_config("op3"), RetargetOptions(input_path=character)
+                )
+                save_motion(robot_motion, folder / "robot_motion.npz")
+                (folder / "report.json").write_text(json.dumps(report))
+
+            folder = once_per_run("shipped-" + name.replace("/", "+"), fill)  # op3/chair_sit -> op3+chair_sit
+            report = json.loads((folder / "report.json").read_text())
+            cache[name] = (folder / "motion.npz", folder / "robot_motion.npz", report)
         return cache[name]
 
     return get

@@ -15,13 +15,11 @@ import numpy as np
 import pytest
 
 from keyrobot.errors import PlanningError
-from keyrobot.motion import load_motion, save_motion
+from keyrobot.motion import load_motion
 from keyrobot.planning.scenario import load_scenario, parse_scenario
 from keyrobot.planning.synthesize import synthesize
 from keyrobot.resources import scenario_path
-from keyrobot.retarget import RetargetOptions, retarget
 from keyrobot.retarget.misses import contact_misses
-from keyrobot.robot_config import load_robot_config
 from keyrobot.safety import dry_run
 
 pytestmark = pytest.mark.slow(seconds=25)
@@ -36,16 +34,13 @@ BICYCLE_DRY_RUN = (
 
 
 @pytest.fixture(scope="module")
-def bicycle(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    """op3/bicycle_mount through synth and retarget (saved as the CLI does), the robot motion's path."""
-    folder = tmp_path_factory.mktemp("op3_bicycle")
-    synthesis = synthesize(load_scenario("op3/bicycle_mount"))
-    character = folder / "bicycle.npz"
-    save_motion(synthesis.motion, character)
-    robot_motion, report = retarget(load_motion(character), load_robot_config("op3"), RetargetOptions(input_path=character))
-    robot_path = folder / "bicycle.robot.npz"
-    save_motion(robot_motion, robot_path)
-    return {"synthesis": synthesis, "robot_motion": robot_motion, "report": report, "robot_path": robot_path}
+def bicycle(shipped_pipeline) -> dict:
+    """op3/bicycle_mount through synth and retarget (saved as the CLI does): robot motion, report, path.
+
+    From ``shipped_pipeline`` (tests/conftest.py: those calls, once per run), which
+    tests/retarget/test_acceptance.py shares: the retarget was run twice per suite before."""
+    _, robot_path, report = shipped_pipeline("op3/bicycle_mount")
+    return {"robot_motion": load_motion(robot_path), "report": report, "robot_path": robot_path}
 
 
 def test_bicycle_retarget_keeps_every_contact_within_10_mm(bicycle: dict) -> None:

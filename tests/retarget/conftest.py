@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 
-from keyrobot.motion import load_motion
+from keyrobot.motion import load_motion, save_motion
 from keyrobot.retarget import retarget
 from keyrobot.robot_config import RobotConfig, load_robot_config
 from tests.retarget.support import march_motion, squat_motion, with_hand_on_ground
@@ -16,17 +19,29 @@ def op3() -> RobotConfig:
 
 
 @pytest.fixture(scope="session")
-def retargeted(op3: RobotConfig) -> dict:
-    """name -> (character motion, robot motion, report) for the built-in test motions."""
-    out = {}
-    for name, motion in (
-        ("squat", squat_motion()),
-        ("march", march_motion()),
-        ("hand_on_ground", with_hand_on_ground(squat_motion(), 1.0, 2.0)),
-    ):
-        robot_motion, report = retarget(motion, op3)
-        out[name] = (motion, robot_motion, report)
-    return out
+def retargeted(op3: RobotConfig, once_per_run) -> dict:
+    """name -> (character motion, robot motion, report) for the built-in test motions.
+
+    Retargeted once per run (``once_per_run``, tests/conftest.py) and loaded from its files: the tests that use
+    it are not kept on one worker, and each worker retargeting them again cost 10-20 s of a suite run.
+    """
+    characters = {
+        "squat": squat_motion(),
+        "march": march_motion(),
+        "hand_on_ground": with_hand_on_ground(squat_motion(), 1.0, 2.0),
+    }
+
+    def fill(folder: Path) -> None:
+        for name, motion in characters.items():
+            robot_motion, report = retarget(motion, op3)
+            save_motion(robot_motion, folder / f"{name}.npz")
+            (folder / f"{name}.report.json").write_text(json.dumps(report))
+
+    folder = once_per_run("retargeted", fill)
+    return {
+        name: (motion, load_motion(folder / f"{name}.npz"), json.loads((folder / f"{name}.report.json").read_text()))
+        for name, motion in characters.items()
+    }
 
 
 SHIPPED = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
