@@ -51,19 +51,22 @@ def make_motion_fixture():
 
 
 @pytest.fixture(scope="session")
-def once_per_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str, Callable[[Path], object]], Path]:
-    """``once_per_run(key, fill)`` -> a folder every pytest-xdist worker of the run shares, filled by ``fill(folder)``.
-
-    The first worker to ask fills it under a file lock (one asking meanwhile waits), the others only read it:
-    an expensive result is computed once per run however the tests that use it are spread over the workers.
+def once_per_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path | None]:
+    """``once_per_run(key, fill, wait=True)`` -> a folder every pytest-xdist worker of the run shares, filled by
+    ``fill(folder)``: the first worker to ask fills it under a file lock (one asking meanwhile waits, or with
+    ``wait=False`` gets None), the others only read it. An expensive result is computed once per run.
     """
     root = tmp_path_factory.getbasetemp()
     root = root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root  # the parent of the workers' folders
 
-    def get(key: str, fill: Callable[[Path], object]) -> Path:
+    def get(key: str, fill: Callable[[Path], object], wait: bool = True) -> Path | None:
+        """The folder, once filled; None without ``wait`` when another worker is filling it now."""
         folder, done = root / key, root / f"{key}.done"  # done is written once fill has returned
         with (root / f"{key}.lock").open("w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return None
             if not done.is_file():
                 folder.mkdir(exist_ok=True)
                 fill(folder)
@@ -74,8 +77,9 @@ def once_per_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str, Cal
 
 
 @pytest.fixture(scope="session")
-def shipped_pipeline(once_per_run: Callable[[str, Callable[[Path], object]], Path]):
-    """``get(name)`` -> (character path, robot motion path, retarget report) of a shipped scenario.
+def shipped_pipeline(once_per_run: Callable[..., Path | None]):
+    """``get(name, wait=True)`` -> (character path, robot motion path, retarget report) of a shipped scenario
+    (None without ``wait`` while another worker computes it).
 
     Synthesised, saved, loaded and retargeted onto the OP3 the way the CLI does it, once per test run
     (``once_per_run``: the first pytest-xdist worker to ask computes it, the others load its files).
@@ -88,7 +92,7 @@ def shipped_pipeline(once_per_run: Callable[[str, Callable[[Path], object]], Pat
 
     cache: dict[str, tuple[Path, Path, dict]] = {}
 
-    def get(name: str) -> tuple[Path, Path, dict]:
+    def get(name: str, wait: bool = True) -> tuple[Path, Path, dict] | None:
         if name not in cache:
 
             def fill(folder: Path) -> None:
@@ -99,7 +103,9 @@ def shipped_pipeline(once_per_run: Callable[[str, Callable[[Path], object]], Pat
                 save_motion(robot_motion, folder / "robot_motion.npz")
                 (folder / "report.json").write_text(json.dumps(report))
 
-            folder = once_per_run("shipped-" + name.replace("/", "+"), fill)  # op3/chair_sit -> op3+chair_sit
+            folder = once_per_run("shipped-" + name.replace("/", "+"), fill, wait)  # op3/chair_sit -> op3+chair_sit
+            if folder is None:
+                return None
             report = json.loads((folder / "report.json").read_text())
             cache[name] = (folder / "motion.npz", folder / "robot_motion.npz", report)
         return cache[name]

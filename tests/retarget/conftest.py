@@ -51,6 +51,8 @@ SHIPPED = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_c
 def shipped(shipped_pipeline) -> dict:
     """name -> (character motion, robot motion, report) for the shipped scenarios (synth, then retarget),
     from ``shipped_pipeline`` (tests/conftest.py: once per run, shared by the workers and tests/integration)."""
+    for name in SHIPPED:  # first those no other worker is computing now, so two workers asking split the work
+        shipped_pipeline(name, wait=False)
     out = {}
     for name in SHIPPED:
         character, robot_motion, report = shipped_pipeline(name)
