@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
+import io
 import json
 import os
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -111,6 +114,63 @@ def shipped_pipeline(once_per_run: Callable[..., Path | None]):
         return cache[name]
 
     return get
+
+
+@dataclass
+class DemoRun:
+    """What ``keyrobot demo --scenario chair_stand`` left: its folder, exit code, stdout and the videos it asked for."""
+
+    out: Path
+    code: int
+    stdout: str
+    videos: list[tuple[object, Path]] = field(default_factory=list)  # (the dry-run, path) per write_video call
+    twin_videos: list[tuple[int, Path]] = field(default_factory=list)  # (frames, path) per write_twin_video call
+
+
+@pytest.fixture(scope="session")
+def shipped_demo(tmp_path_factory: pytest.TempPathFactory) -> DemoRun:
+    """The demo of chair_stand (synth, retarget, dry-run, play on the emulated bus, then on the twin), run once.
+
+    Shared by tests/test_demo.py and tests/twin/test_play_twin.py (both in the wall-clock group, one worker), which
+    checked one run each of the same pipeline and twin play. op3.toml under a 500 ms bus watchdog: in a fresh-clone
+    CI run on 2 cores (2026-12-18) the twin's play beside CPU-bound tests went 100 ms without a write and the
+    watchdog stopped it; the watchdog's trip has its own tests (tests/playback, tests/twin). The video writers are
+    stubbed (they record the call and write an empty file): rendering costs more than the rest of the demo and is
+    tested in tests/safety/test_cli.py, tests/twin/test_play_twin.py and by the README's commands.
+    """
+    from keyrobot.cli import main
+    from keyrobot.resources import robot_config_path
+    from keyrobot.robot_config import load_robot_config
+
+    out = tmp_path_factory.mktemp("demo")
+    text = robot_config_path("op3").read_text()
+    mjcf = load_robot_config("op3").mjcf_path
+    config = text.replace('mjcf = "../../sim/robots/op3/op3.xml"', f'mjcf = "{mjcf}"').replace(
+        "watchdog_ms = 100", "watchdog_ms = 500"
+    )
+    assert str(mjcf) in config and "watchdog_ms = 500" in config
+    path = tmp_path_factory.mktemp("config") / "op3.toml"
+    path.write_text(config)
+    run = DemoRun(out=out, code=-1, stdout="")
+
+    def record_video(dry_run: object, video: str | Path) -> Path:
+        run.videos.append((dry_run, Path(video)))
+        Path(video).write_bytes(b"")
+        return Path(video)
+
+    def record_twin_video(model: object, base_body: str, times: np.ndarray, qpos: np.ndarray, video: str | Path) -> Path:
+        run.twin_videos.append((len(times), Path(video)))
+        Path(video).write_bytes(b"")
+        return Path(video)
+
+    stdout = io.StringIO()
+    with pytest.MonkeyPatch.context() as patch, contextlib.redirect_stdout(stdout):
+        patch.setattr("keyrobot.safety.video.write_video", record_video)
+        patch.setattr("keyrobot.twin.video.write_twin_video", record_twin_video)
+        run.code = main(["demo", "--scenario", "chair_stand", "--out", str(out), "--robot", str(path)])
+    run.stdout = stdout.getvalue()
+    print(run.stdout, end="")  # into pytest's capture of the setup too, shown when a test of it fails
+    return run
 
 
 # Modules whose tests stream at a fixed rate against a servo process that keeps wall-clock time (the emulated

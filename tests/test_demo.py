@@ -13,62 +13,23 @@ from keyrobot.motion import load_motion, sha256_file
 
 pytestmark = pytest.mark.slow(seconds=20)
 
-VIDEOS: list[tuple[object, Path]] = []
-
-
-def record_video(run: object, path: str | Path) -> Path:
-    """Stands in for ``write_video``: records the call and writes an empty file. Rendering costs more
-    than the rest of the demo; it is tested in tests/safety/test_cli.py and by the README's commands."""
-    VIDEOS.append((run, Path(path)))
-    Path(path).write_bytes(b"")
-    return Path(path)
-
-
-TWIN_VIDEOS: list[tuple[int, Path]] = []
-
-
-def record_twin_video(
-    model: object, base_body: str, times: np.ndarray, qpos: np.ndarray, path: str | Path
-) -> Path:
-    """Stands in for ``write_twin_video`` (rendered in tests/twin/test_play_twin.py): records the frame count."""
-    TWIN_VIDEOS.append((len(times), Path(path)))
-    Path(path).write_bytes(b"")
-    return Path(path)
-
 
 @pytest.fixture(scope="module")
-def demo_folder(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
-    """The demo of chair_stand with op3.toml under a 500 ms bus watchdog: in a fresh-clone CI run on 2 cores
-    (2026-12-18) the twin's play beside CPU-bound tests went 100 ms without a write and the watchdog stopped it;
-    the watchdog's trip has its own tests (tests/playback, tests/twin)."""
-    from keyrobot.resources import robot_config_path
-    from keyrobot.robot_config import load_robot_config
-
-    out = tmp_path_factory.mktemp("demo")
-    text = robot_config_path("op3").read_text()
-    mjcf = load_robot_config("op3").mjcf_path
-    config = text.replace('mjcf = "../../sim/robots/op3/op3.xml"', f'mjcf = "{mjcf}"').replace(
-        "watchdog_ms = 100", "watchdog_ms = 500"
-    )
-    assert str(mjcf) in config and "watchdog_ms = 500" in config
-    path = tmp_path_factory.mktemp("config") / "op3.toml"
-    path.write_text(config)
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr("keyrobot.safety.video.write_video", record_video)
-        patch.setattr("keyrobot.twin.video.write_twin_video", record_twin_video)
-        code = main(["demo", "--scenario", "chair_stand", "--out", str(out), "--robot", str(path)])
-    return out, code
+def demo_folder(shipped_demo) -> tuple[Path, int]:
+    """The demo's folder and exit code (``shipped_demo``, tests/conftest.py: chair_stand, op3.toml under a
+    500 ms bus watchdog, the video writers stubbed)."""
+    return shipped_demo.out, shipped_demo.code
 
 
-def test_demo_renders_the_dry_run_it_judged(demo_folder: tuple[Path, int]) -> None:
+def test_demo_renders_the_dry_run_it_judged(demo_folder: tuple[Path, int], shipped_demo) -> None:
     from keyrobot.safety.video import video_available
 
     out, _ = demo_folder
     if video_available():  # why MP4 output is impossible here (no imageio-ffmpeg); empty when it works
-        assert VIDEOS == []
+        assert shipped_demo.videos == []
         return
-    assert [path for _, path in VIDEOS] == [out / "dry_run.mp4"]
-    run = VIDEOS[0][0]
+    assert [path for _, path in shipped_demo.videos] == [out / "dry_run.mp4"]
+    run = shipped_demo.videos[0][0]
     assert Path(run.motion_path) == out / "robot_motion.npz" and len(run.trace.t) > 0
 
 
@@ -129,7 +90,7 @@ def test_a_demo_that_fails_half_way_leaves_no_folder(tmp_path: Path, monkeypatch
     assert list(tmp_path.iterdir()) == []
 
 
-def test_the_demo_plays_the_motion_again_on_the_twin_and_films_it(demo_folder: tuple[Path, int]) -> None:
+def test_the_demo_plays_the_motion_again_on_the_twin_and_films_it(demo_folder: tuple[Path, int], shipped_demo) -> None:
     from keyrobot.playback.telemetry import load_playlog
     from keyrobot.safety.video import video_available
 
@@ -138,6 +99,7 @@ def test_the_demo_plays_the_motion_again_on_the_twin_and_films_it(demo_folder: t
     assert log["stop_reason"] == "completed" and not log["meta"]["twin"]["fell"]
     assert log["meta"]["sim_gap"]["compared_cycles"] > 0
     if video_available():  # no MP4 writer here: no twin video asked for
-        assert TWIN_VIDEOS == []
+        assert shipped_demo.twin_videos == []
         return
-    assert [path for _, path in TWIN_VIDEOS] == [out / "twin.mp4"] and TWIN_VIDEOS[0][0] > 100
+    videos = shipped_demo.twin_videos
+    assert [path for _, path in videos] == [out / "twin.mp4"] and videos[0][0] > 100

@@ -1,14 +1,14 @@
 """Acceptance: `keyrobot play --twin` runs the real driver stack against the simulated robot.
 
-A standing motion and a falling one are built from the model (tests/safety/motions.py); chair_sit, the
-shortest passing shipped scenario, goes through synth, retarget and the dry-run first.
+A standing motion and a falling one are built from the model (tests/safety/motions.py); the robot-scale scenes
+go through synth, retarget and the dry-run first; chair_stand's twin play is the shipped demo's (tests/conftest.py).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,40 +75,20 @@ def test_torque_off_in_a_relax_stop_lets_the_robot_settle_under_gravity(op3_no_w
         standing, settled)  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def chair_sit(tmp_path_factory, op3_no_watchdog) -> Path:
-    """chair_stand (the shipped demo) synthesised, retargeted and dry-run (report for the watchdog-free config)."""
-    from keyrobot.motion import save_motion
-    from keyrobot.planning.scenario import load_scenario
-    from keyrobot.planning.synthesize import synthesize
-    from keyrobot.retarget import RetargetOptions, retarget
-    from keyrobot.safety import write_report
-
-    folder = tmp_path_factory.mktemp("chair_sit")
-    character = save_motion(synthesize(load_scenario("chair_stand")).motion, folder / "motion.npz")
-    robot_motion, _ = retarget(load_motion(character), op3_no_watchdog, RetargetOptions(input_path=character))
-    path = save_motion(robot_motion, folder / "robot_motion.npz")
-    report = dry_run(path, op3_no_watchdog)
-    assert report["verdict"] == "pass"
-    write_report(report, folder / "robot_motion.report.json")
-    return path
-
-
-def test_chair_sit_on_the_twin_completes_upright_in_its_final_pose_with_the_gap_printed(chair_sit, op3_no_watchdog,
-                                                                                         capsys):  # fmt: skip
-    # 25 failed cycles before a comm-loss stop, as in the robot-scale test below: in a full suite run on 2 cores
-    # (2026-12-18) this play ended with exit 4 beside CPU-bound tests and passed alone
-    code = main(["play", str(chair_sit), "--robot", str(op3_no_watchdog.path), "--twin", "--yes", "--quiet",
-                 "--max-comm-failures", "25"])  # fmt: skip
-    captured = capsys.readouterr()
-    out = captured.out
-    assert code == 0, out + captured.err
-    log = load_playlog(chair_sit.with_name("robot_motion.playlog.npz"))
+def test_chair_sit_on_the_twin_completes_upright_in_its_final_pose_with_the_gap_printed(shipped_demo):
+    """chair_stand (the shipped demo's scenario) through synth, retarget, the dry-run and a twin play: the demo's run
+    (``shipped_demo``, tests/conftest.py), whose twin play goes through ``twin_session`` and its ``finish`` as
+    ``play --twin`` does; the tests beside this one run ``play --twin`` itself."""
+    out = shipped_demo.stdout
+    report = json.loads((shipped_demo.out / "report.json").read_text())
+    assert report["verdict"] == "pass" and shipped_demo.code == 0, out
+    log = load_playlog(shipped_demo.out / "twin_playlog.npz")
+    assert log["stop_reason"] == "completed", out
     gap, twin = log["meta"]["sim_gap"], log["meta"]["twin"]
     assert "twin: upright" in out and not twin["fell"] and twin["pose"]["tilt_rad"] < 0.3
     assert "sim-to-sim gap" in out and f"RMS {gap['rms_rad']:.4f} rad" in out
     assert gap["rms_rad"] < 0.05 and gap["worst_error_rad"] < 0.2  # the bound of docs/twin.md
-    motion = load_motion(chair_sit)
+    motion = load_motion(shipped_demo.out / "robot_motion.npz")
     order = [motion.joint_names.index(n) for n in log["joint_names"]]
     # the last frame commands the planned pose plus the sag compensation tau/kp: the servos sag back towards the plan
     np.testing.assert_allclose(log["measured"][-1], motion.joint_positions[-1, order], atol=0.06)
@@ -145,3 +125,5 @@ def test_the_passing_robot_scale_scenes_play_on_the_twin_upright_to_the_end(name
     log = load_playlog(tmp_path / "robot_motion.playlog.npz")
     assert log["stop_reason"] == "completed" and not log["meta"]["twin"]["fell"], captured.out
     assert log["meta"]["sim_gap"]["rms_rad"] < 0.05 and log["meta"]["sim_gap"]["worst_error_rad"] < 0.2
+    # play --twin prints the twin's figures and the gap (checked on the demo's chair_stand play too)
+    assert "twin: upright" in captured.out and f"RMS {log['meta']['sim_gap']['rms_rad']:.4f} rad" in captured.out
