@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
+import io
 import json
 import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -50,12 +54,38 @@ def make_motion_fixture():
 
 
 @pytest.fixture(scope="session")
-def shipped_pipeline(tmp_path_factory: pytest.TempPathFactory):
-    """``get(name)`` -> (character path, robot motion path, retarget report) of a shipped scenario.
+def once_per_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path | None]:
+    """``once_per_run(key, fill, wait=True)`` -> a folder every pytest-xdist worker of the run shares, filled by
+    ``fill(folder)``: the first worker to ask fills it under a file lock (one asking meanwhile waits, or with
+    ``wait=False`` gets None), the others only read it. An expensive result is computed once per run.
+    """
+    root = tmp_path_factory.getbasetemp()
+    root = root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root  # the parent of the workers' folders
 
-    Synthesised, saved, loaded and retargeted onto the OP3 the way the CLI does it, once per test run:
-    the first pytest-xdist worker to ask computes it under a file lock in a folder every worker of
-    the run shares (the parent of the workers' own temporary folders), the others load its files.
+    def get(key: str, fill: Callable[[Path], object], wait: bool = True) -> Path | None:
+        """The folder, once filled; None without ``wait`` when another worker is filling it now."""
+        folder, done = root / key, root / f"{key}.done"  # done is written once fill has returned
+        with (root / f"{key}.lock").open("w") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return None
+            if not done.is_file():
+                folder.mkdir(exist_ok=True)
+                fill(folder)
+                done.touch()
+        return folder
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def shipped_pipeline(once_per_run: Callable[..., Path | None]):
+    """``get(name, wait=True)`` -> (character path, robot motion path, retarget report) of a shipped scenario
+    (None without ``wait`` while another worker computes it).
+
+    Synthesised, saved, loaded and retargeted onto the OP3 the way the CLI does it, once per test run
+    (``once_per_run``: the first pytest-xdist worker to ask computes it, the others load its files).
     """
     from keyrobot.motion import load_motion, save_motion
     from keyrobot.planning.scenario import load_scenario
@@ -63,31 +93,84 @@ def shipped_pipeline(tmp_path_factory: pytest.TempPathFactory):
     from keyrobot.retarget import RetargetOptions, retarget
     from keyrobot.robot_config import load_robot_config
 
-    root = tmp_path_factory.getbasetemp()
-    folder = (root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root) / "shipped"
-    folder.mkdir(exist_ok=True)
     cache: dict[str, tuple[Path, Path, dict]] = {}
 
-    def get(name: str) -> tuple[Path, Path, dict]:
+    def get(name: str, wait: bool = True) -> tuple[Path, Path, dict] | None:
         if name not in cache:
-            stem = name.replace("/", "+")  # op3/chair_sit -> op3+chair_sit
-            character, robot_path = folder / f"{stem}.npz", folder / f"{stem}.robot.npz"
-            report_path = folder / f"{stem}.report.json"  # written last: its presence means complete
-            with (folder / f"{stem}.lock").open("w") as lock:
-                fcntl.flock(lock, fcntl.LOCK_EX)
-                if not report_path.is_file():
-                    save_motion(synthesize(load_scenario(name)).motion, character)
-                    robot_motion, report = retarget(
-                        load_motion(character),
-                        load_robot_config("op3"),
-                        RetargetOptions(input_path=character),
-                    )
-                    save_motion(robot_motion, robot_path)
-                    report_path.write_text(json.dumps(report))
-            cache[name] = (character, robot_path, json.loads(report_path.read_text()))
+
+            def fill(folder: Path) -> None:
+                character = save_motion(synthesize(load_scenario(name)).motion, folder / "motion.npz")
+                robot_motion, report = retarget(
+                    load_motion(character), load_robot_config("op3"), RetargetOptions(input_path=character)
+                )
+                save_motion(robot_motion, folder / "robot_motion.npz")
+                (folder / "report.json").write_text(json.dumps(report))
+
+            folder = once_per_run("shipped-" + name.replace("/", "+"), fill, wait)  # op3/chair_sit -> op3+chair_sit
+            if folder is None:
+                return None
+            report = json.loads((folder / "report.json").read_text())
+            cache[name] = (folder / "motion.npz", folder / "robot_motion.npz", report)
         return cache[name]
 
     return get
+
+
+@dataclass
+class DemoRun:
+    """What ``keyrobot demo --scenario chair_stand`` left: its folder, exit code, stdout and the videos it asked for."""
+
+    out: Path
+    code: int
+    stdout: str
+    videos: list[tuple[object, Path]] = field(default_factory=list)  # (the dry-run, path) per write_video call
+    twin_videos: list[tuple[int, Path]] = field(default_factory=list)  # (frames, path) per write_twin_video call
+
+
+@pytest.fixture(scope="session")
+def shipped_demo(tmp_path_factory: pytest.TempPathFactory) -> DemoRun:
+    """The demo of chair_stand (synth, retarget, dry-run, play on the emulated bus, then on the twin), run once.
+
+    Shared by tests/test_demo.py and tests/twin/test_play_twin.py (both in the wall-clock group, one worker), which
+    checked one run each of the same pipeline and twin play. op3.toml under a 500 ms bus watchdog: in a fresh-clone
+    CI run on 2 cores (2026-12-18) the twin's play beside CPU-bound tests went 100 ms without a write and the
+    watchdog stopped it; the watchdog's trip has its own tests (tests/playback, tests/twin). The video writers are
+    stubbed (they record the call and write an empty file): rendering costs more than the rest of the demo and is
+    tested in tests/safety/test_cli.py, tests/twin/test_play_twin.py and by the README's commands.
+    """
+    from keyrobot.cli import main
+    from keyrobot.resources import robot_config_path
+    from keyrobot.robot_config import load_robot_config
+
+    out = tmp_path_factory.mktemp("demo")
+    text = robot_config_path("op3").read_text()
+    mjcf = load_robot_config("op3").mjcf_path
+    config = text.replace('mjcf = "../../sim/robots/op3/op3.xml"', f'mjcf = "{mjcf}"').replace(
+        "watchdog_ms = 100", "watchdog_ms = 500"
+    )
+    assert str(mjcf) in config and "watchdog_ms = 500" in config
+    path = tmp_path_factory.mktemp("config") / "op3.toml"
+    path.write_text(config)
+    run = DemoRun(out=out, code=-1, stdout="")
+
+    def record_video(dry_run: object, video: str | Path) -> Path:
+        run.videos.append((dry_run, Path(video)))
+        Path(video).write_bytes(b"")
+        return Path(video)
+
+    def record_twin_video(model: object, base_body: str, times: np.ndarray, qpos: np.ndarray, video: str | Path) -> Path:
+        run.twin_videos.append((len(times), Path(video)))
+        Path(video).write_bytes(b"")
+        return Path(video)
+
+    stdout = io.StringIO()
+    with pytest.MonkeyPatch.context() as patch, contextlib.redirect_stdout(stdout):
+        patch.setattr("keyrobot.safety.video.write_video", record_video)
+        patch.setattr("keyrobot.twin.video.write_twin_video", record_twin_video)
+        run.code = main(["demo", "--scenario", "chair_stand", "--out", str(out), "--robot", str(path)])
+    run.stdout = stdout.getvalue()
+    print(run.stdout, end="")  # into pytest's capture of the setup too, shown when a test of it fails
+    return run
 
 
 # Modules whose tests stream at a fixed rate against a servo process that keeps wall-clock time (the emulated
