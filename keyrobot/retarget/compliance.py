@@ -175,7 +175,8 @@ def compensate_sag(
 
     The command is clipped into ``[lower, upper]`` (the limits minus the margin), never beyond the plan."""
     shares = support_shares(supporting, times, unload, load)
-    tau = smooth(holding_torques(model, data, qpos, joint_dof, supports, supporting, shares, bearing), times, window)
+    tau = holding_torques(model, data, qpos, joint_dof, supports, supporting, shares, bearing)
+    tau = smooth(tau, times, window)
     kp = actuator_gains(model, joint_dof)
     correction = np.divide(tau, kp, out=np.zeros_like(tau), where=kp > 0)
     q_plan = qpos[:, joint_qpos]

@@ -371,7 +371,9 @@ def _sag_compensation(
     # posture decides it); those frames stay uncompensated, the feet-only frames are compensated
     feet = np.array([bool(t.mapping.orientation and t.mapping.support_patch) for t in inputs.effectors])
     supporting[np.any(supporting & ~feet, axis=1)] = False
-    bearing = tuple(bool(f) and bears_on_corners(t.mapping.effector) for f, t in zip(feet, inputs.effectors, strict=True))
+    bearing = tuple(
+        bool(foot) and bears_on_corners(t.mapping.effector) for foot, t in zip(feet, inputs.effectors, strict=True)
+    )
     margin = config.joint_margin
     return compensate_sag(
         kin.model, kin.data, times, qpos, kin.joint_qpos, kin.joint_dof, sites, supporting,
