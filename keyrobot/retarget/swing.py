@@ -156,7 +156,8 @@ def swing_retreat(
     direction = np.zeros((free.shape[0], 2))
     # a sole leaving its stance is held back until it is the standoff above a top too (a trailing toe passed the
     # box's top edge 4 mm above it); a landing sole only below the top (it comes down onto the top)
-    ceiling = np.where(_leaving(contact)[free], standoff, 0.0)[:, None]
+    leaving = _leaving(contact)
+    ceiling = np.where(leaving[free], standoff, 0.0)[:, None]
     for normals, offsets, top in obstacles:
         signed = soles[:, :, :2] @ normals.T - offsets  # (F, 18, K)
         distance = signed.max(axis=2)  # > 0 outside the footprint
@@ -183,30 +184,37 @@ def swing_retreat(
     summed = np.stack([np.convolve(heading[:, k], kernel, mode="same") for k in range(2)], axis=1)
     norm = np.linalg.norm(summed, axis=1, keepdims=True)
     unit = np.divide(summed, norm, out=np.zeros_like(summed), where=norm > 0)
-    amount = np.minimum(_envelope(need, times, lead), _rise(p, R, contact, patch))
+    amount = np.minimum(_envelope(need, times, lead), _rise(p, R, contact, patch, leaving))
     amount[contact] = 0.0
     return unit * amount[:, None]
 
 
-def _leaving(contact: np.ndarray) -> np.ndarray:
-    """(T,) bool: the free frames nearer the stance they left than the one they land on (or with none to land on)."""
+def _stances(contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T,) the last stance frame at or before each frame (-1: none) and the first at or after (T: none)."""
     frames = np.arange(contact.shape[0])
     before = np.maximum.accumulate(np.where(contact, frames, -1))
     after = np.minimum.accumulate(np.where(contact, frames, contact.shape[0])[::-1])[::-1]
+    return before, after
+
+
+def _leaving(contact: np.ndarray) -> np.ndarray:
+    """(T,) bool: the free frames nearer the stance they left than the one they land on (or with none to land on)."""
+    before, after = _stances(contact)
+    frames = np.arange(contact.shape[0])
     since = np.where(before >= 0, frames - before, np.inf)
     until = np.where(after < contact.shape[0], after - frames, np.inf)
     return ~contact & (since <= until) & np.isfinite(since)
 
 
-def _rise(p: np.ndarray, R: np.ndarray, contact: np.ndarray, patch: tuple[float, ...]) -> np.ndarray:
+def _rise(
+    p: np.ndarray, R: np.ndarray, contact: np.ndarray, patch: tuple[float, ...], leaving: np.ndarray
+) -> np.ndarray:
     """(T,) how far [m] each free frame's lowest sole point is above the stance it left or the one it lands
-    on, whichever is nearer (a stance it is still below does not count): a sole leaves the floor and lands no
-    more steeply than 45 degrees, and does not slide while it touches."""
+    on, whichever is nearer (a stance it is still below does not count; a ``leaving`` frame (T,) only the one
+    it left): a sole leaves the floor and lands no more steeply than 45 degrees, and does not slide while it
+    touches."""
     lowest = _sole_points(p, R, np.arange(p.shape[0]), patch)[:, :, 2].min(axis=1)
-    frames = np.arange(p.shape[0])
-    stance = np.where(contact, frames, -1)
-    before = np.maximum.accumulate(stance)  # the last stance frame at or before each frame (-1: none)
-    after = np.minimum.accumulate(np.where(contact, frames, p.shape[0])[::-1])[::-1]  # first at or after
+    before, after = _stances(contact)
     rise = np.full(p.shape[0], np.inf)
     for neighbour, exists in ((before, before >= 0), (after, after < p.shape[0])):
         level = lowest[np.clip(neighbour, 0, p.shape[0] - 1)]
@@ -215,5 +223,5 @@ def _rise(p: np.ndarray, R: np.ndarray, contact: np.ndarray, patch: tuple[float,
     # while it leaves, only the stance it left: a trailing sole passing the top of the box it lands on would
     # otherwise be capped to its small height above that top at once, and the shift let go in a frame or two
     left = lowest - lowest[np.clip(before, 0, p.shape[0] - 1)]
-    rise = np.where(_leaving(contact) & (left >= 0), left, rise)
+    rise = np.where(leaving & (left >= 0), left, rise)
     return np.where(contact, 0.0, rise)
