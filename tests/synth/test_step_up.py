@@ -34,13 +34,15 @@ def test_the_trailing_heel_rises_only_once_the_com_is_over_its_ball_and_the_box_
     first_td = names.index("touchdown")
     second_prep = names.index("preparation", first_td)
     td, prep = syn.keyposes[first_td], syn.keyposes[second_prep]
-    trailing = prep.effector
-    assert trailing == "r_foot" and prep.lifts[trailing] > 0.1  # the trailing foot does rise on its ball
+    lead, trailing = td.effector, prep.effector
+    # the scene is symmetric: which foot leads is the planner's choice (it has been either)
+    assert {lead, trailing} == {"l_foot", "r_foot"}
+    assert prep.lifts[trailing] > 0.1  # the trailing foot does rise on its ball
     pitch, _, com = _foot_pitch_and_com(syn, trailing[0])
     frames = np.arange(round(td.time * syn.motion.fps), round(prep.time * syn.motion.fps) + 1)
     lifted = frames[pitch[frames] > HEEL_UP]
     assert len(lifted) > 10
-    contacts = [td.contacts["l_foot"], td.contacts[trailing]]
+    contacts = [td.contacts[lead], td.contacts[trailing]]
     worst = min(
         float(margin(support_polygon(contacts, syn.skeleton, {trailing: float(pitch[f])}), com[f, :2]))
         for f in lifted
