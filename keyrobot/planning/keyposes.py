@@ -51,6 +51,13 @@ LIMITED_DOFS = ("hip_flex", "hip_abd", "hip_rot", "knee", "ank_inv", "elbow")
 """Joints whose ranges a robot body's key-poses keep (the ankle's flexion has its own heel-lift rule)."""
 BALL_PITCH_MAX = 1.2
 """[rad] the largest heel lift of a foot standing on its ball (pedal, rung)."""
+RIGID_HEEL_LIFT_MAX = 0.8
+"""[rad] the largest heel lift the ankle rule gives a rigid robot sole pivoting on its front edge (it has no
+toes to bend, so a human's tip-toe limit, ``tiptoe_max``, does not bound it). Capped at 0.6, the trailing foot
+of a seeded op3/box_step_up variation stayed up to 0.39 rad past its dorsiflexion range for more than 2.4 s of the plan and
+the robot fell back off it; with 0.8 it passes with robust 6/6 and every shipped plan is unchanged; 1.0
+left that variation 4/6 robust. Raising ``tiptoe_max`` itself to 0.8 changed every plan (it also sets the
+pelvis heights) and 8 of 20 variations passed."""
 ANKLE_SLACK = 0.05
 """[rad] planted feet keep their dorsiflexion this far inside the joint limit (heel lift otherwise)."""
 
@@ -310,7 +317,12 @@ class PoseBuilder:
             if np.any(deficit > 1e-4):
                 c = contacts[eff]
                 # On a pedal or a rung (ball contact) the foot may pitch further than a tip-toe.
-                cap = max(self.s.tiptoe_max, BALL_PITCH_MAX) if c.ref.endswith("_toe") else self.s.tiptoe_max
+                if c.ref.endswith("_toe"):
+                    cap = max(self.s.tiptoe_max, BALL_PITCH_MAX)
+                elif skeleton.rigid_feet:
+                    cap = max(self.s.tiptoe_max, RIGID_HEEL_LIFT_MAX)
+                else:
+                    cap = self.s.tiptoe_max
                 lifts[eff] = np.minimum(lifts[eff] + deficit, cap)
                 legs[eff] = self._planted_leg(c, lifts[eff])
         return lifts, legs
