@@ -38,11 +38,13 @@ def test_corrupted_replies_are_retried(bus, emu):
 
 
 def test_late_replies_are_retried(bus, emu):
-    # A delayed reply comes 30 ms late: past one attempt's timeout on the pty bus (about 20 ms), so
-    # it is stale when it arrives, yet well inside the four attempts' budget (about 80 ms). The
-    # emulator holds every later packet behind it, so a delay near the whole budget (it was 100 ms)
-    # made the last attempt a race against a loaded machine's scheduler.
-    emu.inject(delay=0.05, delay_s=0.03, seed=1)
+    # A delayed reply comes 45 ms late: past one attempt's timeout on the pty bus (a SYNC_READ of the
+    # 20 servos waits 31 ms, a fast sync read 21.5 ms: Transport._timeout_ms), so it is stale when it
+    # arrives, yet well inside the four attempts' budget (86-124 ms). At 30 ms the plain sync read's
+    # replies were not late enough on an idle machine (no retry; it passed only when load added the
+    # rest); the emulator holds every later packet behind the delayed one, so a delay near the whole
+    # budget (it was 100 ms) made the last attempt a race against a loaded machine's scheduler.
+    emu.inject(delay=0.05, delay_s=0.045, seed=1)
     cycles(bus, 60)
     assert emu.fault_counts()["delay"] > 0 and bus.stats.retries > 0
     assert bus.stats.failures == 0
