@@ -53,11 +53,11 @@ BALL_PITCH_MAX = 1.2
 """[rad] the largest heel lift of a foot standing on its ball (pedal, rung)."""
 RIGID_HEEL_LIFT_MAX = 0.8
 """[rad] the largest heel lift the ankle rule gives a rigid robot sole pivoting on its front edge (it has no
-toes to bend, so a human's tip-toe limit, ``tiptoe_max``, does not bound it). Capped at 0.6, the trailing foot
-of a seeded op3/box_step_up variation stayed up to 0.39 rad past its dorsiflexion range for more than 2.4 s of the plan and
-the robot fell back off it; with 0.8 it passes with robust 6/6 and every shipped plan is unchanged; 1.0
-left that variation 4/6 robust. Raising ``tiptoe_max`` itself to 0.8 changed every plan (it also sets the
-pelvis heights) and 8 of 20 variations passed."""
+toes to bend, so a human's tip-toe limit, ``tiptoe_max``, does not bound it). Capped at 0.6, the trailing
+foot of a seeded op3/box_step_up variation stayed up to 0.39 rad past its dorsiflexion range for more than
+2.4 s of the plan and the robot fell back off it; with 0.8 it passes with robust 6/6 and every shipped plan
+is unchanged; 1.0 left that variation 4/6 robust. Raising ``tiptoe_max`` itself to 0.8 changed every plan
+(it also sets the pelvis heights) and 8 of 20 variations passed."""
 ANKLE_SLACK = 0.05
 """[rad] planted feet keep their dorsiflexion this far inside the joint limit (heel lift otherwise)."""
 
