@@ -188,9 +188,9 @@ def _material_drift(
 
     pos = ctx.sensor(f"foot_pos/{effector}")[run]
     rot = quat_to_matrix(ctx.sensor(f"foot_quat/{effector}")[run])
-    fz = ctx.contact_fz[run][:, bodies, k]  # (n, b)
+    fz = ctx.contact_fz[:, bodies, k][run]  # (n, b): the target's column first, then the steps (no big copy)
     cop = (
-        np.einsum("nb,nbd->nd", fz, ctx.contact_point[run][:, bodies, k])
+        np.einsum("nb,nbd->nd", fz, ctx.contact_point[:, bodies, k][run])
         / np.maximum(fz.sum(axis=1), 1e-12)[:, None]
     )
     return _drift_of_material_point(pos, rot, cop, loaded)
@@ -214,8 +214,8 @@ def _bodies_drift(
     its own centre of pressure on target ``k``, within each stretch in which that body carries load (a seat
     holds two thighs and the hip blocks; the torso turning above them moves no contact)."""
     best = (0.0, -1)
-    force = ctx.contact_force[run]
-    loaded = [(j, force[:, body, k] > min_load) for j, body in enumerate(bodies)]
+    force = ctx.contact_force[:, :, k][run]
+    loaded = [(j, force[:, body] > min_load) for j, body in enumerate(bodies)]
     loaded = [(j, mask) for j, mask in loaded if mask.any()]
     if not loaded:
         return best
@@ -225,7 +225,7 @@ def _bodies_drift(
             if b - a < 2:
                 continue
             part = run[a:b]
-            cop = ctx.contact_point[part][:, bodies[j], k]
+            cop = ctx.contact_point[part, bodies[j], k]
             drift = _drift_of_material_point(pos[a:b, column], rot[a:b, column], cop, body_loaded[a:b])
             i = int(np.argmax(drift))
             if drift[i] > best[0]:
@@ -268,7 +268,7 @@ class Slip(Check):
                 rows = np.flatnonzero((ctx.trace.t >= t0) & (ctx.trace.t <= t1))
                 if len(rows) < 2 or k < 0 or not bodies:
                     continue
-                load = ctx.contact_force[rows][:, bodies, k].sum(axis=1)
+                load = ctx.contact_force[:, bodies, k][rows].sum(axis=1)
                 for a, b in loaded_runs(load > min_load, max_gap):
                     run = rows[a:b]
                     if len(run) < 2:

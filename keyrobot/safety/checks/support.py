@@ -72,10 +72,9 @@ def support_rows(ctx: Context) -> list[dict[str, Any]]:
         steps = np.flatnonzero((ctx.trace.t >= t0) & (ctx.trace.t <= t1))
         if len(steps) < 2 or k < 0 or not bodies:
             continue
-        found = (block[steps][:, bodies, k, 0] > 0).any(axis=1)
-        force = np.linalg.norm(
-            np.where(block[steps][:, bodies, k, 0:1] > 0, block[steps][:, bodies, k, 1:4], 0.0).sum(axis=1), axis=1
-        )
+        sensors = block[:, bodies, k][steps]  # (steps, bodies, 7): the target's column first (no big copy)
+        found = (sensors[..., 0] > 0).any(axis=1)
+        force = np.linalg.norm(np.where(sensors[..., 0:1] > 0, sensors[..., 1:4], 0.0).sum(axis=1), axis=1)
         touch = float(found.mean())
         plan = planned.get(effector)
         plan_mean = None
