@@ -51,6 +51,17 @@ class TimeScaled(NamedTuple):
     factor: float
     passes: int
     within_limits: bool
+    grid: TimingGrid | None = None  # the grid and aims the timing ended with (a re-timing starts from them)
+
+
+class TimingGrid(NamedTuple):
+    """Where a timing's passes left the grid: points per original frame interval (T-1,) and, per interval and
+    joint, the fraction of the velocity and acceleration limits aimed at (T-1, J). A re-timing of the same
+    path under limits that are only tighter starts from it, instead of refining the grid from scratch again."""
+
+    per_interval: np.ndarray
+    aim_v: np.ndarray
+    aim_a: np.ndarray
 
 
 def finite_differences(times: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -109,6 +120,7 @@ def time_scale(
     fps: float,
     quat_slice: slice | None = slice(3, 7),
     path_speed: np.ndarray | None = None,
+    start: TimingGrid | None = None,
 ) -> TimeScaled:
     """Retime a configuration path (T, nq) sampled at ``times`` (T,) to respect the limits.
 
@@ -116,6 +128,7 @@ def time_scale(
     [rad/s], [rad/s^2] (inf: none); the output is sampled at ``fps`` [Hz] starting at 0, from rest
     to rest. ``path_speed`` (T,) an upper bound on the path speed per original frame as a fraction
     of the plan's (default 1: never faster than the plan). Quaternion columns are renormalised.
+    ``start``: the ``grid`` of an earlier timing of this path whose limits were at most these (a re-timing).
     """
     T = times.shape[0]
     if T < 2:
@@ -129,11 +142,11 @@ def time_scale(
     speed = np.ones(T) if path_speed is None else np.clip(np.asarray(path_speed, float), 1e-3, 1.0)
     if not (np.isfinite(v_max).any() or np.isfinite(a_max).any()) and np.all(speed == 1.0):
         # no limits: the plan's own timing
-        profile_t, passes, within = s_knots, 1, True
+        profile_t, passes, within, grid = s_knots, 1, True, None
         out_times, s_out = _sample(s_knots[-1], fps, lambda t: np.minimum(t, s_knots[-1]))
     else:
-        profile_t, out_times, s_out, passes, within = _optimal_timing(
-            path, s_knots, joint_qpos, v_max, a_max, speed, fps
+        profile_t, out_times, s_out, passes, within, grid = _optimal_timing(
+            path, s_knots, joint_qpos, v_max, a_max, speed, fps, start
         )
     out = path(s_out)
     if quat_slice is not None:
@@ -143,7 +156,7 @@ def time_scale(
     before = np.clip(np.floor(position + 1e-9).astype(int), 0, T - 1)
     after = np.clip(np.ceil(position - 1e-9).astype(int), 0, T - 1)
     factor = float(profile_t[-1] / s_knots[-1])
-    return TimeScaled(out_times, out, source, before, after, profile_t, factor, passes, within)
+    return TimeScaled(out_times, out, source, before, after, profile_t, factor, passes, within, grid)
 
 
 def _optimal_timing(
@@ -154,14 +167,19 @@ def _optimal_timing(
     a_max: np.ndarray,
     speed: np.ndarray,
     fps: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]:
+    start: TimingGrid | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool, TimingGrid]:
     """TOPP-RA timing verified on the resampled frames: (new times of the original frames (T,),
-    output times (N,), their path positions (N,), passes, whether every difference is inside)."""
+    output times (N,), their path positions (N,), passes, whether every difference is inside, the grid
+    and aims it ended with); from ``start``'s grid and aims when given."""
     T, J = v_max.shape
-    per_interval = np.full(T - 1, GRID_PER_FRAME)
-    # per original frame interval and joint: the fraction of the limits the retimer aims at
-    aim_v = np.full((T - 1, J), _HEADROOM)
-    aim_a = np.full((T - 1, J), _HEADROOM)
+    if start is not None and start.aim_v.shape == (T - 1, J):
+        per_interval, aim_v, aim_a = start.per_interval.copy(), start.aim_v.copy(), start.aim_a.copy()
+    else:
+        per_interval = np.full(T - 1, GRID_PER_FRAME)
+        # per original frame interval and joint: the fraction of the limits the retimer aims at
+        aim_v = np.full((T - 1, J), _HEADROOM)
+        aim_a = np.full((T - 1, J), _HEADROOM)
     v_interval = np.minimum(v_max[:-1], v_max[1:])  # the limits over each original frame interval
     a_interval = np.minimum(a_max[:-1], a_max[1:])
     within = False
@@ -188,7 +206,7 @@ def _optimal_timing(
             break
         _refine_or_tighten(per_interval, aim_v, s_knots, s_out[:-1], s_out[1:], ratio_v)
         _refine_or_tighten(per_interval, aim_a, s_knots, s_out[:-2], s_out[2:], ratio_a)
-    return profile.t[knot], out_times, s_out, passes, within
+    return profile.t[knot], out_times, s_out, passes, within, TimingGrid(per_interval, aim_v, aim_a)
 
 
 def _sample(

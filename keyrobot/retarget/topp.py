@@ -55,20 +55,28 @@ def admissible_bound(
         bound = np.minimum(bound, still)
         alpha = np.where(moving, a_lim / w, np.inf)
         sigma = np.where(moving, -ddq / np.where(moving, dq, 1.0), 0.0)
-    rows = np.arange(len(bound))
+    rows = None  # every grid point (views, no copies), then those still apart
     for _ in range(_NEWTON_STEPS):
-        x = bound[rows, None]
-        lower = sigma[rows] * x - alpha[rows]
-        upper = sigma[rows] * x + alpha[rows]
-        j, k = lower.argmax(axis=1), upper.argmin(axis=1)
-        gap = lower[np.arange(len(rows)), j] - upper[np.arange(len(rows)), k]
-        slope = sigma[rows, j] - sigma[rows, k]
-        scale = np.abs(upper[np.arange(len(rows)), k]) + np.abs(lower[np.arange(len(rows)), j])
-        apart = (gap > 1e-12 * scale) & (slope > 0) & (gap > 1e-12 * slope * x[:, 0])
+        sigma_r, alpha_r = (sigma, alpha) if rows is None else (sigma[rows], alpha[rows])
+        x = (bound if rows is None else bound[rows])[:, None]
+        scaled = sigma_r * x
+        lower = scaled - alpha_r
+        upper = np.add(scaled, alpha_r, out=scaled)
+        highest_lower, lowest_upper = lower.max(axis=1), upper.min(axis=1)
+        gap = highest_lower - lowest_upper
+        candidates = np.flatnonzero(gap > 1e-12 * (np.abs(lowest_upper) + np.abs(highest_lower)))
+        if not candidates.size:
+            break
+        # the binding joints (argmax/argmin cost more than max/min): only where the intervals are apart
+        j, k = lower[candidates].argmax(axis=1), upper[candidates].argmin(axis=1)
+        sigma_c = sigma_r[candidates]
+        slope = sigma_c[np.arange(len(candidates)), j] - sigma_c[np.arange(len(candidates)), k]
+        gap = gap[candidates]
+        apart = (slope > 0) & (gap > 1e-12 * slope * x[candidates, 0])
         if not apart.any():
             break
-        rows, gap, slope = rows[apart], gap[apart], slope[apart]
-        bound[rows] = np.maximum(bound[rows] - gap / slope, 0.0)
+        rows = (candidates if rows is None else rows[candidates])[apart]
+        bound[rows] = np.maximum(bound[rows] - gap[apart] / slope[apart], 0.0)
     return bound * (1 - 1e-9)
 
 

@@ -145,3 +145,23 @@ def test_no_limits_keep_the_plan_timing() -> None:
     out = time_scale(times, q, np.array([7, 8]), np.full(2, np.inf), np.full(2, np.inf), FPS)
     assert out.factor == 1.0
     np.testing.assert_allclose(out.qpos, q, atol=1e-12)
+
+
+def test_a_re_timing_from_the_previous_grid_holds_the_tighter_limits_in_fewer_passes() -> None:
+    """``start``: a re-timing under tighter limits (as the CoM check asks) begins where the first timing's
+    passes left the grid and aims; it must hold the new limits as a cold start does, at about its duration."""
+    times, q = _triangle_path()
+    q[:, 7:] *= 3.0  # corners that take the first timing a few passes of refinement
+    columns = np.array([7, 8])
+    first = time_scale(times, q, columns, np.full(2, V), np.full(2, A), FPS)
+    tight = np.full((len(times), 2), A)
+    tight[40:80, 1] = 2.0  # the smooth joint, around the corner
+    cold = time_scale(times, q, columns, np.full(2, V), tight, FPS)
+    warm = time_scale(times, q, columns, np.full(2, V), tight, FPS, start=first.grid)
+    assert first.passes > 1 and warm.within_limits and cold.within_limits
+    velocity, acceleration = finite_differences(warm.times, warm.qpos[:, columns])
+    assert np.abs(velocity).max() <= V and np.abs(acceleration).max() <= A
+    inside = (warm.source_before[1:-1] >= 40) & (warm.source_after[1:-1] <= 79)
+    assert np.abs(acceleration[inside, 1]).max() <= 2.0
+    assert warm.passes < cold.passes
+    assert warm.warp[-1] == pytest.approx(cold.warp[-1], rel=0.02)
