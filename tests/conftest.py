@@ -188,12 +188,17 @@ WALL_CLOCK_MODULES = (
     "tests/playback/test_realtime.py",
     "tests/playback/test_pipeline.py",
     "tests/test_demo.py",
-    "tests/test_readme.py",
+    "tests/test_readme_play.py",
     "tests/safety/test_cli.py",
     "tests/hardware/test_hardware.py",
     "tests/playback/test_clock.py",
     "tests/dynamixel/test_bus.py",  # its scan pings each id once: beside CPU-bound tests a reply came late (2026-12-18)
 )
+
+
+# Wall-clock modules that use what a test on the other worker computes (``once_per_run``): they run last in
+# the group, so that work is done by then, beside this group rather than in it.
+WALL_CLOCK_LAST = ("tests/test_readme_play.py", "tests/twin/test_play_twin.py")
 
 
 def _runs_against_the_wall_clock(item: pytest.Item) -> bool:
@@ -209,7 +214,8 @@ def _uses_module_fixture(item: pytest.Item) -> bool:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Scheduling for pytest-xdist (``--dist loadgroup``, pyproject.toml), the same in a serial run.
 
-    - The wall-clock modules (``WALL_CLOCK_MODULES``) are one group, run first, on one worker.
+    - The wall-clock modules (``WALL_CLOCK_MODULES``) are one group, run first, on one worker; those in
+      ``WALL_CLOCK_LAST`` at its end.
     - A module with a module-scoped fixture is one ``xdist_group`` (unless it names its own), so the
       fixture is built once and its tests see the state they would in a serial run.
     - Units (a group, else a test) holding a test marked ``slow`` run first, the longest first
@@ -233,4 +239,4 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         for mark in item.iter_markers("slow"):
             weight[unit(item)] = max(weight.get(unit(item), 0.0), float(mark.kwargs.get("seconds", 1.0)))
-    items.sort(key=lambda item: -weight.get(unit(item), 0.0))
+    items.sort(key=lambda item: (-weight.get(unit(item), 0.0), item.nodeid.split("::")[0] in WALL_CLOCK_LAST))

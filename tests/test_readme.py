@@ -1,29 +1,13 @@
-"""The README's command examples run as written (those that need no hardware), in order, in a fresh folder."""
+"""The README's command examples run as written (those that need no hardware), in order, in a fresh folder.
+
+The commands up to the first ``play`` run here (CPU-bound, beside the other tests); ``play`` itself runs on the
+emulated bus in tests/test_readme_play.py, one of the wall-clock modules (tests/conftest.py), on their output."""
 
 from __future__ import annotations
 
-import re
-import shlex
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
-HARDWARE = ("/dev/tty", "mockbus")  # a real port, or a command that runs until Ctrl-C
-
-
-def readme_commands() -> list[list[str]]:
-    """Every indented ``keyrobot ...`` line of the README's command section, comments stripped."""
-    text = README.read_text(encoding="utf-8")
-    section = text[text.index("## The commands") : text.index("## File formats")]
-    commands = []
-    for line in section.splitlines():
-        match = re.match(r"^ {4}keyrobot (.*)$", line)
-        if match and not any(marker in line for marker in HARDWARE):
-            commands.append(shlex.split(match.group(1), comments=True))
-    return commands
+from tests.readme import README, pipeline_run, readme_commands
 
 
 def test_readme_lists_the_pipeline() -> None:
@@ -31,27 +15,12 @@ def test_readme_lists_the_pipeline() -> None:
     assert names == ["synth", "retarget", "simulate", "play"]
 
 
-@pytest.mark.slow(seconds=25)
+@pytest.mark.slow(seconds=18)
 @pytest.mark.skipif(not README.is_file(), reason="README not beside the tests (installed-only run)")
-def test_readme_examples_run(tmp_path: Path) -> None:
-    for command in readme_commands():
-        result = subprocess.run(
-            [sys.executable, "-m", "keyrobot", *command],
-            cwd=tmp_path,
-            capture_output=True,
-            text=True,
-            timeout=300,
-            check=False,
-        )
-        assert result.returncode == 0, (
-            f"keyrobot {shlex.join(command)} -> {result.returncode}\n{result.stderr[-2000:]}"
-        )
-    for name in (
-        "motion.npz",
-        "motion.bvh",
-        "keyposes.png",
-        "robot_motion.npz",
-        "report.json",
-        "robot_motion.playlog.npz",
-    ):
-        assert (tmp_path / name).is_file(), name
+def test_readme_examples_run(once_per_run) -> None:
+    folder, outcomes = pipeline_run(once_per_run)
+    assert [o["command"].split()[0] for o in outcomes] == ["synth", "retarget", "simulate"]
+    for outcome in outcomes:
+        assert outcome["code"] == 0, f"keyrobot {outcome['command']} -> {outcome['code']}\n{outcome['stderr']}"
+    for name in ("motion.npz", "motion.bvh", "keyposes.png", "robot_motion.npz", "report.json", "dry_run.mp4"):
+        assert (folder / name).is_file(), name

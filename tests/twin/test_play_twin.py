@@ -97,22 +97,19 @@ def test_chair_sit_on_the_twin_completes_upright_in_its_final_pose_with_the_gap_
 
 @pytest.mark.slow(seconds=12)
 @pytest.mark.parametrize("name", ["op3/chair_sit", "op3/chair_stand", "op3/box_step_up"])
-def test_the_passing_robot_scale_scenes_play_on_the_twin_upright_to_the_end(name, op3_no_watchdog, tmp_path, capsys):
+def test_the_passing_robot_scale_scenes_play_on_the_twin_upright_to_the_end(
+    name, op3_no_watchdog, twin_scene, tmp_path, capsys
+):
     """op3/chair_sit, op3/chair_stand and op3/box_step_up (planned on the OP3's body; the box's 21 s in real
-    time) from their scenario files: the dry-run passes
-    with its robust sweep, and play --twin completes with the robot upright and the gap within docs/twin.md's bound."""
-    from keyrobot.motion import save_motion
-    from keyrobot.planning.scenario import load_scenario
-    from keyrobot.planning.synthesize import synthesize
-    from keyrobot.retarget import RetargetOptions, retarget
-    from keyrobot.safety import write_report
+    time), synthesised, retargeted and passed by the dry-run with its robust sweep in tests/twin/test_twin_scenes.py
+    (``twin_scene``): play --twin completes with the robot upright and the gap within docs/twin.md's bound."""
+    import shutil
 
-    character = save_motion(synthesize(load_scenario(name)).motion, tmp_path / "motion.npz")
-    robot_motion, _ = retarget(load_motion(character), op3_no_watchdog, RetargetOptions(input_path=character))
-    path = save_motion(robot_motion, tmp_path / "robot_motion.npz")
-    report = dry_run(path, op3_no_watchdog)
+    motion, report = twin_scene(name)
     assert report["verdict"] == "pass", [c["name"] for c in report["checks"] if not c["passed"]]
-    write_report(report, tmp_path / "robot_motion.report.json")
+    for file in (motion, motion.with_name("robot_motion.report.json")):  # play writes its log beside the motion
+        shutil.copy(file, tmp_path)
+    path = tmp_path / motion.name
     # 25 failed cycles (0.2 s) before a comm-loss stop, not 5: on the 2-core CI machine beside CPU-bound
     # tests the twin's physics once fell 82 ms behind the wall clock 13 s into op3/box_step_up's 21 s,
     # and the stop policy (tested in tests/twin/test_faults_twin.py) ended the run with exit 4
