@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -26,6 +27,17 @@ MAX_SPIN_NS = 2_000_000
 _OVERSLEEP_WINDOW = 128
 _OVERSLEEP_PERCENTILE = 98.0
 _SPIN_MARGIN_NS = 100_000
+
+
+class TimeSource(NamedTuple):
+    """What deadlines run on: a monotonic clock [ns] and a sleep [s]. Real time on a bus; a test of the
+    in-memory fake bus passes a virtual one, so a play takes no wall time (the emulated bus keeps real time)."""
+
+    now_ns: Callable[[], int] = time.perf_counter_ns
+    sleep: Callable[[float], None] = time.sleep
+
+
+REAL_TIME = TimeSource()
 
 
 @dataclass(slots=True)

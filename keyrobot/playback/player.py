@@ -19,7 +19,7 @@ import numpy as np
 
 from keyrobot.errors import GateRefusedError, InputError
 from keyrobot.playback.bus_protocol import ServoBus
-from keyrobot.playback.clock import DEFAULT_SPIN_NS, DeadlineClock
+from keyrobot.playback.clock import DEFAULT_SPIN_NS, REAL_TIME, DeadlineClock, TimeSource
 from keyrobot.playback.exit_codes import ExitCode, StopReason
 from keyrobot.playback.gate import GateDecision, check_gate
 from keyrobot.playback.limits import HOLD_LAST_RANGE_S, RATE_RANGE_HZ
@@ -63,6 +63,7 @@ class PlaybackOptions:
         quiet: no progress line; progress_stream: where it goes (stderr).
         install_signal_handlers: route SIGINT/SIGTERM to a clean stop (main thread only).
         spin_ns: busy-wait window before each deadline [ns].
+        time_source: the clock the deadlines run on (real time; the fake bus's tests pass a virtual one).
         realtime: stream (soft start and motion) at SCHED_FIFO priority (``keyrobot.realtime``);
             when the system does not allow it, a warning and normal priority. The playlog's meta says which.
         out: where messages go (a function of one string).
@@ -86,6 +87,7 @@ class PlaybackOptions:
     progress_stream: TextIO | None = None
     install_signal_handlers: bool = True
     spin_ns: int = DEFAULT_SPIN_NS
+    time_source: TimeSource = REAL_TIME
     realtime: bool = False
     out: Callable[[str], None] = field(default=lambda message: print(message, file=sys.stderr))
 
@@ -309,7 +311,9 @@ def play(
                 verdict, last = _run(
                     bus, commands, ramp, robot_config, limits, telemetry, settings, flag, options
                 )
-            stop = execute_stop(on_stop, bus, last, robot_config, commands.first, rate_hz, options.spin_ns)
+            stop = execute_stop(
+                on_stop, bus, last, robot_config, commands.first, rate_hz, options.spin_ns, options.time_source
+            )
             verdict = _worst(verdict, stop)
     except BaseException as error:
         # An unexpected error (a driver bug, a bad value): still run the policy and keep the log.
@@ -317,7 +321,9 @@ def play(
             telemetry.stop_reason = "error"
             telemetry.stop_detail = f"{type(error).__name__}: {error}"
             last = _last_commanded(telemetry, commands.first)
-            outcome = execute_stop(on_stop, bus, last, robot_config, commands.first, rate_hz, options.spin_ns)
+            outcome = execute_stop(
+                on_stop, bus, last, robot_config, commands.first, rate_hz, options.spin_ns, options.time_source
+            )
             telemetry.stop_policy, telemetry.stop_outcome = outcome.policy, outcome.detail
             _count_bus_errors(telemetry, bus)
             _save(telemetry, log_path, say)
@@ -348,7 +354,9 @@ def _run(
     options: PlaybackOptions,
 ) -> tuple[Verdict, np.ndarray]:
     """Soft start, then the stream; returns the verdict and the last commanded pose."""
-    ramp_outcome = stream_ramp(bus, ramp, options.spin_ns, should_stop=lambda: bool(flag))
+    ramp_outcome = stream_ramp(
+        bus, ramp, options.spin_ns, should_stop=lambda: bool(flag), time_source=options.time_source
+    )
     telemetry.extra["soft_start"] = {
         "duration_s": ramp.duration_s,
         "cycles": ramp_outcome.cycles,
@@ -362,7 +370,9 @@ def _run(
     streamer = Streamer(
         bus,
         commands,
-        DeadlineClock(commands.rate_hz, options.spin_ns),
+        DeadlineClock(
+            commands.rate_hz, options.spin_ns, clock=options.time_source.now_ns, sleep=options.time_source.sleep
+        ),
         Monitor(limits, tuple(robot_config.joint_names)),
         telemetry,
         settings,

@@ -14,7 +14,7 @@ import numpy as np
 
 from keyrobot.errors import CommError, PortLostError
 from keyrobot.playback.bus_protocol import ServoBus
-from keyrobot.playback.clock import DeadlineClock
+from keyrobot.playback.clock import REAL_TIME, DeadlineClock, TimeSource
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,7 @@ def stream_ramp(
     spin_ns: int,
     should_stop: Callable[[], bool] | None = None,
     on_error: Callable[[str], None] | None = None,
+    time_source: TimeSource = REAL_TIME,
 ) -> RampOutcome:
     """Write the ramp's samples at its rate on absolute deadlines (write only, no reads), in order.
 
@@ -65,7 +66,7 @@ def stream_ramp(
     failed port: nothing more can be sent, so the ramp ends there; ``should_stop`` is polled once per
     cycle and cuts the ramp short.
     """
-    clock = DeadlineClock(ramp.rate_hz, spin_ns=spin_ns)
+    clock = DeadlineClock(ramp.rate_hz, spin_ns=spin_ns, clock=time_source.now_ns, sleep=time_source.sleep)
     clock.start()
     n = ramp.samples.shape[0]
     errors = 0

@@ -18,6 +18,7 @@ import numpy as np
 
 from keyrobot.errors import InputError, KeyrobotError, PortLostError
 from keyrobot.playback.bus_protocol import ServoBus
+from keyrobot.playback.clock import REAL_TIME, TimeSource
 from keyrobot.playback.ramp import plan_ramp, stream_ramp
 
 POLICIES = ("hold", "relax")
@@ -141,6 +142,7 @@ def execute_stop(
     first_frame: np.ndarray,
     rate_hz: float,
     spin_ns: int,
+    time_source: TimeSource = REAL_TIME,
 ) -> StopOutcome:
     """Run ``policy`` from the last commanded pose; never raises for bus errors (they go in ``detail``)."""
     if policy not in POLICIES:
@@ -153,7 +155,7 @@ def execute_stop(
         return StopOutcome("hold", ok, True, detail, str(notes.lost or ""))
     target = safe_pose(robot_config, first_frame)
     ramp = plan_ramp(last_commanded, target, robot_config, rate_hz)
-    outcome = stream_ramp(bus, ramp, spin_ns, on_error=lambda m: None)
+    outcome = stream_ramp(bus, ramp, spin_ns, on_error=lambda m: None, time_source=time_source)
     if outcome.port_lost is not None:
         notes.failed("the ramp to the safe pose", outcome.port_lost)
         ok = False

@@ -13,6 +13,7 @@ import numpy as np
 from keyrobot.errors import CommError, ServoMismatchError
 from keyrobot.motion import Motion, save_motion
 from keyrobot.playback import PlaybackOptions
+from keyrobot.playback.clock import TimeSource
 from keyrobot.robot_config import RobotConfig, load_robot_config
 
 NAMES = ("r_sho_pitch", "l_sho_pitch", "r_el", "l_el", "r_hip_pitch", "l_hip_pitch")
@@ -275,8 +276,32 @@ class SplitFakeBus(InMemoryFakeBus):
         return self.read_present_positions()
 
 
+class VirtualTime:
+    """A clock for plays on the in-memory fake bus: a sleep moves it on at once and every read by ``read_ns``
+    (default a microsecond, about what a read of the real clock costs, so a spin ends), so a play takes a
+    fraction of its duration. The fake bus answers at once, so what a play does in time is all it changes;
+    the emulated bus's tests keep real time."""
+
+    def __init__(self, read_ns: int = 1_000) -> None:
+        self.ns = 0
+        self.read_ns = read_ns
+
+    def now_ns(self) -> int:
+        self.ns += self.read_ns
+        return self.ns
+
+    def sleep(self, seconds: float) -> None:
+        self.ns += max(0, round(seconds * 1e9))
+
+    @property
+    def source(self) -> TimeSource:
+        return TimeSource(self.now_ns, self.sleep)
+
+
 def quiet_options(**kw: Any) -> PlaybackOptions:
-    """Playback options for tests: no output, no prompt, a 0.05 s hold at the end."""
+    """Playback options for tests: no output, no prompt, a 0.05 s hold at the end, on a virtual clock
+    (``VirtualTime``; pass ``time_source=REAL_TIME`` for the wall clock)."""
+    kw.setdefault("time_source", VirtualTime().source)
     kw.setdefault("quiet", True)
     kw.setdefault("hold_last_s", 0.05)
     kw.setdefault("out", lambda m: None)

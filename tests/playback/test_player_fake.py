@@ -13,7 +13,7 @@ from keyrobot.motion import load_motion
 from keyrobot.playback import StopReason, play
 from keyrobot.playback.telemetry import load_playlog
 from keyrobot.robot_config import load_robot_config
-from tests.playback.fakes import InMemoryFakeBus, make_played_files, raise_comm
+from tests.playback.fakes import InMemoryFakeBus, VirtualTime, make_played_files, raise_comm
 from tests.playback.fakes import quiet_options as options
 
 
@@ -186,11 +186,10 @@ def test_declined_confirmation_moves_nothing(setup):
 
 
 def test_overrun_keeps_the_time_axis(setup):
-    import time
-
     motion_path, config, bus = setup
-    bus.on_read = lambda i: time.sleep(0.05) if i == 40 else None
-    result = play(motion_path, config, bus, options())
+    clock = VirtualTime()
+    bus.on_read = lambda i: clock.sleep(0.05) if i == 40 else None  # a read that takes 50 ms
+    result = play(motion_path, config, bus, options(time_source=clock.source))
     assert result.completed and result.summary.skipped_slots >= 5 and result.summary.overruns >= 1
     assert result.summary.slots == 82
 
@@ -266,11 +265,10 @@ def test_progress_line_on_a_tty():
 
 
 def test_a_stall_longer_than_the_bus_watchdog_stops_the_stream(setup):
-    import time
-
     motion_path, config, bus = setup  # the config arms a 100 ms watchdog
-    bus.on_read = lambda i: time.sleep(0.15) if i == 40 else None
-    result = play(motion_path, config, bus, options())
+    clock = VirtualTime()
+    bus.on_read = lambda i: clock.sleep(0.15) if i == 40 else None
+    result = play(motion_path, config, bus, options(time_source=clock.source))
     assert result.exit_code == 4 and "longer than the 100 ms bus watchdog" in result.detail
 
 

@@ -13,32 +13,21 @@ from keyrobot.playback.gate import check_gate
 from keyrobot.safety.api import dry_run_full
 from keyrobot.safety.options import DryRunOptions
 from keyrobot.safety.report import write_report
-from tests.playback.fakes import InMemoryFakeBus, quiet_options
-
-
-class VirtualTime:
-    """A clock that moves only when the stream sleeps: no slot is ever late, whatever the machine's load
-    (a loaded CI machine once skipped one of 130 slots, and the streams differed in length)."""
-
-    def __init__(self) -> None:
-        self.ns = 0
-
-    def now(self) -> int:
-        return self.ns
-
-    def sleep(self, seconds: float) -> None:
-        self.ns += max(0, round(seconds * 1e9))
+from tests.playback.fakes import InMemoryFakeBus, VirtualTime, quiet_options
 
 
 @pytest.fixture
 def virtual_time(monkeypatch):
+    """A clock that moves only when the stream sleeps (no spin, no adaptation): no slot is ever late, whatever
+    the machine's load (a loaded CI machine once skipped one of 130 slots, and the streams differed in length),
+    and the clock ends exactly on the last slot's deadline."""
     import keyrobot.playback.player as player_module
     import keyrobot.playback.ramp as ramp_module
 
-    time = VirtualTime()
+    time = VirtualTime(read_ns=0)
 
-    def virtual_clock(rate_hz: float, spin_ns: int = 0) -> DeadlineClock:
-        return DeadlineClock(rate_hz, 0, clock=time.now, sleep=time.sleep, adaptive=False)
+    def virtual_clock(rate_hz: float, spin_ns: int = 0, **_real_time: object) -> DeadlineClock:
+        return DeadlineClock(rate_hz, 0, clock=time.now_ns, sleep=time.sleep, adaptive=False)
 
     monkeypatch.setattr(player_module, "DeadlineClock", virtual_clock)  # the motion
     monkeypatch.setattr(ramp_module, "DeadlineClock", virtual_clock)  # the soft start
