@@ -130,33 +130,39 @@ def polygon_features(inputs: SequenceInputs) -> np.ndarray:
     return np.round(features, 9) + 0.0  # + 0.0: -0.0 and 0.0 give one key
 
 
-def _polygon(
-    inputs: SequenceInputs,
-    support: np.ndarray,
-    t: int,
-    cache: dict,
-    single_extra: float = 0.0,
-    features: np.ndarray | None = None,
-    landing: np.ndarray | None = None,
-) -> SupportPolygon | None:
-    """The region of the effectors ``support`` (E,) at frame t, cached by their frozen targets and surfaces
-    (``features``: :func:`polygon_features`, computed here when None); with ``landing``
-    (:func:`landing_frames`) a support not yet in contact counts at its landing frame's target.
+def frame_regions(
+    inputs: SequenceInputs, single_extra: float = 0.0
+) -> tuple[list[SupportPolygon | None], list[SupportPolygon | None]]:
+    """Per frame (T,) the CoM region of the supports yet to land (``inputs.support``, each counted at its
+    landing frame's target: :func:`landing_frames`) and of those in contact now (``inputs.support_now``).
 
-    On a single support (one foot) it is shrunk by ``single_extra`` [m]: the servos' compliance
+    One region per distinct set of supports and their frozen targets and surfaces (:func:`polygon_features`),
+    computed at its first frame, in the order anticipated then current per frame; frames that share a key share
+    the very object. The keys of all frames are found at once (np.unique over their bytes): per frame, building
+    them had cost the IK loop 30 us a frame (ladder_climb: 0.1 s of 1.3).
+    On a single support (one foot) a region is shrunk by ``single_extra`` [m]: the servos' compliance
     (ankle and hip roll) lets the robot lean off a lone foot towards its swing side, and more
     so the further its CoM is from the foot's centre."""
-    support = np.asarray(support, bool)
-    all_features = polygon_features(inputs) if features is None else features
-    rows: int | np.ndarray = t if landing is None else landing[t]
-    frame = all_features[rows, np.arange(support.shape[0])] if landing is not None else all_features[t]
-    key = support.tobytes() + frame[support].tobytes()
-    if key not in cache:
-        polygon = frame_polygon(inputs, support, rows)
+    features = polygon_features(inputs)
+    landing = landing_frames(inputs)
+    T, E = inputs.support.shape
+    effectors = np.arange(E)
+    supports = np.stack([inputs.support, inputs.support_now], axis=1)  # (T, 2, E): anticipated, current
+    at = np.stack([features[landing, effectors], features], axis=1)  # (T, 2, E, F)
+    keyed = np.where(supports[..., None], at, 0.0).reshape(2 * T, -1)
+    keys = np.ascontiguousarray(np.hstack([supports.reshape(2 * T, E).astype(float), keyed]))
+    row_bytes = keys.view(np.dtype((np.void, keys.shape[1] * keys.itemsize)))[:, 0]
+    _, first, inverse = np.unique(row_bytes, return_index=True, return_inverse=True)
+    regions: list[SupportPolygon | None] = []
+    for index in first:
+        t, kind = divmod(int(index), 2)
+        support = supports[t, kind]
+        polygon = frame_polygon(inputs, support, landing[t] if kind == 0 else t)
         if polygon is not None and single_extra > 0 and int(np.count_nonzero(support)) == 1:
             polygon = SupportPolygon(polygon.A, polygon.b - single_extra, polygon.vertices)
-        cache[key] = polygon
-    return cache[key]
+        regions.append(polygon)
+    per_frame = [regions[i] for i in inverse.reshape(-1)]
+    return per_frame[0::2], per_frame[1::2]
 
 
 def held_exactly(effector: EffectorTargets, config: RetargetConfig) -> bool:
@@ -239,9 +245,10 @@ def solve_sequence(
     qs[:-1] |= inputs.quasi_static[1:]
     out = np.empty((T, kin.nq))
     q = initial_qpos(kin, config, inputs.p_root_world[0])
-    cache: dict[bytes, SupportPolygon | None] = {}
-    features = polygon_features(inputs)
     landing = landing_frames(inputs)
+    anticipated_regions, current_regions = frame_regions(
+        inputs, max(0.0, config.single_support_margin - config.com_margin)
+    )
     dt = np.diff(times, prepend=times[0] - (times[1] - times[0] if T > 1 else 0.01))
     grasped = grasp_exclusions(kin, inputs, target_names)
     limbs = [limb_of(kin, e.mapping.site) for e in inputs.effectors]
@@ -293,9 +300,7 @@ def solve_sequence(
                     e.mapping.effector != SEAT_EFFECTOR,
                 )
             )
-        extra = max(0.0, config.single_support_margin - config.com_margin)
-        anticipated = _polygon(inputs, inputs.support[t], t, cache, extra, features, landing)
-        current = _polygon(inputs, inputs.support_now[t], t, cache, extra, features)
+        anticipated, current = anticipated_regions[t], current_regions[t]
         held, margin = current, config.com_margin
         if inputs.com_margin is not None and current is not None and inputs.com_margin[t] < margin:
             # a seat about to land: the feet hold the CoM by a smaller margin (widened by the difference)
