@@ -118,6 +118,7 @@ class _Regions:
         self.patched = [bool(e.mapping.support_patch) for e in inputs.effectors]
         self.half = [np.asarray(e.mapping.support_patch[:2], float) if e.mapping.support_patch else None
                      for e in inputs.effectors]  # fmt: skip
+        self._corners: list[np.ndarray | None] | None = None  # per effector (T, 4, 2), built at the first ask
 
     def margin(self, t: int, com_xy: np.ndarray) -> float | None:
         """CoM distance [m] inside the region at output frame t (None: no region)."""
@@ -146,16 +147,17 @@ class _Regions:
         """(M, 2) the active contacts' points projected on the ground at frame t, all normals vertical: a patch
         effector's rectangle turned by its site's x axis in the horizontal plane, a point effector's point
         (what ``statics_contacts`` builds, without the statics objects)."""
-        points = []
-        up = np.array([[0.0, 0.0, 1.0]])
-        for k in np.flatnonzero(active):
-            if not self.patched[k]:
-                points.append(self.p[t, k, None, :2])
-                continue
-            corners = patch_points(self.p[t, k][None], self.R[t, k][None], self.half[k], up,
-                                   bearing=bears_on_corners(self.holding.names[k]))  # fmt: skip
-            points.append(corners[0, :, :2])
-        return np.concatenate(points)
+        if self._corners is None:  # every frame's corners at once (patch_points is per frame; 1 ms a call)
+            up = np.broadcast_to([0.0, 0.0, 1.0], (self.p.shape[0], 3))
+            self._corners = [
+                patch_points(self.p[:, k], self.R[:, k], self.half[k], up,
+                             bearing=bears_on_corners(self.holding.names[k]))[:, :, :2]
+                if self.patched[k] else None
+                for k in range(self.p.shape[1])
+            ]  # fmt: skip
+        corners = self._corners
+        return np.concatenate([self.p[t, k, None, :2] if corners[k] is None else corners[k][t]
+                               for k in np.flatnonzero(active)])  # fmt: skip
 
 
 def joint_rows(kin: RobotKinematics, robot: RobotConfig, motion: Motion) -> list[dict[str, Any]]:
