@@ -4,6 +4,7 @@ of a motion's ``metadata["scene"]`` (the retarget keeps stances and swings clear
 from __future__ import annotations
 
 from collections.abc import Iterator
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -37,9 +38,34 @@ def geom_hull_points(geom: dict) -> np.ndarray | None:
 
 
 def scene_geom_points(scene: dict[str, Any]) -> Iterator[np.ndarray]:
-    """Corner points (N, 3) [m, world] of every geom of ``metadata["scene"]`` that has a hull."""
-    for obj in scene.get("objects", []):
-        for geom in obj.get("geoms", []):
-            points = geom_hull_points(geom)
-            if points is not None:
-                yield points
+    """Corner points (N, 3) [m, world], read-only, of every geom of ``metadata["scene"]`` that has a hull.
+
+    Computed once per distinct set of geoms (``geoms_key``): a retarget asks for them per effector and per
+    check (a bicycle's 48 geoms cost 6 ms a time)."""
+    yield from hull_points(geoms_key(scene))
+
+
+def geoms_key(scene: dict[str, Any]) -> tuple:
+    """A hashable record of the scene's geoms (type, pos, quat, size): equal keys, equal geoms."""
+    return tuple(
+        (geom.get("type"), *(tuple(np.asarray(geom.get(k, ()), float).ravel().tolist()) for k in ("pos", "quat", "size")))
+        for obj in scene.get("objects", [])
+        for geom in obj.get("geoms", [])
+    )
+
+
+@lru_cache(maxsize=16)
+def hull_points(key: tuple) -> tuple[np.ndarray, ...]:
+    """:func:`geom_hull_points` of every geom of a ``geoms_key`` that has a hull, read-only."""
+    out = []
+    for kind, pos, quat, size in key:
+        geom = {"type": kind, "size": list(size)}
+        if pos:
+            geom["pos"] = list(pos)
+        if quat:
+            geom["quat"] = list(quat)
+        points = geom_hull_points(geom)
+        if points is not None:
+            points.setflags(write=False)
+            out.append(points)
+    return tuple(out)

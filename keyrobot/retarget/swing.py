@@ -7,11 +7,12 @@ work on the swing frames of one effector's targets and leave its stances alone.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from keyrobot.retarget.targets import scene_geom_points
+from keyrobot.retarget.scene_geoms import geoms_key, hull_points
 
 OWN_BODY_SWING_REACH = 2.0
 """On a motion planned on the robot's own body, a swing sole is lifted wherever it comes within this many
@@ -32,11 +33,17 @@ class Footprint(NamedTuple):
 
 
 def footprints(scene: dict[str, Any]) -> list[Footprint]:
-    """The footprint of every scene geom with a hull (``metadata["scene"]``)."""
+    """The footprint of every scene geom with a hull (``metadata["scene"]``); once per distinct set of geoms
+    (each swinging foot asks)."""
+    return list(_footprints(geoms_key(scene)))
+
+
+@lru_cache(maxsize=16)
+def _footprints(key: tuple) -> tuple[Footprint, ...]:
     from keyrobot.statics.hull import convex_hull
 
     out = []
-    for points in scene_geom_points(scene):
+    for points in hull_points(key):
         hull = convex_hull(points[:, :2])
         if len(hull) < 3:
             continue
@@ -44,7 +51,7 @@ def footprints(scene: dict[str, Any]) -> list[Footprint]:
         normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
         out.append(Footprint(normals, np.sum(normals * hull, axis=1), float(points[:, 2].max())))
-    return out
+    return tuple(out)
 
 
 def _sole_points(p: np.ndarray, R: np.ndarray, frames: np.ndarray, patch: tuple[float, ...]) -> np.ndarray:
