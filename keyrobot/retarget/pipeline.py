@@ -29,7 +29,7 @@ from keyrobot.retarget.config import SEAT_EFFECTOR, RetargetConfig, load_retarge
 from keyrobot.retarget.kinematics import RobotKinematics, load_model
 from keyrobot.retarget.report import build_report, joint_rows
 from keyrobot.retarget.scaling import leg_length_scale, scale_positions, scale_scene
-from keyrobot.retarget.seat_contact import seat_shifts, shifted_inputs
+from keyrobot.retarget.seat_contact import first_shifted_frame, seat_shifts, shifted_inputs
 from keyrobot.retarget.sequence import SequenceInputs, solve_sequence
 from keyrobot.retarget.targets import EffectorFrames, contact_intervals, effector_targets, posture_targets
 from keyrobot.retarget.timescale import TimeScaled, time_scale
@@ -244,8 +244,11 @@ def retarget(
         model = load_model(robot_config, config, scene)
         shift, seat_stances = seat_shifts(model, inputs, motion.times, solved.qpos, motion.target_names)
         if np.any(shift):
+            resume = (solved, first_shifted_frame(inputs, shift))
             inputs = shifted_inputs(inputs, shift)
-            solved = solve_sequence(kin, config, inputs, motion.times, motion.target_names, velocity_limit)
+            solved = solve_sequence(
+                kin, config, inputs, motion.times, motion.target_names, velocity_limit, resume=resume
+            )
     ik_seconds, ik_cpu_seconds = time.perf_counter() - started, time.process_time() - started_cpu
     fps = float(options.fps or motion.fps)
     path, joint_columns = solved.qpos, kin.joint_qpos

@@ -23,7 +23,7 @@ import numpy as np
 
 from keyrobot.retarget.config import SEAT_EFFECTOR
 from keyrobot.retarget.kinematics import SCENE_PREFIX
-from keyrobot.retarget.sequence import SequenceInputs
+from keyrobot.retarget.sequence import SequenceInputs, landing_frames
 from keyrobot.retarget.targets import contact_intervals
 
 SEAT_PRESS = 0.002
@@ -100,6 +100,20 @@ def seat_shifts(
                 fade[end:] = np.clip(1.0 - (times[end:] - times[end - 1]) / SEAT_FADE, 0.0, 1.0)
             shift = np.where(np.abs(fade * needed) > np.abs(shift), -fade * needed, shift)
     return shift, stances
+
+
+def first_shifted_frame(inputs: SequenceInputs, shift: np.ndarray) -> int:
+    """The first frame whose IK inputs :func:`shifted_inputs` changes: where the seat or the root moves, or
+    where the seat counts as a support yet to land at a landing frame that moves (its region is built at
+    that target: ``sequence.landing_frames``). The IK solves frames in order, each from the one before,
+    so the frames before this one need no second solve. T when nothing moves."""
+    moved = shift != 0
+    seat = [k for k, e in enumerate(inputs.effectors) if e.mapping.effector == SEAT_EFFECTOR]
+    if seat:
+        k = seat[0]
+        moved = moved | (inputs.support[:, k] & moved[landing_frames(inputs)[:, k]])
+    hits = np.flatnonzero(moved)
+    return int(hits[0]) if hits.size else len(shift)
 
 
 def shifted_inputs(inputs: SequenceInputs, shift: np.ndarray) -> SequenceInputs:

@@ -61,11 +61,12 @@ class SequenceInputs:
 
 class SolvedSequence(NamedTuple):
     """qpos (T, nq) per frame; iterations: total Gauss-Newton steps; fallback_frames: frames
-    where the QP rows conflicted and a step kept only the limits."""
+    where the QP rows conflicted and a step kept only the limits; frame_iterations (T,): the steps per frame."""
 
     qpos: np.ndarray
     iterations: int
     fallback_frames: list[int]
+    frame_iterations: np.ndarray | None = None
 
 
 def frame_contacts(
@@ -230,11 +231,14 @@ def solve_sequence(
     times: np.ndarray,
     target_names: tuple[str, ...] = (),
     velocity_limit: np.ndarray | None = None,
+    resume: tuple[SolvedSequence, int] | None = None,
 ) -> SolvedSequence:
     """Solve every frame; returns the configurations and the iteration count.
 
     ``velocity_limit`` (J,) [rad/s]: the joints move at most this fast between frames (at the
-    character's timing); time scaling later handles the acceleration limits.
+    character's timing); time scaling later handles the acceleration limits. ``resume``: (an earlier
+    solution of inputs that differ from these only from frame ``start`` on, start): frames before it are
+    taken from it and the solve starts there (a frame depends on its own inputs and the frame before).
     """
     solver = FrameSolver(kin, config)
     T = times.shape[0]
@@ -272,7 +276,16 @@ def solve_sequence(
     )
     fallback_frames: list[int] = []
     fallbacks = 0
-    for t in range(T):
+    frame_iterations = np.zeros(T, dtype=int)
+    first = 0
+    if resume is not None and resume[0].frame_iterations is not None and 0 < resume[1] < T:
+        earlier, first = resume
+        out[:first] = earlier.qpos[:first]
+        q = earlier.qpos[first - 1].copy()
+        fallback_frames = [f for f in earlier.fallback_frames if f < first]
+        frame_iterations[:first] = earlier.frame_iterations[:first]
+    for t in range(first, T):
+        used = solver.iterations_used
         tasks = [
             FrameTask(
                 root_site,
@@ -350,7 +363,8 @@ def solve_sequence(
             q = solver.solve(q, first_stances, inputs.q_posture[0], inputs.posture_weights, polygons, box,
                              config.iterations, ignore, q_step, protected_of(0))  # fmt: skip
         out[t] = q
+        frame_iterations[t] = solver.iterations_used - used
         if solver.qp_fallbacks > fallbacks:
             fallback_frames.append(t)
             fallbacks = solver.qp_fallbacks
-    return SolvedSequence(out, solver.iterations_used, fallback_frames)
+    return SolvedSequence(out, int(frame_iterations.sum()), fallback_frames, frame_iterations)

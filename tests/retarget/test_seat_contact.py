@@ -98,3 +98,26 @@ def test_the_seat_is_the_geom_named_like_its_target():
     assert robot_geoms and [model.geom(g).name for g in seat_only] == ["scene/chair/seat"]
     _, whole = seat_geoms(model, seat.bodies, "chair.top")  # no geom of that name: the whole object
     assert sorted(model.geom(g).name for g in whole) == ["scene/chair/leg0", "scene/chair/seat"]
+
+
+def test_the_second_solve_after_the_seat_shift_starts_where_the_inputs_change_and_matches_a_full_one(monkeypatch):
+    """op3/chair_sit sits down late: the re-solve for the seat's measured depth resumes at the first frame the
+    shift changes (``first_shifted_frame``) and reproduces, bit for bit, a re-solve of every frame."""
+    import keyrobot.retarget.pipeline as pipeline
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.retarget.seat_contact import first_shifted_frame
+
+    motion = synthesize(load_scenario("op3/chair_sit")).motion
+    op3 = load_robot_config("op3")
+    starts = []
+
+    def recorded(inputs, shift):
+        starts.append(first_shifted_frame(inputs, shift))
+        return starts[-1]
+
+    monkeypatch.setattr(pipeline, "first_shifted_frame", recorded)
+    resumed, _ = retarget(motion, op3)
+    assert starts and 0 < starts[0] < motion.num_frames  # the sit-down's shift starts partway
+    monkeypatch.setattr(pipeline, "first_shifted_frame", lambda inputs, shift: 0)  # every frame again
+    full, _ = retarget(motion, op3)
+    np.testing.assert_array_equal(resumed.joint_positions, full.joint_positions)
