@@ -36,7 +36,10 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np  # after the thread settings above
 
-SCENARIOS = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
+SCENARIOS = (
+    "chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb",  # a scaled human's plans
+    "op3/chair_sit", "op3/chair_stand", "op3/box_step_up", "op3/bicycle_mount", "op3/ladder_climb",  # the OP3's own
+)  # fmt: skip
 QUICK = ("chair_sit", "chair_stand")
 GMR_FRAMES_PER_SECOND = "35-70 frames/s (GMR, desktop CPU)"
 REPEATS, QUICK_REPEATS = 3, 2  # ours and mink alternately, best of each

@@ -19,7 +19,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-SCENARIOS = ("chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb")
+SCENARIOS = (
+    "chair_sit", "chair_stand", "box_step_up", "bicycle_mount", "ladder_climb",  # a scaled human's plans
+    "op3/chair_sit", "op3/chair_stand", "op3/box_step_up", "op3/bicycle_mount", "op3/ladder_climb",  # the OP3's own
+)  # fmt: skip
 QUICK = ("chair_sit",)
 GOAL_RATIO = 1.1
 FINE = 16  # toppra grid points per frame interval for the reference: fine enough to hold between them
