@@ -69,10 +69,11 @@ def _capture_retarget(motion: Any, robot: Any) -> tuple[dict[str, Any], dict[str
     captured: dict[str, Any] = {}
     solve_sequence = pipeline.solve_sequence
 
-    def recording(kin, config, inputs, times, target_names=(), velocity_limit=None):  # type: ignore[no-untyped-def]
+    def recording(kin, config, inputs, times, target_names=(), velocity_limit=None, **options):  # type: ignore[no-untyped-def]
+        # an own-body plan's seat is solved twice (the second from where its measured shift begins): both count
         started = time.process_time()
-        solved = solve_sequence(kin, config, inputs, times, target_names, velocity_limit)
-        captured["loop_seconds"] = time.process_time() - started
+        solved = solve_sequence(kin, config, inputs, times, target_names, velocity_limit, **options)
+        captured["loop_seconds"] = captured.get("loop_seconds", 0.0) + time.process_time() - started
         captured.update(kin=kin, config=config, inputs=inputs, times=times, velocity_limit=velocity_limit)
         captured["qpos"] = solved.qpos.copy()
         return solved
