@@ -14,10 +14,22 @@ from keyrobot.character.rotations import quat_to_matrix
 
 def geom_hull_points(geom: dict) -> np.ndarray | None:
     """(K, 3) world points whose convex hull contains a scene geom (box, cylinder, capsule), or None."""
-    pos = np.asarray(geom.get("pos", [0.0, 0.0, 0.0]), dtype=float)
-    R = quat_to_matrix(np.asarray(geom.get("quat", [1.0, 0.0, 0.0, 0.0]), float))
-    size = np.asarray(geom.get("size", []), dtype=float)
-    kind = geom.get("type")
+    return _hull_of(*_geom_record(geom))
+
+
+def _geom_record(geom: dict) -> tuple:
+    """(type, pos, quat, size) of a scene geom as tuples of floats, MuJoCo's defaults filled in: hashable."""
+    return (
+        geom.get("type"),
+        tuple(np.asarray(geom.get("pos", (0.0, 0.0, 0.0)), float).tolist()),
+        tuple(np.asarray(geom.get("quat", (1.0, 0.0, 0.0, 0.0)), float).tolist()),
+        tuple(np.asarray(geom.get("size", ()), float).ravel().tolist()),
+    )
+
+
+def _hull_of(kind: str | None, pos: tuple, quat: tuple, size: tuple) -> np.ndarray | None:
+    """:func:`geom_hull_points` of one geom record (:func:`_geom_record`)."""
+    pos, R, size = np.asarray(pos, float), quat_to_matrix(np.asarray(quat, float)), np.asarray(size, float)
     if kind == "box" and size.shape[0] >= 3:
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size[:3]
         return pos + corners @ R.T
@@ -46,25 +58,16 @@ def scene_geom_points(scene: dict[str, Any]) -> Iterator[np.ndarray]:
 
 
 def geoms_key(scene: dict[str, Any]) -> tuple:
-    """A hashable record of the scene's geoms (type, pos, quat, size): equal keys, equal geoms."""
-    return tuple(
-        (geom.get("type"), *(tuple(np.asarray(geom.get(k, ()), float).ravel().tolist()) for k in ("pos", "quat", "size")))
-        for obj in scene.get("objects", [])
-        for geom in obj.get("geoms", [])
-    )
+    """A hashable record of the scene's geoms (type, pos, quat, size each): equal keys, equal geoms."""
+    return tuple(_geom_record(geom) for obj in scene.get("objects", []) for geom in obj.get("geoms", []))
 
 
 @lru_cache(maxsize=16)
 def hull_points(key: tuple) -> tuple[np.ndarray, ...]:
     """:func:`geom_hull_points` of every geom of a ``geoms_key`` that has a hull, read-only."""
     out = []
-    for kind, pos, quat, size in key:
-        geom = {"type": kind, "size": list(size)}
-        if pos:
-            geom["pos"] = list(pos)
-        if quat:
-            geom["quat"] = list(quat)
-        points = geom_hull_points(geom)
+    for record in key:
+        points = _hull_of(*record)
         if points is not None:
             points.setflags(write=False)
             out.append(points)

@@ -60,13 +60,17 @@ class SequenceInputs:
 
 
 class SolvedSequence(NamedTuple):
-    """qpos (T, nq) per frame; iterations: total Gauss-Newton steps; fallback_frames: frames
-    where the QP rows conflicted and a step kept only the limits; frame_iterations (T,): the steps per frame."""
+    """qpos (T, nq) per frame; fallback_frames: frames where the QP rows conflicted and a step kept only the
+    limits; frame_iterations (T,): the Gauss-Newton steps per frame."""
 
     qpos: np.ndarray
-    iterations: int
     fallback_frames: list[int]
-    frame_iterations: np.ndarray | None = None
+    frame_iterations: np.ndarray
+
+    @property
+    def iterations(self) -> int:
+        """Gauss-Newton steps over all frames."""
+        return int(self.frame_iterations.sum())
 
 
 def frame_contacts(
@@ -132,7 +136,7 @@ def polygon_features(inputs: SequenceInputs) -> np.ndarray:
 
 
 def frame_regions(
-    inputs: SequenceInputs, single_extra: float = 0.0
+    inputs: SequenceInputs, single_extra: float = 0.0, landing: np.ndarray | None = None
 ) -> tuple[list[SupportPolygon | None], list[SupportPolygon | None]]:
     """Per frame (T,) the CoM region of the supports yet to land (``inputs.support``, each counted at its
     landing frame's target: :func:`landing_frames`) and of those in contact now (``inputs.support_now``).
@@ -143,9 +147,9 @@ def frame_regions(
     them had cost the IK loop 30 us a frame (ladder_climb: 0.1 s of 1.3).
     On a single support (one foot) a region is shrunk by ``single_extra`` [m]: the servos' compliance
     (ankle and hip roll) lets the robot lean off a lone foot towards its swing side, and more
-    so the further its CoM is from the foot's centre."""
+    so the further its CoM is from the foot's centre. ``landing``: :func:`landing_frames`, when the caller has it."""
     features = polygon_features(inputs)
-    landing = landing_frames(inputs)
+    landing = landing_frames(inputs) if landing is None else landing
     T, E = inputs.support.shape
     effectors = np.arange(E)
     supports = np.stack([inputs.support, inputs.support_now], axis=1)  # (T, 2, E): anticipated, current
@@ -251,7 +255,7 @@ def solve_sequence(
     q = initial_qpos(kin, config, inputs.p_root_world[0])
     landing = landing_frames(inputs)
     anticipated_regions, current_regions = frame_regions(
-        inputs, max(0.0, config.single_support_margin - config.com_margin)
+        inputs, max(0.0, config.single_support_margin - config.com_margin), landing
     )
     dt = np.diff(times, prepend=times[0] - (times[1] - times[0] if T > 1 else 0.01))
     grasped = grasp_exclusions(kin, inputs, target_names)
@@ -278,7 +282,7 @@ def solve_sequence(
     fallbacks = 0
     frame_iterations = np.zeros(T, dtype=int)
     first = 0
-    if resume is not None and resume[0].frame_iterations is not None and 0 < resume[1] < T:
+    if resume is not None and 0 < resume[1] < T:
         earlier, first = resume
         out[:first] = earlier.qpos[:first]
         q = earlier.qpos[first - 1].copy()
@@ -367,4 +371,4 @@ def solve_sequence(
         if solver.qp_fallbacks > fallbacks:
             fallback_frames.append(t)
             fallbacks = solver.qp_fallbacks
-    return SolvedSequence(out, int(frame_iterations.sum()), fallback_frames, frame_iterations)
+    return SolvedSequence(out, fallback_frames, frame_iterations)
