@@ -29,7 +29,7 @@ from keyrobot.retarget.config import SEAT_EFFECTOR, RetargetConfig, load_retarge
 from keyrobot.retarget.kinematics import RobotKinematics, load_model
 from keyrobot.retarget.report import build_report, joint_rows
 from keyrobot.retarget.scaling import leg_length_scale, scale_positions, scale_scene
-from keyrobot.retarget.seat_contact import first_shifted_frame, seat_shifts, shifted_inputs
+from keyrobot.retarget.seat_contact import first_shifted_frame, seat_measure_end, seat_shifts, shifted_inputs
 from keyrobot.retarget.sequence import SequenceInputs, solve_sequence
 from keyrobot.retarget.targets import EffectorFrames, contact_intervals, effector_targets, posture_targets
 from keyrobot.retarget.timescale import TimeScaled, time_scale
@@ -238,14 +238,22 @@ def retarget(
     inputs = replace(inputs, surfaces=surfaces, mass=float(kin.model.body_subtreemass[kin.base_body]))
 
     velocity_limit = config.ik_velocity_factor * robot_config.max_velocity if options.time_scaling else None
-    solved = solve_sequence(kin, config, inputs, motion.times, motion.target_names, velocity_limit)
     seat_stances: list[dict] = []
-    if config.own_body:  # the seat held at its depth on the robot's geoms (keyrobot.retarget.seat_contact)
+    # an own-body plan's seat is held at its depth on the robot's geoms (keyrobot.retarget.seat_contact): the
+    # frames up to the last seated stance's end are solved and measured first, then the solve resumes where
+    # the measured shift changes the inputs, or at that end when nothing moves
+    measured = seat_measure_end(inputs) if config.own_body else 0
+    solved = solve_sequence(
+        kin, config, inputs, motion.times, motion.target_names, velocity_limit, stop=measured or None
+    )
+    if measured:
         model = load_model(robot_config, config, scene)
         shift, seat_stances = seat_shifts(model, inputs, motion.times, solved.qpos, motion.target_names)
+        resume = (solved, measured)
         if np.any(shift):
-            resume = (solved, first_shifted_frame(inputs, shift))
+            resume = (solved, min(measured, first_shifted_frame(inputs, shift)))
             inputs = shifted_inputs(inputs, shift)
+        if resume[1] < len(motion.times):
             solved = solve_sequence(
                 kin, config, inputs, motion.times, motion.target_names, velocity_limit, resume=resume
             )

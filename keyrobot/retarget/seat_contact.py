@@ -102,6 +102,14 @@ def seat_shifts(
     return shift, stances
 
 
+def seat_measure_end(inputs: SequenceInputs) -> int:
+    """The frame after the last seated stance: :func:`seat_shifts` measures no frame from here on, so a
+    first solve may stop here (0 with no seat effector or no seated stance)."""
+    ends = [end for e in inputs.effectors if e.mapping.effector == SEAT_EFFECTOR
+            for _, end, _ in contact_intervals(np.where(e.contact, e.target_index, -1))]  # fmt: skip
+    return max(ends, default=0)
+
+
 def first_shifted_frame(inputs: SequenceInputs, shift: np.ndarray) -> int:
     """The first frame whose IK inputs :func:`shifted_inputs` changes: where the seat or the root moves, or
     where the seat counts as a support yet to land at a landing frame that moves (its region is built at

@@ -236,6 +236,7 @@ def solve_sequence(
     target_names: tuple[str, ...] = (),
     velocity_limit: np.ndarray | None = None,
     resume: tuple[SolvedSequence, int] | None = None,
+    stop: int | None = None,
 ) -> SolvedSequence:
     """Solve every frame; returns the configurations and the iteration count.
 
@@ -243,6 +244,8 @@ def solve_sequence(
     character's timing); time scaling later handles the acceleration limits. ``resume``: (an earlier
     solution of inputs that differ from these only from frame ``start`` on, start): frames before it are
     taken from it and the solve starts there (a frame depends on its own inputs and the frame before).
+    ``stop``: solve only the frames before it (the rest of ``qpos`` is NaN), e.g. to measure a prefix and
+    resume from it; None solves every frame.
     """
     solver = FrameSolver(kin, config)
     T = times.shape[0]
@@ -251,7 +254,7 @@ def solve_sequence(
     qs = inputs.quasi_static.copy()
     qs[1:] |= inputs.quasi_static[:-1]
     qs[:-1] |= inputs.quasi_static[1:]
-    out = np.empty((T, kin.nq))
+    out = np.full((T, kin.nq), np.nan)
     q = initial_qpos(kin, config, inputs.p_root_world[0])
     landing = landing_frames(inputs)
     anticipated_regions, current_regions = frame_regions(
@@ -288,7 +291,7 @@ def solve_sequence(
         q = earlier.qpos[first - 1].copy()
         fallback_frames = [f for f in earlier.fallback_frames if f < first]
         frame_iterations[:first] = earlier.frame_iterations[:first]
-    for t in range(first, T):
+    for t in range(first, T if stop is None else min(stop, T)):
         used = solver.iterations_used
         tasks = [
             FrameTask(

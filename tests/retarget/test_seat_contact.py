@@ -121,3 +121,28 @@ def test_the_second_solve_after_the_seat_shift_starts_where_the_inputs_change_an
     monkeypatch.setattr(pipeline, "first_shifted_frame", lambda inputs, shift: 0)  # every frame again
     full, _ = retarget(motion, op3)
     np.testing.assert_array_equal(resumed.joint_positions, full.joint_positions)
+
+
+def test_the_first_solve_stops_after_the_last_seated_stance_and_changes_nothing(monkeypatch):
+    """op3/chair_stand sits only at its start: the solve whose frames measure the seat's depth stops where its
+    seated stance ends (``seat_measure_end``), and the motion is, bit for bit, the one measured on a first
+    solve of every frame."""
+    import keyrobot.retarget.pipeline as pipeline
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.retarget.seat_contact import seat_measure_end
+
+    motion = synthesize(load_scenario("op3/chair_stand")).motion
+    op3 = load_robot_config("op3")
+    ends = []
+
+    def recorded(inputs):
+        ends.append(seat_measure_end(inputs))
+        return ends[-1]
+
+    monkeypatch.setattr(pipeline, "seat_measure_end", recorded)
+    stopped, stopped_report = retarget(motion, op3)
+    assert ends and 0 < ends[0] < motion.num_frames // 2  # the seat is left early
+    monkeypatch.setattr(pipeline, "seat_measure_end", lambda inputs: motion.num_frames)  # measure on all
+    full, full_report = retarget(motion, op3)
+    np.testing.assert_array_equal(stopped.joint_positions, full.joint_positions)
+    assert stopped_report["seat_contact"] == full_report["seat_contact"]
