@@ -25,7 +25,7 @@ from keyrobot.retarget.balance import (
     SupportPolygon,
     balance_region,
     bears_on_corners,
-    statics_contacts,
+    patch_points,
     surface_frames,
 )
 from keyrobot.retarget.config import SEAT_EFFECTOR, RetargetConfig
@@ -73,30 +73,36 @@ class SolvedSequence(NamedTuple):
         return int(self.frame_iterations.sum())
 
 
-def frame_contacts(
-    inputs: SequenceInputs, support: np.ndarray, t: int | np.ndarray, bodies: list[int] | None = None
-) -> list:
-    """The statics contacts at frame ``t`` of the effectors ``support`` (E,) bool, at their frozen targets;
-    ``t`` may be one frame per effector (E,) (a support yet to land: its landing frame)."""
-    effectors = inputs.effectors
-    rows = np.broadcast_to(np.asarray(t), (len(effectors),))
-    columns = np.arange(len(effectors))
-    if inputs.surfaces is not None:
-        normals, friction = inputs.surfaces.normals[rows, columns], inputs.surfaces.friction[rows, columns]
-    else:
-        normals, friction = np.tile([0.0, 0.0, 1.0], (len(effectors), 1)), np.full(len(effectors), 0.64)
-    p = np.array([e.p_target_world[f] for e, f in zip(effectors, rows, strict=True)]).reshape(-1, 3)
-    R = np.array([e.R_target_world[f] for e, f in zip(effectors, rows, strict=True)]).reshape(-1, 3, 3)
-    return statics_contacts(
-        [e.mapping.effector for e in effectors], [tuple(e.mapping.support_patch) for e in effectors],
-        bodies if bodies is not None else [-1] * len(effectors), p, R, normals, friction, np.asarray(support, bool),
-    )  # fmt: skip
+class TargetContacts:
+    """Every effector's statics contact at every frame's frozen target, its points computed for all frames at
+    once (``patch_points`` per frame had cost 0.3 ms a region: op3/box_step_up's 206 regions, 60 ms); the
+    contacts of one region are then picked out: ``balance.statics_contacts`` at those targets."""
 
+    def __init__(self, inputs: SequenceInputs) -> None:
+        from keyrobot.statics import Contact
 
-def frame_polygon(inputs: SequenceInputs, support: np.ndarray, t: int | np.ndarray) -> SupportPolygon | None:
-    """The CoM region at frame ``t`` (or one frame per effector) of the effectors ``support`` (E,) bool,
-    from their frozen targets."""
-    return balance_region(frame_contacts(inputs, support, t), inputs.mass)
+        self.contact, effectors = Contact, inputs.effectors
+        T, E = inputs.support.shape
+        if inputs.surfaces is not None:
+            self.normals, self.friction = inputs.surfaces.normals, inputs.surfaces.friction
+        else:
+            self.normals, self.friction = np.broadcast_to([0.0, 0.0, 1.0], (T, E, 3)), np.full((T, E), 0.64)
+        self.names = [e.mapping.effector for e in effectors]
+        self.points = [
+            patch_points(e.p_target_world, e.R_target_world, np.asarray(e.mapping.support_patch[:2], float),
+                         np.ascontiguousarray(self.normals[:, k]), bearing=bears_on_corners(e.mapping.effector))
+            if e.mapping.support_patch else e.p_target_world[:, None, :]
+            for k, e in enumerate(effectors)
+        ]  # fmt: skip
+
+    def at(self, support: np.ndarray, t: int | np.ndarray) -> list:
+        """The contacts of the effectors ``support`` (E,) bool at frame ``t`` (or one frame per effector)."""
+        rows = np.broadcast_to(np.asarray(t), (len(self.names),))
+        return [
+            self.contact(self.names[k], self.points[k][rows[k]], self.normals[rows[k], k],
+                         float(self.friction[rows[k], k]), -1)
+            for k in np.flatnonzero(support)
+        ]  # fmt: skip
 
 
 def landing_frames(inputs: SequenceInputs) -> np.ndarray:
@@ -125,7 +131,7 @@ def polygon_features(inputs: SequenceInputs) -> np.ndarray:
         features[:, :, 6:9] = inputs.surfaces.normals
         features[:, :, 9] = inputs.surfaces.friction
     else:
-        features[:, :, 8] = 1.0  # vertical, as frame_contacts assumes
+        features[:, :, 8] = 1.0  # vertical, as TargetContacts assumes
     for k, e in enumerate(inputs.effectors):
         features[:, k, :3] = e.p_target_world
         if e.mapping.support_patch:
@@ -159,10 +165,11 @@ def frame_regions(
     row_bytes = keys.view(np.dtype((np.void, keys.shape[1] * keys.itemsize)))[:, 0]
     _, first, inverse = np.unique(row_bytes, return_index=True, return_inverse=True)
     regions: list[SupportPolygon | None] = []
+    contacts = TargetContacts(inputs)
     for index in first:
         t, kind = divmod(int(index), 2)
         support = supports[t, kind]
-        polygon = frame_polygon(inputs, support, landing[t] if kind == 0 else t)
+        polygon = balance_region(contacts.at(support, landing[t] if kind == 0 else t), inputs.mass)
         if polygon is not None and single_extra > 0 and int(np.count_nonzero(support)) == 1:
             polygon = SupportPolygon(polygon.A, polygon.b - single_extra, polygon.vertices)
         regions.append(polygon)
