@@ -263,7 +263,8 @@ def effector_targets(
         for t in np.flatnonzero(~contact & (blend > 0)):
             nearest = int(edges[np.argmin(np.abs(edges - t))])
             R[t] = rotation_blend(R[t], R_frozen[nearest], float(blend[t]))
-    if mapping.orientation and mapping.support_patch and swing_clearance >= 0 and runs:
+    clears_swings = bool(mapping.orientation and mapping.support_patch and swing_clearance >= 0 and runs)
+    if clears_swings:
         # only swings between plane stances (floor, box top): a foot climbing onto a bar (rung, pedal)
         # approaches it from the side, not over it
         # and only over steps: geoms no higher than OBSTACLE_REACH above the higher of the two stances
@@ -279,6 +280,10 @@ def effector_targets(
                 bar_swing[previous[0] : first] = True
             step_top[previous[0] : first] = max(height, previous[2]) + OBSTACLE_REACH
             previous = (last, is_bar, float(p[last - 1, 2]) if last > 0 else -np.inf)
+        # with every swing onto or off a bar (op3/bicycle_mount's feet), the lift and the retreat below would be
+        # discarded on every frame
+        clears_swings = not np.all(bar_swing | contact)
+    if clears_swings:
         near = contact_ramp(motion.times, contact, ramp)
         lift = swing_lift(
             p,
