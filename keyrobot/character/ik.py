@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from keyrobot.character.rotations import matrix_to_euler
+from keyrobot.vectors import cross
 
 
 class LimbSolution(NamedTuple):
@@ -38,11 +39,6 @@ class LimbSolution(NamedTuple):
 
 def _norm(v: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("...i,...i->...", v, v))
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return _columns(a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                    a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])  # fmt: skip
 
 
 def _columns(*parts: np.ndarray) -> np.ndarray:
@@ -168,7 +164,7 @@ def planar_limb_ik(
     z_p = -(cos_s * n + sin_s * pole_perp)
     x_p = bend * (cos_s * pole_perp - sin_s * n)
     p_mid = p_base - a * z_p
-    R_prox = np.concatenate([x_p[:, :, None], _cross(z_p, x_p)[:, :, None], z_p[:, :, None]], axis=2)
+    R_prox = np.concatenate([x_p[:, :, None], cross(z_p, x_p)[:, :, None], z_p[:, :, None]], axis=2)
     angles = proximal_angles(np.swapaxes(R_parent, -1, -2) @ R_prox, sequence)
     hinge = bend * knee_angle(a, b, d)
     return LimbSolution(

@@ -16,6 +16,7 @@ import numpy as np
 
 from keyrobot.retarget.config import SEAT_EFFECTOR
 from keyrobot.statics.hull import convex_hull
+from keyrobot.vectors import cross
 
 
 class SupportPolygon(NamedTuple):
@@ -198,8 +199,6 @@ def contact_surfaces(
 
 def surface_frames(R_world: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """(k, 3, 3) frames [x, y, n] in the plane normal to ``normals`` (k, 3), x along the site's x axis."""
-    from keyrobot.statics.contacts import cross
-
     x = R_world[:, :, 0] - np.einsum("ki,ki->k", R_world[:, :, 0], normals)[:, None] * normals
     norm = np.sqrt(np.einsum("ki,ki->k", x, x))
     if np.any(norm <= 1e-9):  # the site's x axis along the normal: any tangent will do

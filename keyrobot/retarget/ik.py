@@ -59,13 +59,6 @@ class FrameTask:
     hard_orientation: bool = True  # with ``hard``: its orientation rows are equalities too (else weighted)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (broadcasting; np.cross's axis handling costs more than the product here)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
-
-
 def _quaternion(R: np.ndarray) -> np.ndarray:
     """Unit quaternion (4,) w-first of a rotation matrix (3, 3)."""
     quat = np.empty(4)

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from keyrobot.vectors import cross
+
 EDGES = 4  # pyramid edges per point (inscribed: conservative by at most 1 - cos(45 deg) of the friction)
 
 
@@ -41,13 +43,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 _ANGLES = 2 * np.pi * np.arange(EDGES) / EDGES
 _COS, _SIN = np.cos(_ANGLES), np.sin(_ANGLES)
-
-
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (broadcast); a few times faster than ``np.cross`` on small arrays."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -24,7 +24,8 @@ from typing import NamedTuple
 import daqp
 import numpy as np
 
-from keyrobot.statics.contacts import EDGES, Contact, cross, pyramids
+from keyrobot.statics.contacts import EDGES, Contact, pyramids
+from keyrobot.vectors import cross
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 TORQUE_WEIGHT = 0.1  # weight of the squared torque fractions against the squared force fractions
