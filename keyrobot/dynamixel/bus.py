@@ -375,11 +375,21 @@ class DynamixelBus(GroupIO):
         )
 
     def read_health(self) -> Health:
-        """Hardware Error Status, temperature [°C] and input voltage [V] of every joint."""
-        errors = self.read_group(("hardware_error_status",))["hardware_error_status"]
+        """Hardware Error Status, temperature [°C] and input voltage [V] of every joint (two group reads:
+        :meth:`read_hardware_errors`, then :meth:`read_health_after`)."""
+        return self.read_health_after(self.read_hardware_errors())
+
+    def read_hardware_errors(self) -> NDArray[np.int64]:
+        """Hardware Error Status bits of every joint: one group read, the first half of :meth:`read_health`."""
+        return self.read_group(("hardware_error_status",))["hardware_error_status"].astype(np.int64)
+
+    def read_health_after(self, hardware_error: NDArray[np.int64]) -> Health:
+        """The second half of :meth:`read_health`: one group read of input voltage and temperature, with the
+        ``hardware_error`` read before. Playback spreads a health read over two cycles this way, each then
+        shorter on the wire than a cycle that reads positions."""
         rest = self.read_group(("present_input_voltage", "present_temperature"))
         return Health(
-            hardware_error=errors.astype(np.int64),
+            hardware_error=np.asarray(hardware_error, np.int64),
             temperature_c=self.units.temperature_to_si(rest["present_temperature"]),
             voltage_v=self.units.voltage_to_si(rest["present_input_voltage"]),
         )

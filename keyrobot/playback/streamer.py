@@ -2,7 +2,8 @@
 
 Per cycle (slot ``i`` due at ``i / rate``): check the stop flag, write goal row ``i``,
 every ``read_every`` cycles read present positions (tracking error against the previous
-goal), every ``health_every`` cycles read hardware error / temperature / voltage instead. After an
+goal), every ``health_every`` cycles read hardware error / temperature / voltage instead (on a bus
+that splits the read, one group read per cycle over consecutive cycles: ``_health_stage``). After an
 overrun the clock skips to the latest due slot (the time axis is kept). The loop returns
 a :class:`~keyrobot.playback.monitor.Verdict`; it never applies the stop policy itself.
 
@@ -109,6 +110,11 @@ class Streamer:
         self._watchdog_ns = int(settings.watchdog_s * 1e9)
         self._last_write_ns = 0
         self._health_row = -_ALERT_HEALTH_EVERY
+        # a health read spread over cycles (_health_stage): the hardware errors read in its first cycle, and
+        # whether its last cycle, the bus watchdogs, is still due
+        self._staged_health = all(hasattr(bus, n) for n in ("read_hardware_errors", "read_health_after"))
+        self._pending_errors: np.ndarray | None = None
+        self._watchdog_due = False
         # the last slot's index: the motion's last frame, then the hold
         self._end_index = commands.n - 1 + round(settings.hold_last_s * commands.rate_hz)
 
@@ -147,8 +153,8 @@ class Streamer:
         # cycle stays inside its period on a slow bus. The last cycle always reads the pose, so the
         # log ends on a measured pose.
         final = index >= self._end_index
-        health_due = row % self.settings.health_every == 0 and not final
-        read_due = (row % self.settings.read_every == 0 or final) and not health_due
+        stage = self._health_stage(row, final)
+        read_due = (row % self.settings.read_every == 0 or final) and not stage
         try:
             clamped = self.cycle.send(prepared, read_due)
             self._last_write_ns = self.clock.now_ns()
@@ -177,22 +183,18 @@ class Streamer:
             except CommError as error:
                 failed = f"position read: {error}"
         alert = bool(getattr(self.bus, "alerts", None)) and row - self._health_row >= _ALERT_HEALTH_EVERY
-        if failed is None and (health_due or verdict is not None or alert):
+        if failed is None and (stage or verdict is not None or alert):
             # Health is read on its own cadence, and at once when a status packet carried the alert
             # bit or tracking fails: a servo that tripped a hardware error loses torque, and the
             # true cause should be reported.
             try:
-                health = self.bus.read_health()
-                self._health_row = row
-                tel.record_health(self.clock.now_ns(), health)
-                verdict = self.monitor.health(health) or verdict
-                if verdict is None and health_due:
-                    verdict = self._watchdog_verdict()
+                verdict = self._read_health(row, stage if verdict is None and not alert else 0, verdict)
             except ServoHardwareError as error:
                 return self._hardware(row, error)
             except PortLostError as error:
                 return self._port_lost(row, goal, "health read", error)
             except CommError as error:
+                self._pending_errors, self._watchdog_due = None, False
                 failed = f"health read: {error}"
         if failed is not None:
             tel.record_comm_error(row, failed)
@@ -205,6 +207,55 @@ class Streamer:
             verdict = self._watchdog_verdict() or verdict
         if self.progress is not None and self.progress.enabled:
             self._show(index, tel)
+        return verdict
+
+    def _health_stage(self, row: int, final: bool) -> int:
+        """Which part of the periodic health read this cycle carries in place of its position read (0: none).
+
+        On a bus that splits it (``read_hardware_errors``, ``read_health_after``) the parts go on consecutive
+        cycles, one group read each: 1 the Hardware Error Status, 2 temperature and voltage, 3 the bus
+        watchdogs when armed. Each such cycle is shorter on the wire than one that reads positions; the two
+        or three reads in one cycle overran the period at the highest rates, and the cycles after it started
+        late until the slack made it up (at 265 Hz on 1 Mbps: 12 late cycles in 3 s, all after a health
+        read). Elsewhere every part goes in the first cycle (1)."""
+        if final:
+            return 0
+        phase = row % self.settings.health_every
+        if phase == 0:
+            return 1
+        if phase == 1 and self._pending_errors is not None:
+            return 2
+        if phase == 2 and self._watchdog_due:
+            return 3
+        return 0
+
+    def _read_health(self, row: int, stage: int, verdict: Verdict | None) -> Verdict | None:
+        """Read this cycle's part of the health (``stage``, :meth:`_health_stage`; 0: the whole health at
+        once, after a tracking verdict or a status alert), record it and return the monitor's verdict."""
+        bus, staged = self.bus, self._staged_health and self.settings.health_every >= 3
+        if stage == 3:
+            self._watchdog_due = False
+            return self._watchdog_verdict()
+        if stage == 1 and staged:
+            errors = bus.read_hardware_errors()  # type: ignore[attr-defined]
+            if not np.any(errors):
+                self._pending_errors = errors  # temperature and voltage in the next cycle
+                return verdict
+            health = bus.read_health_after(errors)  # type: ignore[attr-defined]
+        elif stage == 2:
+            health = bus.read_health_after(self._pending_errors)  # type: ignore[attr-defined]
+        else:
+            health = bus.read_health()
+        self._pending_errors = None
+        self._health_row = row
+        self.telemetry.record_health(self.clock.now_ns(), health)
+        verdict = self.monitor.health(health) or verdict
+        if verdict is None and stage:  # the periodic read: then the bus watchdogs
+            watchdogs = self._watchdog_ns and getattr(bus, "tripped_watchdogs", None) is not None
+            if stage == 2 and watchdogs:
+                self._watchdog_due = True
+            else:
+                verdict = self._watchdog_verdict()
         return verdict
 
     def _prepared(self, goal_row: int) -> Any:
