@@ -1,7 +1,9 @@
 """Playback timing on the emulated bus with wire timing on: rate, period jitter, CPU per cycle.
 
 20 servos, goal positions sync-written and present positions read every cycle (health once a
-second in place of one position read, as in playback), at 125 Hz, and the highest rate that is
+second, one group read in each of two or three cycles in place of their position reads, and a cycle
+that starts late leaving its read out, as in playback; the table counts those shed reads), at 125 Hz,
+and the highest rate that is
 *sustained* at 1 Mbps and 4 Mbps (return delay 0): at most 1 % of cycles finish after their
 deadline (the next slot's start) and at most 0.1 % of slots are skipped, with no comm error.
 
@@ -229,6 +231,7 @@ def stream(
         "jitter_p99_ms": s.jitter_p99_ms,
         "jitter_max_ms": s.jitter_max_ms,
         "skipped_slots": s.skipped_slots,
+        "shed_reads": s.shed_reads,
         "overruns": s.overruns,
         "comm_errors": s.comm_errors,
         "cycles": s.cycles,
@@ -429,7 +432,8 @@ def rate_figures(label: str, r: dict[str, Any]) -> list[dict[str, Any]]:
         {"name": f"{label}: highest sustained rate, playback loop", "value": _sustained_text(ours), "unit": "Hz",
          "reference": (shown if ours["sustained"] else "no rate tried was sustained")
          + f"; at {ours['rate_hz']:,.0f} Hz {ours['overruns']} of {ours['cycles']} cycles late, "
-         f"{ours['skipped_slots']} slots skipped, jitter p99 {ours.get('jitter_p99_ms', float('nan')):.3f} ms"},
+         f"{ours['skipped_slots']} slots skipped, {ours.get('shed_reads', 0)} position reads shed by late cycles, "
+         f"jitter p99 {ours.get('jitter_p99_ms', float('nan')):.3f} ms"},
     ]  # fmt: skip
     for key, what in (("sdk_sync_read", "GroupSyncRead"), ("sdk_fast_sync_read", "fastSyncRead")):
         sdk = r[key]

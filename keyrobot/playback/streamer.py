@@ -115,6 +115,7 @@ class Streamer:
         self._staged_health = all(hasattr(bus, n) for n in ("read_hardware_errors", "read_health_after"))
         self._pending_errors: np.ndarray | None = None
         self._watchdog_due = False
+        self._shed_last = False  # the last cycle due to read positions left its read out (it started late)
         # the last slot's index: the motion's last frame, then the hold
         self._end_index = commands.n - 1 + round(settings.hold_last_s * commands.rate_hz)
 
@@ -155,6 +156,16 @@ class Streamer:
         final = index >= self._end_index
         stage = self._health_stage(row, final)
         read_due = (row % self.settings.read_every == 0 or final) and not stage
+        if read_due and late and not final and not self._shed_last and not self.monitor.consecutive_failures:
+            # this cycle starts late (its deadline passed while the last one ran): its goals go without the
+            # position read, most of a cycle's wire time, so it ends in time. Every late cycle had waited for its
+            # read, and one host or bus stall of 2 ms made the next nine late at 290 Hz on 1 Mbps (0.2 ms of
+            # slack each). Never two reads shed in a row (under a lasting overrun every other cycle still reads),
+            # nor after a cycle that failed to communicate (its retries made this one late).
+            read_due, self._shed_last = False, True
+            tel.shed_reads += 1
+        elif read_due:
+            self._shed_last = False
         try:
             clamped = self.cycle.send(prepared, read_due)
             self._last_write_ns = self.clock.now_ns()
@@ -183,12 +194,14 @@ class Streamer:
             except CommError as error:
                 failed = f"position read: {error}"
         alert = bool(getattr(self.bus, "alerts", None)) and row - self._health_row >= _ALERT_HEALTH_EVERY
+        confirmed = read_due  # the cycle heard from the servos (a sync write has no reply)
         if failed is None and (stage or verdict is not None or alert):
             # Health is read on its own cadence, and at once when a status packet carried the alert
             # bit or tracking fails: a servo that tripped a hardware error loses torque, and the
             # true cause should be reported.
             try:
                 verdict = self._read_health(row, stage if verdict is None and not alert else 0, verdict)
+                confirmed = confirmed or stage != 3  # the watchdog check keeps quiet about a failed read
             except ServoHardwareError as error:
                 return self._hardware(row, error)
             except PortLostError as error:
@@ -199,7 +212,7 @@ class Streamer:
         if failed is not None:
             tel.record_comm_error(row, failed)
             verdict = self.monitor.comm_failed(failed) or verdict
-        else:
+        elif confirmed:  # a cycle that only wrote goals neither breaks nor extends a run of failed ones
             self.monitor.comm_ok()
         if verdict is not None and verdict.reason in (StopReason.TRACKING_ERROR, StopReason.COMM_LOSS):
             # a servo whose watchdog tripped stops and refuses goals: it lags (tracking) or, on a

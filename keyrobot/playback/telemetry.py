@@ -42,6 +42,7 @@ class TelemetrySummary:
     worst_tracking_joint: str
     last_deadline_error_ms: float
     stop_reason: str
+    shed_reads: int = 0  # position reads a cycle that started late left out, to end in time
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-friendly dict."""
@@ -82,6 +83,7 @@ class Telemetry:
         self.tracking_error = np.full(n, np.nan)
         self.overruns = 0
         self.skipped_slots = 0
+        self.shed_reads = 0
         self.comm_errors = 0
         self.bus_retries = 0  # transactions the bus repeated (and recovered) below the comm-error level
         self.lost_packets = 0  # transactions without a valid reply, as the bus counted them
@@ -169,6 +171,7 @@ class Telemetry:
             worst_tracking_joint=worst_joint,
             last_deadline_error_ms=float(late[-1]) if n else float("nan"),
             stop_reason=self.stop_reason,
+            shed_reads=self.shed_reads,
         )
 
     def _lagged_commanded(self, n: int) -> np.ndarray:
