@@ -32,6 +32,9 @@ from keyrobot.playback.telemetry import Telemetry
 from keyrobot.playback.trajectory import CommandStream
 
 _ALERT_HEALTH_EVERY = 10  # cycles: a status alert bit triggers a health read at most this often
+# cycles: a health read this rare or rarer is spread over consecutive cycles (Streamer._health_stage); a more
+# frequent one stays in one cycle, so that most cycles still read positions
+_STAGED_HEALTH_EVERY = 10
 
 
 @dataclass(frozen=True)
@@ -112,7 +115,9 @@ class Streamer:
         self._health_row = -_ALERT_HEALTH_EVERY
         # a health read spread over cycles (_health_stage): the hardware errors read in its first cycle, and
         # whether its last cycle, the bus watchdogs, is still due
-        self._staged_health = all(hasattr(bus, n) for n in ("read_hardware_errors", "read_health_after"))
+        self._staged_health = settings.health_every >= _STAGED_HEALTH_EVERY and all(
+            hasattr(bus, n) for n in ("read_hardware_errors", "read_health_after")
+        )
         self._pending_errors: np.ndarray | None = None
         self._watchdog_due = False
         self._shed_last = False  # the last cycle due to read positions left its read out (it started late)
@@ -225,12 +230,12 @@ class Streamer:
     def _health_stage(self, row: int, final: bool) -> int:
         """Which part of the periodic health read this cycle carries in place of its position read (0: none).
 
-        On a bus that splits it (``read_hardware_errors``, ``read_health_after``) the parts go on consecutive
-        cycles, one group read each: 1 the Hardware Error Status, 2 temperature and voltage, 3 the bus
-        watchdogs when armed. Each such cycle is shorter on the wire than one that reads positions; the two
-        or three reads in one cycle overran the period at the highest rates, and the cycles after it started
-        late until the slack made it up (at 265 Hz on 1 Mbps: 12 late cycles in 3 s, all after a health
-        read). Elsewhere every part goes in the first cycle (1)."""
+        On a bus that splits it (``read_hardware_errors``, ``read_health_after``), with a health read every
+        ``_STAGED_HEALTH_EVERY`` cycles or rarer, the parts go on consecutive cycles, one group read each: 1 the
+        Hardware Error Status, 2 temperature and voltage, 3 the bus watchdogs when armed. Each such cycle is
+        shorter on the wire than one that reads positions; the two or three reads in one cycle overran the period
+        at the highest rates, and the cycles after it started late until the slack made it up (at 265 Hz on
+        1 Mbps: 12 late cycles in 3 s, all after a health read). Elsewhere every part goes in the first cycle (1)."""
         if final:
             return 0
         phase = row % self.settings.health_every
@@ -245,7 +250,7 @@ class Streamer:
     def _read_health(self, row: int, stage: int, verdict: Verdict | None) -> Verdict | None:
         """Read this cycle's part of the health (``stage``, :meth:`_health_stage`; 0: the whole health at
         once, after a tracking verdict or a status alert), record it and return the monitor's verdict."""
-        bus, staged = self.bus, self._staged_health and self.settings.health_every >= 3
+        bus, staged = self.bus, self._staged_health
         if stage == 3:
             self._watchdog_due = False
             return self._watchdog_verdict()

@@ -35,7 +35,7 @@ class StagedFakeBus(InMemoryFakeBus):
     def streamed(self, cycles: int) -> list[list[str]]:
         """The stream's ``cycles`` cycles: from the first health read (the soft start reads none; the stop
         policy's writes come after)."""
-        first = next(k for k, reads in enumerate(self.cycles) if reads[:1] == ["errors"])
+        first = next(k for k, reads in enumerate(self.cycles) if reads[:1] in (["errors"], ["health"]))
         return self.cycles[first : first + cycles]
 
     def _note(self, what: str) -> None:
@@ -110,3 +110,12 @@ def test_an_over_temperature_stops_the_stream_in_the_next_cycle(setup):
     assert result.stop_reason is StopReason.OVER_TEMPERATURE
     streamed = bus.streamed(result.summary.cycles)
     assert streamed[:2] == [["errors"], ["temperature"]] and result.summary.cycles == 2
+
+
+def test_a_frequent_health_read_stays_in_one_cycle_so_the_others_read_positions(setup):
+    motion_path, config, bus = setup
+    result = play(motion_path, config, bus, options(health_every_s=3 / 125))  # every 3rd cycle
+    assert result.completed
+    streamed = bus.streamed(result.summary.cycles)
+    for row, reads in enumerate(streamed[:-1]):
+        assert reads == (["health", "watchdogs"] if row % 3 == 0 else ["positions"]), (row, reads)  # one cycle
