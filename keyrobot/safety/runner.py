@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from keyrobot.character.rotations import quat_to_matrix, yaw_of, yaw_quat
 from keyrobot.errors import InputError
 from keyrobot.motion import Motion
 from keyrobot.robot_config import RobotConfig
@@ -190,12 +191,6 @@ def _first_frame_qpos(
     qpos[adr + 3 : adr + 7] = root_quat
     qpos[scene.qpos_adr] = motion_q0
     return qpos
-
-
-def _yaw_quat(quat: np.ndarray) -> np.ndarray:
-    w, x, y, z = quat
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
 class CommandPlan(NamedTuple):
@@ -383,7 +378,7 @@ def initial_qpos(scene: Scene, motion: Motion, start: str) -> Start:
     qpos = scene.stand_qpos.copy()
     adr = zadr - 2
     qpos[adr : adr + 2] = root_pos[:2]
-    yaw = _yaw_quat(root_quat)
+    yaw = yaw_quat(yaw_of(quat_to_matrix(root_quat)))  # the first frame's heading, about world z
     mujoco.mju_mulQuat(qpos[adr + 3 : adr + 7], yaw, qpos[adr + 3 : adr + 7].copy())
     return Start(rest_on_floor(scene, data, qpos, True).qpos, z_offset, qpos[scene.qpos_adr].copy(), first)
 
