@@ -247,6 +247,16 @@ def patch_points(
     return np.where(flat[:, None, None], laid, on_surface)
 
 
+def effector_points(
+    name: str, patch: tuple[float, ...], p: np.ndarray, R: np.ndarray, normals: np.ndarray
+) -> np.ndarray:
+    """(N, P, 3) the contact points of one effector at N poses p (N, 3), R (N, 3, 3) on surfaces with
+    ``normals`` (N, 3): a patch effector's ``patch_points`` (a foot's bearing corners only), else its one point."""
+    if not patch:
+        return p[:, None, :]
+    return patch_points(p, R, np.asarray(patch[:2], float), normals, bearing=bears_on_corners(name))
+
+
 def statics_contacts(
     names: list[str],
     patches: list[tuple[float, ...]],
@@ -268,13 +278,7 @@ def statics_contacts(
         return []
     out = []
     for k in keys:
-        if patches[k]:
-            points = patch_points(
-                p_world[k][None], R_world[k][None], np.asarray(patches[k][:2], float), normals[k][None],
-                bearing=bears_on_corners(names[k]),
-            )[0]  # fmt: skip
-        else:
-            points = p_world[k][None, :]
+        points = effector_points(names[k], patches[k], p_world[k][None], R_world[k][None], normals[k][None])[0]
         out.append(Contact(names[k], points, normals[k], float(friction[k]), bodies[k]))
     return out
 

@@ -19,8 +19,7 @@ from keyrobot.motion import Motion
 from keyrobot.retarget.balance import (
     VERTICAL,
     balance_region,
-    bears_on_corners,
-    patch_points,
+    effector_points,
     signed_margin,
     statics_contacts,
     support_polygon,
@@ -150,8 +149,7 @@ class _Regions:
         if self._corners is None:  # every frame's corners at once (patch_points is per frame; 1 ms a call)
             up = np.broadcast_to([0.0, 0.0, 1.0], (self.p.shape[0], 3))
             self._corners = [
-                patch_points(self.p[:, k], self.R[:, k], self.half[k], up,
-                             bearing=bears_on_corners(self.holding.names[k]))[:, :, :2]
+                effector_points(self.holding.names[k], tuple(self.half[k]), self.p[:, k], self.R[:, k], up)[:, :, :2]
                 if self.patched[k] else None
                 for k in range(self.p.shape[1])
             ]  # fmt: skip

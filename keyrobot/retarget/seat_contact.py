@@ -16,6 +16,7 @@ the IK can solve the frames again.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import replace
 
 import mujoco
@@ -24,7 +25,7 @@ import numpy as np
 from keyrobot.retarget.config import SEAT_EFFECTOR
 from keyrobot.retarget.kinematics import SCENE_PREFIX
 from keyrobot.retarget.sequence import SequenceInputs, landing_frames
-from keyrobot.retarget.targets import contact_intervals
+from keyrobot.retarget.targets import EffectorTargets, contact_intervals
 
 SEAT_PRESS = 0.002
 """[m] how deep the seat effector's lowest geom is held in the seat: the depth op3/chair_sit had (hip
@@ -78,36 +79,38 @@ def seat_shifts(
     deep (zeros where none is needed), and per seated stance what was measured."""
     shift = np.zeros(times.shape[0])
     stances: list[dict] = []
-    for effector in inputs.effectors:
-        if effector.mapping.effector != SEAT_EFFECTOR:
+    for effector, start, end, index in _seated_stances(inputs):
+        robot, scene = seat_geoms(model, effector.mapping.bodies, target_names[index])
+        if not robot or not scene:
             continue
-        column = np.where(effector.contact, effector.target_index, -1)
-        for start, end, index in contact_intervals(column):
-            robot, scene = seat_geoms(model, effector.mapping.bodies, target_names[index])
-            if not robot or not scene:
-                continue
-            distance = float(np.mean(seat_depths(model, qpos[start:end], robot, scene)))
-            needed = distance + SEAT_PRESS  # > 0: the geoms hover, the targets go down
-            stances.append({"target": target_names[index], "t_start": float(times[start]),
-                            "t_end": float(times[end - 1]), "mean_depth_mm": -1e3 * distance,
-                            "press_mm": 1e3 * SEAT_PRESS, "shift_mm": 0.0})  # fmt: skip
-            if abs(needed) <= SEAT_TOLERANCE:
-                continue
-            stances[-1]["shift_mm"] = -1e3 * needed
-            fade = np.clip((times - (times[start] - SEAT_FADE)) / SEAT_FADE, 0.0, 1.0)
-            fade[start:end] = 1.0
-            if end < len(times):  # standing up: fade out over as long after the stance
-                fade[end:] = np.clip(1.0 - (times[end:] - times[end - 1]) / SEAT_FADE, 0.0, 1.0)
-            shift = np.where(np.abs(fade * needed) > np.abs(shift), -fade * needed, shift)
+        distance = float(np.mean(seat_depths(model, qpos[start:end], robot, scene)))
+        needed = distance + SEAT_PRESS  # > 0: the geoms hover, the targets go down
+        stances.append({"target": target_names[index], "t_start": float(times[start]),
+                        "t_end": float(times[end - 1]), "mean_depth_mm": -1e3 * distance,
+                        "press_mm": 1e3 * SEAT_PRESS, "shift_mm": 0.0})  # fmt: skip
+        if abs(needed) <= SEAT_TOLERANCE:
+            continue
+        stances[-1]["shift_mm"] = -1e3 * needed
+        fade = np.clip((times - (times[start] - SEAT_FADE)) / SEAT_FADE, 0.0, 1.0)
+        fade[start:end] = 1.0
+        if end < len(times):  # standing up: fade out over as long after the stance
+            fade[end:] = np.clip(1.0 - (times[end:] - times[end - 1]) / SEAT_FADE, 0.0, 1.0)
+        shift = np.where(np.abs(fade * needed) > np.abs(shift), -fade * needed, shift)
     return shift, stances
+
+
+def _seated_stances(inputs: SequenceInputs) -> Iterator[tuple[EffectorTargets, int, int, int]]:
+    """(seat effector, first frame, end frame exclusive, target index) of every seated stance."""
+    for effector in inputs.effectors:
+        if effector.mapping.effector == SEAT_EFFECTOR:
+            for start, end, index in contact_intervals(np.where(effector.contact, effector.target_index, -1)):
+                yield effector, start, end, index
 
 
 def seat_measure_end(inputs: SequenceInputs) -> int:
     """The frame after the last seated stance: :func:`seat_shifts` measures no frame from here on, so a
     first solve may stop here (0 with no seat effector or no seated stance)."""
-    ends = [end for e in inputs.effectors if e.mapping.effector == SEAT_EFFECTOR
-            for _, end, _ in contact_intervals(np.where(e.contact, e.target_index, -1))]  # fmt: skip
-    return max(ends, default=0)
+    return max((end for _, _, end, _ in _seated_stances(inputs)), default=0)
 
 
 def first_shifted_frame(inputs: SequenceInputs, shift: np.ndarray) -> int:

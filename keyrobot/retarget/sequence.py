@@ -25,7 +25,7 @@ from keyrobot.retarget.balance import (
     SupportPolygon,
     balance_region,
     bears_on_corners,
-    patch_points,
+    effector_points,
     surface_frames,
 )
 from keyrobot.retarget.config import SEAT_EFFECTOR, RetargetConfig
@@ -89,9 +89,8 @@ class TargetContacts:
             self.normals, self.friction = np.broadcast_to([0.0, 0.0, 1.0], (T, E, 3)), np.full((T, E), 0.64)
         self.names = [e.mapping.effector for e in effectors]
         self.points = [
-            patch_points(e.p_target_world, e.R_target_world, np.asarray(e.mapping.support_patch[:2], float),
-                         np.ascontiguousarray(self.normals[:, k]), bearing=bears_on_corners(e.mapping.effector))
-            if e.mapping.support_patch else e.p_target_world[:, None, :]
+            effector_points(e.mapping.effector, tuple(e.mapping.support_patch), e.p_target_world,
+                            e.R_target_world, np.ascontiguousarray(self.normals[:, k]))
             for k, e in enumerate(effectors)
         ]  # fmt: skip
 
