@@ -73,6 +73,9 @@ def perturbed_model(
         variant.actuator_gainprm[a, 0] *= scale
         variant.actuator_biasprm[a, 1] *= scale
         variant.actuator_biasprm[a, 2] *= scale
+    # the masses' derived constants (body_subtreemass, which the CoM sensor divides by, and the scene's
+    # weight), else they stay the nominal model's
+    mujoco.mj_setConst(variant, mujoco.MjData(variant))
     return variant
 
 

@@ -73,7 +73,7 @@ SPECS: dict[str, Spec] = {
         0.0,
         1.0,
         "min",
-        "placeholder multi-contact criterion: planned contacts carry >= 90 % of the weight",
+        "placeholder multi-contact criterion: planned contacts carry >= 90 % of the vertical contact force",
     ),
     "tracking_error": Spec(
         0.18,

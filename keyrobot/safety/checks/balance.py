@@ -8,7 +8,10 @@ own so the multi-contact criterion can be swapped for a static-equilibrium test)
   ``balance_margin``;
 * ``multi`` (a seat, a hand or a knee planned besides the feet): criterion ``contact_forces`` (check
   ``contact_load``), a clearly named placeholder until a static-equilibrium test replaces it: the planned
-  contacts' measured vertical forces carry at least ``contact_load_fraction`` of the robot's weight.
+  contacts carry at least ``contact_load_fraction`` of the measured vertical contact force. By Newton that
+  force is m (g + a_z) of the CoM's own vertical acceleration, so a stand-up's deceleration at its top is
+  no shortfall, while a robot resting on something unplanned is; a robot that rests on nothing (less than
+  ``LOAD_FRACTION`` of its weight on any contact) has share 0.
   (A CoP test is degenerate there: each body's contact is one centre of pressure, a seat is a point.)
 
 The support polygon at a step is the convex hull (horizontal plane) of the sole
@@ -40,7 +43,7 @@ CRITERIA = {
     "feet": "com_cop (check balance): CoM and CoP margins inside the feet's support polygon",
     "none": "com_cop (check balance): CoM and CoP margins inside the polygon of whatever carries load",
     "multi": "contact_forces (check contact_load, placeholder for a static-equilibrium test): the planned "
-    "contacts' measured vertical forces carry >= contact_load_fraction of the weight",
+    "contacts carry >= contact_load_fraction of the measured vertical contact force, m (g + a_z)",
 }
 FOOT_EFFECTORS = ("l_foot", "r_foot")
 CRITERIA["placement"] = (
@@ -81,13 +84,14 @@ def margins_from_support(support: np.ndarray, supported: np.ndarray, query: np.n
 
 class BalanceSeries(NamedTuple):
     """Margins at the sampled steps: ``rows`` (R,) step indices, ``com`` and ``cop`` (R,) [m] (cop inf unloaded),
-    ``phase`` (R,) phase names, ``planned_load`` (R,) share of the weight carried by planned contacts."""
+    ``phase`` (R,) phase names, ``planned_share`` (R,) share of the vertical contact force the planned contacts carry (0 when less than
+    ``LOAD_FRACTION`` of the weight rests on anything)."""
 
     rows: np.ndarray
     com: np.ndarray
     cop: np.ndarray
     phase: np.ndarray
-    planned_load: np.ndarray
+    planned_share: np.ndarray
 
 
 def sample_rows(ctx: Context) -> np.ndarray:
@@ -152,8 +156,10 @@ def _balance_series(ctx: Context) -> BalanceSeries:
     h, supported = support_function(support, valid), np.asarray(valid.any(axis=1))
     margin_com = margins_from_support(h, supported, ctx.sensor("com")[rows, :2])
     margin_cop = np.where(total > LOAD_FRACTION * ctx.weight, margins_from_support(h, supported, cop), np.inf)
-    planned_load = (fz * ctx.planned[rows]).sum(axis=(1, 2)) / ctx.weight
-    return BalanceSeries(rows, margin_com, margin_cop, classify_phases(ctx, rows), planned_load)
+    planned_fz = (fz * ctx.planned[rows]).sum(axis=(1, 2))
+    resting = total > LOAD_FRACTION * ctx.weight
+    planned_share = np.where(resting, planned_fz / np.maximum(total, 1e-12), 0.0)
+    return BalanceSeries(rows, margin_com, margin_cop, classify_phases(ctx, rows), planned_share)
 
 
 def criterion_margin(series: BalanceSeries) -> np.ndarray:
@@ -226,21 +232,22 @@ class Balance(Check):
 
 
 class ContactLoad(Check):
-    """Multi-contact phases: the smallest share of the robot's weight the planned contacts carry (measured
-    vertical forces); the placeholder multi-contact criterion until a static-equilibrium test replaces it."""
+    """Multi-contact phases: the smallest share of the measured vertical contact force the planned contacts
+    carry; the placeholder multi-contact criterion until a static-equilibrium test replaces it."""
 
-    name, unit, threshold_key, direction = "contact_load", "x weight", "contact_load_fraction", "min"
+    name, unit, threshold_key, direction = "contact_load", "share", "contact_load_fraction", "min"
 
     def evaluate(self, ctx: Context) -> CheckResult:
         series = balance_series(ctx)
         multi = np.flatnonzero(series.phase == "multi")
         if len(multi) == 0:
             return self.result(ctx, 1.0, -1, "", "no multi-contact phase")
-        i = multi[int(np.argmin(series.planned_load[multi]))]
+        i = multi[int(np.argmin(series.planned_share[multi]))]
         return self.result(
             ctx,
-            float(series.planned_load[i]),
+            float(series.planned_share[i]),
             int(series.rows[i]),
             "planned contacts",
-            f"{len(multi)} multi-contact samples; measured vertical force of the planned contacts / weight",
+            f"{len(multi)} multi-contact samples; the planned contacts' share of the measured vertical contact "
+            "force",
         )
