@@ -44,6 +44,7 @@ QUICK = ("chair_sit", "chair_stand")
 GMR_FRAMES_PER_SECOND = "35-70 frames/s (GMR, desktop CPU)"
 REPEATS, QUICK_REPEATS = 3, 2  # ours and mink alternately, best of each
 MINK_TASK_SITES = ("l_sole", "r_sole", "l_hand", "r_hand")  # plus the root site (pelvis)
+CONVERGED_STEP = 1e-6  # [rad, m] the step below which a first-frame solve stops (keyrobot.retarget.ik)
 
 
 def mink_available() -> str | None:
@@ -162,6 +163,8 @@ def run_mink(captured: dict[str, Any]) -> tuple[np.ndarray, float]:
         for _ in range(config.first_frame_iterations if t == 0 else 1):
             v = mink.solve_ik(configuration, tasks, dt, "daqp", damping=config.damping, limits=limits)
             configuration.integrate_inplace(v, dt)
+            if t == 0 and float(np.linalg.norm(v)) * dt < CONVERGED_STEP:
+                break  # our first frame stops there too
         out[t] = configuration.q
     return out, time.process_time() - started
 

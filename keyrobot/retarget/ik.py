@@ -34,6 +34,24 @@ from keyrobot.retarget.qp import NO_BOUND, QPResult, solve_assembled, solve_qp, 
 
 _COM_GUARD = 0.002  # m added to the CoM margin inside the IK, so re-linearisation error never crosses it
 _CONVERGED_STEP = 1e-6
+_ADAPT_BELOW = 0.5  # of max_step: steps this small are the model's own, not the trust region's
+_SCALE_RANGE = (0.3, 4.0)  # the step scales ``step_scale`` may choose
+_STEADY_RATIO = 0.95  # |ratio| of consecutive steps above which the factor is not trusted
+
+
+def step_scale(step: np.ndarray, previous: np.ndarray, scale: float) -> float:
+    """The scale for ``step`` (nv,), the Gauss-Newton step after ``previous`` (nv,) was taken scaled by ``scale``.
+
+    Near a solution Gauss-Newton with conflicting tasks converges linearly: each step is ``c`` times what
+    would land on the fixed point, with ``c`` steady (op3/chair_sit's first frame: 1.82, every step
+    overshooting, 60 iterations to converge; with an active collision or margin row 0.5, each step half of
+    it). The ratio of consecutive steps r = step.previous / |previous|^2 is 1 - c * scale, so the next
+    scale is 1 / c = scale / (1 - r), kept within ``_SCALE_RANGE``. The fixed point is the same."""
+    ratio = float(step.dot(previous) / max(float(previous.dot(previous)), 1e-300))
+    gain = (1.0 - ratio) / scale
+    if abs(ratio) >= _STEADY_RATIO or gain <= 0:
+        return 1.0
+    return float(min(_SCALE_RANGE[1], max(_SCALE_RANGE[0], 1.0 / gain)))
 _COLLISION_GAIN = 0.5
 _SLACK_WEIGHT = 1e4  # cost of violating a softened balance/collision row [1/m]
 _FIRST = np.ones(1, dtype=bool)
@@ -360,6 +378,7 @@ class FrameSolver:
         q_step: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         protected: tuple[set[int], np.ndarray] = (set(), np.zeros(0, dtype=int)),
         kinematics_current: bool = False,
+        adapt_step: bool = False,
     ) -> np.ndarray:
         """Iterate up to ``iterations`` Gauss-Newton QP steps from ``qpos`` (nq,) (stopping when a step
         is below 1e-6); returns the new qpos (a copy), joints clipped into the limits minus margin.
@@ -376,6 +395,9 @@ class FrameSolver:
         at the IK velocity limit, and the base's largest displacement (6,) [m, rad] in this frame.
         ``protected``: (bodies, dofs) of the supporting limbs, which collision rows do not push.
         ``kinematics_current``: the caller has just run ``kin.set_qpos(qpos)`` (the first step skips it).
+        ``adapt_step``: scale each step that the trust region does not shape by ``step_scale`` (a long solve
+        from far away, the first frame's: its Gauss-Newton steps converge linearly, overshooting or falling
+        short by a steady factor, so the same fixed point is reached in a third of the steps).
         """
         kin, cfg = self.kin, self.config
         m, d = kin.model, kin.data
@@ -418,6 +440,7 @@ class FrameSolver:
         if com_box is not None:
             box_high, box_low = com_box[0] + com_box[1], com_box[0] - com_box[1]
         base_moved = np.zeros(6)  # base displacement in this frame so far (tangent space, approx.)
+        previous, scale = None, 1.0
         for iteration in range(iterations):
             if iteration or not kinematics_current:
                 kin.set_qpos(q)
@@ -495,10 +518,17 @@ class FrameSolver:
                 dq = result.x
             # Joint limits are linear in q: clip the round-off so they hold exactly.
             dq[jd] = np.minimum(np.maximum(dq[jd], lower[jd]), upper[jd])
+            step_squared = float(dq.dot(dq))
+            if adapt_step:  # scale the step by what the last two steps say it lacks (see step_scale)
+                small = float(np.abs(dq).max()) < _ADAPT_BELOW * cfg.max_step
+                scale = step_scale(dq, previous, scale) if small and previous is not None else 1.0
+                previous = dq.copy() if small else None
+                dq *= scale
+                dq[jd] = np.minimum(np.maximum(dq[jd], lower[jd]), upper[jd])
             mujoco.mj_integratePos(m, q, dq, 1.0)
             base_moved += dq[:6]
             self.iterations_used += 1
-            if float(dq.dot(dq)) < _CONVERGED_STEP**2:
+            if step_squared < _CONVERGED_STEP**2:
                 break
         q[jq] = np.minimum(np.maximum(q[jq], self.lower_q), self.upper_q)
         return q

@@ -367,6 +367,7 @@ def solve_sequence(
             q_step,
             protected_of(t),
             kinematics_current=t > 0,  # set just above for the CoM
+            adapt_step=t == 0,
         )
         first_stances = held_tasks(tasks, inputs, exact) if t == 0 else []
         if any(task.hard for task in first_stances):
