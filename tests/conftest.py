@@ -196,6 +196,15 @@ WALL_CLOCK_MODULES = (
 )
 
 
+# A wall-clock test that fails is run once more (pytest-rerunfailures; the summary counts it as "rerun"). They
+# stream to an emulated bus in real time, and the CI VM stalls now and then: one CI run lost a test to 4
+# unanswered torque writes (136 ms without a status packet), and on the same VM, idle, the playback docstring
+# example tripped its host-side 100 ms watchdog check in 3 of 8 runs in one minute and 0 of 31 in the next ten
+# (no goal written for longer than the servos' Bus Watchdog: the right stop on hardware). A failure that
+# repeats is still a failure.
+WALL_CLOCK_RERUNS = 1
+
+
 # Wall-clock modules that use what a test on the other worker computes (``once_per_run``): they run last in
 # the group, so that work is done by then, beside this group rather than in it.
 WALL_CLOCK_LAST = ("tests/test_readme_play.py", "tests/twin/test_play_twin.py")
@@ -215,7 +224,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     """Scheduling for pytest-xdist (``--dist loadgroup``, pyproject.toml), the same in a serial run.
 
     - The wall-clock modules (``WALL_CLOCK_MODULES``) are one group, run first, on one worker; those in
-      ``WALL_CLOCK_LAST`` at its end.
+      ``WALL_CLOCK_LAST`` at its end. Each of their tests gets ``WALL_CLOCK_RERUNS`` reruns on failure.
     - A module with a module-scoped fixture is one ``xdist_group`` (unless it names its own), so the
       fixture is built once and its tests see the state they would in a serial run.
     - Units (a group, else a test) holding a test marked ``slow`` run first, the longest first
@@ -226,6 +235,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if _runs_against_the_wall_clock(item):
             item.add_marker(pytest.mark.xdist_group(WALL_CLOCK_GROUP), append=False)
+            if item.get_closest_marker("flaky") is None:
+                item.add_marker(pytest.mark.flaky(reruns=WALL_CLOCK_RERUNS))
         elif item.get_closest_marker("xdist_group") is None and _uses_module_fixture(item):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
 
