@@ -37,21 +37,6 @@ _CONVERGED_STEP = 1e-6
 _ADAPT_BELOW = 0.5  # of max_step: steps this small are the model's own, not the trust region's
 _SCALE_RANGE = (0.3, 4.0)  # the step scales ``step_scale`` may choose
 _STEADY_RATIO = 0.95  # |ratio| of consecutive steps above which the factor is not trusted
-
-
-def step_scale(step: np.ndarray, previous: np.ndarray, scale: float) -> float:
-    """The scale for ``step`` (nv,), the Gauss-Newton step after ``previous`` (nv,) was taken scaled by ``scale``.
-
-    Near a solution Gauss-Newton with conflicting tasks converges linearly: each step is ``c`` times what
-    would land on the fixed point, with ``c`` steady (op3/chair_sit's first frame: 1.82, every step
-    overshooting, 60 iterations to converge; with an active collision or margin row 0.5, each step half of
-    it). The ratio of consecutive steps r = step.previous / |previous|^2 is 1 - c * scale, so the next
-    scale is 1 / c = scale / (1 - r), kept within ``_SCALE_RANGE``. The fixed point is the same."""
-    ratio = float(step.dot(previous) / max(float(previous.dot(previous)), 1e-300))
-    gain = (1.0 - ratio) / scale
-    if abs(ratio) >= _STEADY_RATIO or gain <= 0:
-        return 1.0
-    return float(min(_SCALE_RANGE[1], max(_SCALE_RANGE[0], 1.0 / gain)))
 _COLLISION_GAIN = 0.5
 _SLACK_WEIGHT = 1e4  # cost of violating a softened balance/collision row [1/m]
 _FIRST = np.ones(1, dtype=bool)
@@ -91,6 +76,21 @@ def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
     mujoco.mju_mulQuat(q_error, _quaternion(R_target), q_current)
     mujoco.mju_quat2Vel(out, q_error, 1.0)
     return out
+
+
+def step_scale(step: np.ndarray, previous: np.ndarray, scale: float) -> float:
+    """The scale for ``step`` (nv,), the Gauss-Newton step after ``previous`` (nv,) was taken scaled by ``scale``.
+
+    Near a solution Gauss-Newton with conflicting tasks converges linearly: each step is ``c`` times what
+    would land on the fixed point, with ``c`` steady (op3/chair_sit's first frame: 1.82, every step
+    overshooting, 60 iterations to converge; with an active collision or margin row 0.5, each step half of
+    it). The ratio of consecutive steps r = step.previous / |previous|^2 is 1 - c * scale, so the next
+    scale is 1 / c = scale / (1 - r), kept within ``_SCALE_RANGE``. The fixed point is the same."""
+    ratio = float(step.dot(previous) / max(float(previous.dot(previous)), 1e-300))
+    gain = (1.0 - ratio) / scale
+    if abs(ratio) >= _STEADY_RATIO or gain <= 0:
+        return 1.0
+    return float(min(_SCALE_RANGE[1], max(_SCALE_RANGE[0], 1.0 / gain)))
 
 
 def _contiguous(index: np.ndarray) -> np.ndarray | slice:

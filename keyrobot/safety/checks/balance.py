@@ -9,8 +9,8 @@ own so the multi-contact criterion can be swapped for a static-equilibrium test)
 * ``multi`` (a seat, a hand or a knee planned besides the feet): criterion ``contact_forces`` (check
   ``contact_load``), a clearly named placeholder until a static-equilibrium test replaces it: the planned
   contacts carry at least ``contact_load_fraction`` of the measured vertical contact force. By Newton that
-  force is m (g + a_z) of the CoM's own vertical acceleration, so a stand-up's deceleration at its top is
-  no shortfall, while a robot resting on something unplanned is; a robot that rests on nothing (less than
+  force is m (g + a_z), a_z the CoM's vertical acceleration, so a stand-up decelerating at its top is no
+  shortfall, while a robot resting on something unplanned is; a robot that rests on nothing (less than
   ``LOAD_FRACTION`` of its weight on any contact) has share 0.
   (A CoP test is degenerate there: each body's contact is one centre of pressure, a seat is a point.)
 
