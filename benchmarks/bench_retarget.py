@@ -7,7 +7,7 @@ Ours: the IK figure of the retarget report (targets, support polygons and the pe
 whole-body QP with every constraint on: stance equalities, CoM balance, CoM speed, joint and
 velocity limits, self-collision and floor rows); the full call (plus sag compensation, time
 scaling, report with collision checks) is listed beside it, and the per-frame loop alone
-(``solve_sequence``, the part mink's figure covers) for a like-for-like ratio.
+(``SequenceSolver``, the part mink's figure covers) for a like-for-like ratio.
 
 mink (``pip install '.[bench]'``; skipped with a note when it is not installed): the IK
 library under GMR, given the same OP3 model, the same per-frame targets our IK tracks (both
@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import copy
 import os
-import sys
 import time
 from typing import Any
 
@@ -67,25 +66,45 @@ def _capture_retarget(motion: Any, robot: Any) -> tuple[dict[str, Any], dict[str
     """Our retarget, keeping what its IK was given and what it returned (for mink and the errors)."""
     import keyrobot.retarget.pipeline as pipeline
 
-    captured: dict[str, Any] = {}
-    solve_sequence = pipeline.solve_sequence
+    captured: dict[str, Any] = {"loop_seconds": 0.0}
+    solver_class = pipeline.SequenceSolver
+    depth = [0]  # a timed method calling another (the constructor sets the inputs) is timed once
 
-    def recording(kin, config, inputs, times, target_names=(), velocity_limit=None, **options):  # type: ignore[no-untyped-def]
-        # an own-body plan's seat is solved twice (the second from where its measured shift begins): both count
-        started = time.process_time()
-        solved = solve_sequence(kin, config, inputs, times, target_names, velocity_limit, **options)
-        captured["loop_seconds"] = captured.get("loop_seconds", 0.0) + time.process_time() - started
-        captured.update(kin=kin, config=config, inputs=inputs, times=times, velocity_limit=velocity_limit)
-        captured["qpos"] = solved.qpos.copy()
-        return solved
+    def timed(method):  # type: ignore[no-untyped-def]
+        def call(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+            started = time.process_time()
+            depth[0] += 1
+            try:
+                return method(self, *args, **kwargs)
+            finally:
+                depth[0] -= 1
+                if depth[0] == 0:
+                    captured["loop_seconds"] += time.process_time() - started
 
-    pipeline.solve_sequence = recording
+        return call
+
+    class Recording(solver_class):  # type: ignore[misc, valid-type]
+        """The IK's per-frame loop, timed whole: its setup, every stretch solved, an own-body seat's look-ahead
+        and the inputs replaced after the seat's shift (keyrobot.retarget.seat_contact)."""
+
+        __init__ = timed(solver_class.__init__)
+        set_inputs = timed(solver_class.set_inputs)
+        run = timed(solver_class.run)
+        ahead = timed(solver_class.ahead)
+
+        def result(self):  # type: ignore[no-untyped-def]
+            solved = solver_class.result(self)
+            captured.update(kin=self.kin, config=self.config, inputs=self.inputs, times=self.times,
+                            velocity_limit=self.velocity_limit, qpos=solved.qpos.copy())  # fmt: skip
+            return solved
+
+    pipeline.SequenceSolver = Recording
     try:
         started = time.process_time()
         _, report = pipeline.retarget(motion, robot)
         captured["total_seconds"] = time.process_time() - started
     finally:
-        pipeline.solve_sequence = solve_sequence
+        pipeline.SequenceSolver = solver_class
     return captured, report
 
 
@@ -169,7 +188,7 @@ def run_mink(captured: dict[str, Any]) -> tuple[np.ndarray, float]:
     return out, time.process_time() - started
 
 
-def run(quick: bool = False) -> dict[str, Any]:
+def run(quick: bool = False, only: tuple[str, ...] = ()) -> dict[str, Any]:
     """Retarget each shipped scenario onto the OP3 (after one warm-up), ours and mink's, and time both."""
     from keyrobot.planning.scenario import load_scenario
     from keyrobot.planning.synthesize import synthesize
@@ -179,7 +198,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     robot = load_robot_config("op3")
     mink_version = mink_available()
     rows = []
-    names = QUICK if quick else SCENARIOS
+    names = only or (QUICK if quick else SCENARIOS)
     retarget(synthesize(load_scenario(names[0]), fps=100.0).motion, robot)  # warm-up (imports, caches)
     for name in names:
         motion = synthesize(load_scenario(name), fps=100.0).motion
@@ -269,4 +288,10 @@ def _table(result: dict[str, Any]) -> str:
 
 
 if __name__ == "__main__":
-    print(_table(run(quick="--quick" in sys.argv[1:])))
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}, best of {QUICK_REPEATS}")
+    parser.add_argument("--only", default="", help="comma-separated scenario names (default: all shipped)")
+    args = parser.parse_args()
+    print(_table(run(quick=args.quick, only=tuple(n for n in args.only.split(",") if n))))

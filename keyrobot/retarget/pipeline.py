@@ -29,8 +29,8 @@ from keyrobot.retarget.config import SEAT_EFFECTOR, RetargetConfig, load_retarge
 from keyrobot.retarget.kinematics import RobotKinematics, load_model
 from keyrobot.retarget.report import build_report, joint_rows
 from keyrobot.retarget.scaling import leg_length_scale, scale_positions, scale_scene
-from keyrobot.retarget.seat_contact import first_shifted_frame, seat_measure_end, seat_shifts, shifted_inputs
-from keyrobot.retarget.sequence import SequenceInputs, solve_sequence
+from keyrobot.retarget.seat_contact import solve_seated
+from keyrobot.retarget.sequence import SequenceInputs, SequenceSolver
 from keyrobot.retarget.targets import EffectorFrames, contact_intervals, effector_targets, posture_targets
 from keyrobot.retarget.timescale import TimeScaled, time_scale
 from keyrobot.robot_config import RobotConfig
@@ -220,43 +220,41 @@ def retarget(
     frames, R_root, character_leg, p_neutral = character_frames(
         motion, names, options.root_orientation_segment
     )
-    kin = RobotKinematics(robot_config, config, config.collision_activation)
-    robot_leg = kin.zero_pose_site_height(*config.leg_sites)
-    scale = config.scale if config.scale is not None else leg_length_scale(robot_leg, character_leg)
-    frames = {n: (scale_positions(p, scale), R) for n, (p, R) in frames.items()}
-    frames = match_widths(kin, config, frames, p_neutral, R_root, scale)
-    scene = scale_scene(motion.metadata.get("scene", {"objects": []}), scale)
-    if config.scene_collisions or config.floor_collisions:
-        kin = RobotKinematics(
+    character_scene = motion.metadata.get("scene", {"objects": []})
+
+    def collision_kinematics(scene: dict) -> RobotKinematics:
+        return RobotKinematics(
             robot_config, config, config.collision_activation, scene if config.scene_collisions else None,
             floor=config.floor_collisions,
         )  # fmt: skip
+
+    if config.scale is not None:  # the scene is known before the robot is measured: one model
+        scale = config.scale
+        scene = scale_scene(character_scene, scale)
+        kin = collision_kinematics(scene)
+    else:  # the scale is the robot's leg over the character's: measured on a model without the scene
+        kin = RobotKinematics(robot_config, config, config.collision_activation)
+        scale = leg_length_scale(kin.zero_pose_site_height(*config.leg_sites), character_leg)
+        scene = scale_scene(character_scene, scale)
+        if config.scene_collisions or config.floor_collisions:
+            kin = collision_kinematics(scene)
+    frames = {n: (scale_positions(p, scale), R) for n, (p, R) in frames.items()}
+    frames = match_widths(kin, config, frames, p_neutral, R_root, scale)
     p_root = scale_positions(motion.root_position, scale)
-    inputs = _sequence_inputs(kin, config, motion, frames, scene, p_root, R_root)
-    bars = bar_targets(motion.metadata.get("scene", {"objects": []}), float(scene.get("scale", 1.0)))
+    bars = bar_targets(character_scene, float(scene.get("scale", 1.0)))
+    inputs = _sequence_inputs(kin, config, motion, frames, scene, p_root, R_root, bars)
     surfaces = support_surfaces(kin.model, inputs.effectors, motion.target_names, scene, robot_config, bars)
     inputs = replace(inputs, surfaces=surfaces, mass=float(kin.model.body_subtreemass[kin.base_body]))
 
     velocity_limit = config.ik_velocity_factor * robot_config.max_velocity if options.time_scaling else None
     seat_stances: list[dict] = []
-    # an own-body plan's seat is held at its depth on the robot's geoms (keyrobot.retarget.seat_contact): the
-    # frames up to the last seated stance's end are solved and measured first, then the solve resumes where
-    # the measured shift changes the inputs, or at that end when nothing moves
-    measured = seat_measure_end(inputs) if config.own_body else 0
-    solved = solve_sequence(
-        kin, config, inputs, motion.times, motion.target_names, velocity_limit, stop=measured or None
-    )
-    if measured:
+    solver = SequenceSolver(kin, config, inputs, motion.times, motion.target_names, velocity_limit)
+    if config.own_body:  # the seat held at its depth on the robot's geoms (keyrobot.retarget.seat_contact)
         model = load_model(robot_config, config, scene)
-        shift, seat_stances = seat_shifts(model, inputs, motion.times, solved.qpos, motion.target_names)
-        resume = (solved, measured)
-        if np.any(shift):
-            resume = (solved, min(measured, first_shifted_frame(inputs, shift)))
-            inputs = shifted_inputs(inputs, shift)
-        if resume[1] < len(motion.times):
-            solved = solve_sequence(
-                kin, config, inputs, motion.times, motion.target_names, velocity_limit, resume=resume
-            )
+        inputs, seat_stances = solve_seated(solver, model, inputs, motion.times, motion.target_names)
+    else:
+        solver.run(0)
+    solved = solver.result()
     ik_seconds, ik_cpu_seconds = time.perf_counter() - started, time.process_time() - started_cpu
     fps = float(options.fps or motion.fps)
     path, joint_columns = solved.qpos, kin.joint_qpos
@@ -420,8 +418,10 @@ def _sequence_inputs(
     scene: dict,
     p_root: np.ndarray,
     R_root: np.ndarray,
+    bars: dict[str, tuple[np.ndarray, np.ndarray]],
 ) -> SequenceInputs:
-    bars = bar_targets(motion.metadata.get("scene", {"objects": []}), float(scene.get("scale", 1.0)))
+    """What the IK tracks per frame: every mapped effector's targets (``bars``: :func:`bar_targets`), the
+    posture, the supports and their look-ahead, the quasi-static frames, the root's target."""
     effectors = [
         effector_targets(
             e,

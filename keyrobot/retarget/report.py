@@ -310,9 +310,10 @@ def format_report(report: dict[str, Any]) -> str:
             lines.append(f"  not reached: {c['reason']}")
     for seat in report.get("seat_contact", []):  # plan time: the stances before time scaling
         moved = "kept" if seat["shift_mm"] == 0 else f"moved {seat['shift_mm']:+.1f} mm"
+        measured = f", measured on {seat['measured_on']}" if "measured_on" in seat else ""
         lines.append(
             f"seat {seat['target']} (plan {seat['t_start']:.2f}-{seat['t_end']:.2f} s): lowest geoms "
-            f"{seat['mean_depth_mm']:.1f} mm deep (held at {seat['press_mm']:.1f}), targets {moved}"
+            f"{seat['mean_depth_mm']:.1f} mm deep (held at {seat['press_mm']:.1f}{measured}), targets {moved}"
         )
     sc, pen = report["self_collision"], report["scene_penetration"]
     lines.append(

@@ -61,16 +61,18 @@ class SequenceInputs:
 
 class SolvedSequence(NamedTuple):
     """qpos (T, nq) per frame; fallback_frames: frames where the QP rows conflicted and a step kept only the
-    limits; frame_iterations (T,): the Gauss-Newton steps per frame."""
+    limits; frame_iterations (T,): the Gauss-Newton steps per frame; ahead_iterations: those of the frames
+    solved ahead (``SequenceSolver.ahead``)."""
 
     qpos: np.ndarray
     fallback_frames: list[int]
     frame_iterations: np.ndarray
+    ahead_iterations: int = 0
 
     @property
     def iterations(self) -> int:
-        """Gauss-Newton steps over all frames."""
-        return int(self.frame_iterations.sum())
+        """Gauss-Newton steps over all frames and look-aheads."""
+        return int(self.frame_iterations.sum()) + self.ahead_iterations
 
 
 class TargetContacts:
@@ -141,7 +143,10 @@ def polygon_features(inputs: SequenceInputs) -> np.ndarray:
 
 
 def frame_regions(
-    inputs: SequenceInputs, single_extra: float = 0.0, landing: np.ndarray | None = None
+    inputs: SequenceInputs,
+    single_extra: float = 0.0,
+    landing: np.ndarray | None = None,
+    cache: dict[bytes, SupportPolygon | None] | None = None,
 ) -> tuple[list[SupportPolygon | None], list[SupportPolygon | None]]:
     """Per frame (T,) the CoM region of the supports yet to land (``inputs.support``, each counted at its
     landing frame's target: :func:`landing_frames`) and of those in contact now (``inputs.support_now``).
@@ -152,7 +157,9 @@ def frame_regions(
     them had cost the IK loop 30 us a frame (ladder_climb: 0.1 s of 1.3).
     On a single support (one foot) a region is shrunk by ``single_extra`` [m]: the servos' compliance
     (ankle and hip roll) lets the robot lean off a lone foot towards its swing side, and more
-    so the further its CoM is from the foot's centre. ``landing``: :func:`landing_frames`, when the caller has it."""
+    so the further its CoM is from the foot's centre. ``landing``: :func:`landing_frames`, when the caller has it.
+    ``cache``: regions by key from an earlier call with the same ``single_extra`` (filled in here): inputs
+    whose targets moved in a few frames (an own-body seat's shift) rebuild only the regions those change."""
     features = polygon_features(inputs)
     landing = landing_frames(inputs) if landing is None else landing
     T, E = inputs.support.shape
@@ -164,14 +171,19 @@ def frame_regions(
     row_bytes = keys.view(np.dtype((np.void, keys.shape[1] * keys.itemsize)))[:, 0]
     _, first, inverse = np.unique(row_bytes, return_index=True, return_inverse=True)
     regions: list[SupportPolygon | None] = []
-    contacts = TargetContacts(inputs)
+    contacts = None
+    cache = {} if cache is None else cache
     for index in first:
-        t, kind = divmod(int(index), 2)
-        support = supports[t, kind]
-        polygon = balance_region(contacts.at(support, landing[t] if kind == 0 else t), inputs.mass)
-        if polygon is not None and single_extra > 0 and int(np.count_nonzero(support)) == 1:
-            polygon = SupportPolygon(polygon.A, polygon.b - single_extra, polygon.vertices)
-        regions.append(polygon)
+        key = bytes(row_bytes[index])
+        if key not in cache:
+            contacts = contacts or TargetContacts(inputs)
+            t, kind = divmod(int(index), 2)
+            support = supports[t, kind]
+            polygon = balance_region(contacts.at(support, landing[t] if kind == 0 else t), inputs.mass)
+            if polygon is not None and single_extra > 0 and int(np.count_nonzero(support)) == 1:
+                polygon = SupportPolygon(polygon.A, polygon.b - single_extra, polygon.vertices)
+            cache[key] = polygon
+        regions.append(cache[key])
     per_frame = [regions[i] for i in inverse.reshape(-1)]
     return per_frame[0::2], per_frame[1::2]
 
@@ -186,12 +198,14 @@ def held_exactly(effector: EffectorTargets, config: RetargetConfig) -> bool:
     return bool(effector.mapping.support_patch) or config.own_body
 
 
-def held_tasks(tasks: list[FrameTask], inputs: SequenceInputs, exact: list[bool]) -> list[FrameTask]:
-    """The first frame's ``tasks`` (the root's, then one per effector) with every contact held exactly
+def held_tasks(
+    tasks: list[FrameTask], inputs: SequenceInputs, exact: list[bool], t: int = 0
+) -> list[FrameTask]:
+    """Frame ``t``'s ``tasks`` (the root's, then one per effector) with every contact held exactly
     (``held_exactly``) marked as a stance."""
     held = [tasks[0]]
     for task, effector, is_exact in zip(tasks[1:], inputs.effectors, exact, strict=True):
-        held.append(replace(task, hard=bool(effector.contact[0]) and is_exact))
+        held.append(replace(task, hard=bool(effector.contact[t]) and is_exact))
     return held
 
 
@@ -241,75 +255,131 @@ def solve_sequence(
     times: np.ndarray,
     target_names: tuple[str, ...] = (),
     velocity_limit: np.ndarray | None = None,
-    resume: tuple[SolvedSequence, int] | None = None,
-    stop: int | None = None,
 ) -> SolvedSequence:
-    """Solve every frame; returns the configurations and the iteration count.
+    """Solve every frame in order (:class:`SequenceSolver`); returns the configurations and the iterations."""
+    solver = SequenceSolver(kin, config, inputs, times, target_names, velocity_limit)
+    solver.run(0)
+    return solver.result()
 
-    ``velocity_limit`` (J,) [rad/s]: the joints move at most this fast between frames (at the
-    character's timing); time scaling later handles the acceleration limits. ``resume``: (an earlier
-    solution of inputs that differ from these only from frame ``start`` on, start): frames before it are
-    taken from it and the solve starts there (a frame depends on its own inputs and the frame before).
-    ``stop``: solve only the frames before it (the rest of ``qpos`` is NaN), e.g. to measure a prefix and
-    resume from it; None solves every frame.
+
+class SequenceSolver:
+    """The per-frame IK of one motion, its setup (CoM regions, exclusions, limbs) built once.
+
+    :meth:`run` solves a stretch of frames in order, each from the frame before; :meth:`ahead` solves one
+    frame afresh, as the first frame is solved, to see where a still pose settles before the frames that
+    lead to it are solved; :meth:`set_inputs` replaces the inputs (targets moved) for the frames still to
+    solve. ``velocity_limit`` (J,) [rad/s]: the joints move at most this fast between frames (at the
+    character's timing); time scaling later handles the acceleration limits.
     """
-    solver = FrameSolver(kin, config)
-    T = times.shape[0]
-    root_site = kin.site_id[config.root_site]
-    w_root = np.array([config.root_horizontal_weight, config.root_horizontal_weight, config.root_weight])
-    qs = inputs.quasi_static.copy()
-    qs[1:] |= inputs.quasi_static[:-1]
-    qs[:-1] |= inputs.quasi_static[1:]
-    out = np.full((T, kin.nq), np.nan)
-    q = initial_qpos(kin, config, inputs.p_root_world[0])
-    landing = landing_frames(inputs)
-    anticipated_regions, current_regions = frame_regions(
-        inputs, max(0.0, config.single_support_margin - config.com_margin), landing
-    )
-    dt = np.diff(times, prepend=times[0] - (times[1] - times[0] if T > 1 else 0.01))
-    grasped = grasp_exclusions(kin, inputs, target_names)
-    limbs = [limb_of(kin, e.mapping.site) for e in inputs.effectors]
-    protected_cache: dict[tuple[int, ...], tuple[set[int], np.ndarray]] = {}
 
-    exact = [held_exactly(e, config) for e in inputs.effectors]
+    def __init__(
+        self,
+        kin: RobotKinematics,
+        config: RetargetConfig,
+        inputs: SequenceInputs,
+        times: np.ndarray,
+        target_names: tuple[str, ...] = (),
+        velocity_limit: np.ndarray | None = None,
+    ) -> None:
+        self.kin, self.config, self.times, self.target_names = kin, config, times, target_names
+        self.velocity_limit = velocity_limit
+        self.frame_solver = FrameSolver(kin, config)
+        T = times.shape[0]
+        self.root_site = kin.site_id[config.root_site]
+        horizontal = config.root_horizontal_weight
+        self.w_root = np.array([horizontal, horizontal, config.root_weight])
+        self.dt = np.diff(times, prepend=times[0] - (times[1] - times[0] if T > 1 else 0.01))
+        self.limbs = [limb_of(kin, e.mapping.site) for e in inputs.effectors]
+        # the floating base moves at most as fast as the CoM may, and turns at the joints' slowest rate
+        self.base_step = (
+            np.concatenate([np.full(3, config.com_speed), np.full(3, float(np.min(velocity_limit)))])
+            if velocity_limit is not None
+            else None
+        )
+        self.qpos = np.full((T, kin.nq), np.nan)
+        self.frame_iterations = np.zeros(T, dtype=int)
+        self.ahead_iterations = 0
+        self.fallback_frames: list[int] = []
+        self.region_cache: dict[bytes, SupportPolygon | None] = {}
+        self.set_inputs(inputs)
 
-    def protected_of(t: int) -> tuple[set[int], np.ndarray]:
-        key = tuple(k for k, e in enumerate(inputs.effectors) if e.contact[t] and exact[k])
-        if key not in protected_cache:
+    def set_inputs(self, inputs: SequenceInputs) -> None:
+        """Solve the frames from now on with ``inputs`` (the same effectors and contact labels; targets may
+        move): the CoM regions and the exclusions are rebuilt."""
+        config, earlier = self.config, getattr(self, "inputs", None)
+        self.inputs = inputs
+        qs = inputs.quasi_static.copy()
+        qs[1:] |= inputs.quasi_static[:-1]
+        qs[:-1] |= inputs.quasi_static[1:]
+        self.quasi_static = qs
+        if earlier is None or not _same_contacts(earlier, inputs):  # what depends on the labels alone
+            self.landing = landing_frames(inputs)
+            self.grasped = grasp_exclusions(self.kin, inputs, self.target_names)
+            self.exact = [held_exactly(e, config) for e in inputs.effectors]
+            self.protected_cache: dict[tuple[int, ...], tuple[set[int], np.ndarray]] = {}
+        self.anticipated_regions, self.current_regions = frame_regions(
+            inputs, max(0.0, config.single_support_margin - config.com_margin), self.landing, self.region_cache
+        )
+
+    def result(self) -> SolvedSequence:
+        """The frames solved so far (NaN rows for the rest)."""
+        return SolvedSequence(
+            self.qpos.copy(), list(self.fallback_frames), self.frame_iterations.copy(), self.ahead_iterations
+        )
+
+    def run(self, first: int, stop: int | None = None, q_from: np.ndarray | None = None) -> None:
+        """Solve frames ``first`` .. ``stop`` - 1 (to the end with None) in order, frame ``first`` from the
+        frame before it (solved earlier); frame 0 from ``q_from``, or the neutral pose with None."""
+        T = self.times.shape[0]
+        before = self.qpos[first - 1] if first > 0 else self._neutral() if q_from is None else q_from
+        q = before.copy()
+        self.fallback_frames = [f for f in self.fallback_frames if f < first]
+        for t in range(first, T if stop is None else min(stop, T)):
+            q, iterations, fell_back = self._solve_frame(t, q, fresh=t == 0)
+            self.qpos[t] = q
+            self.frame_iterations[t] = iterations
+            if fell_back:
+                self.fallback_frames.append(t)
+
+    def ahead(self, t: int, q_from: np.ndarray | None = None) -> np.ndarray:
+        """Frame ``t`` solved afresh from ``q_from`` (the neutral pose with None), as the first frame is: a
+        long solve, its stances weighted then exact, no velocity or CoM-speed limit. The frames stay as
+        they are."""
+        q = self._neutral() if q_from is None else q_from.copy()
+        q, iterations, _ = self._solve_frame(t, q, fresh=True)
+        self.ahead_iterations += iterations
+        return q
+
+    def _neutral(self) -> np.ndarray:
+        """The neutral configuration at the first frame's root target (where frame 0 is solved from)."""
+        return initial_qpos(self.kin, self.config, self.inputs.p_root_world[0])
+
+    def _protected_of(self, t: int) -> tuple[set[int], np.ndarray]:
+        """(bodies, dofs) of the limbs whose contacts are held exactly at frame ``t``."""
+        key = tuple(k for k, e in enumerate(self.inputs.effectors) if e.contact[t] and self.exact[k])
+        if key not in self.protected_cache:
+            limbs = self.limbs
             bodies = set().union(*[limbs[k][0] for k in key]) if key else set()
             dofs = np.unique(np.concatenate([limbs[k][1] for k in key])) if key else np.zeros(0, dtype=int)
-            protected_cache[key] = (bodies, dofs)
-        return protected_cache[key]
+            self.protected_cache[key] = (bodies, dofs)
+        return self.protected_cache[key]
 
-    # the floating base moves at most as fast as the CoM may, and turns at the joints' slowest rate
-    base_step = (
-        np.concatenate([np.full(3, config.com_speed), np.full(3, float(np.min(velocity_limit)))])
-        if velocity_limit is not None
-        else None
-    )
-    fallback_frames: list[int] = []
-    fallbacks = 0
-    frame_iterations = np.zeros(T, dtype=int)
-    first = 0
-    if resume is not None and 0 < resume[1] < T:
-        earlier, first = resume
-        out[:first] = earlier.qpos[:first]
-        q = earlier.qpos[first - 1].copy()
-        fallback_frames = [f for f in earlier.fallback_frames if f < first]
-        frame_iterations[:first] = earlier.frame_iterations[:first]
-    for t in range(first, T if stop is None else min(stop, T)):
-        used = solver.iterations_used
+    def _solve_frame(self, t: int, q: np.ndarray, fresh: bool) -> tuple[np.ndarray, int, bool]:
+        """(configuration, Gauss-Newton steps, whether a step fell back to the limits) of frame ``t`` from
+        ``q``; ``fresh``: solved as a first frame (from afar: no step limits, a long solve)."""
+        kin, config, inputs, solver = self.kin, self.config, self.inputs, self.frame_solver
+        used, fallbacks = solver.iterations_used, solver.qp_fallbacks
         tasks = [
             FrameTask(
-                root_site,
+                self.root_site,
                 inputs.p_root_world[t],
                 inputs.R_root_world[t],
-                w_root,
+                self.w_root,
                 config.root_orientation_weight,
             )
         ]
         for k, e in enumerate(inputs.effectors):
-            stance = bool(e.contact[t]) and exact[k] and t > 0
+            stance = bool(e.contact[t]) and self.exact[k] and not fresh
             tasks.append(
                 FrameTask(
                     e.site,
@@ -326,35 +396,36 @@ def solve_sequence(
                     e.mapping.effector != SEAT_EFFECTOR,
                 )
             )
-        anticipated, current = anticipated_regions[t], current_regions[t]
+        anticipated, current = self.anticipated_regions[t], self.current_regions[t]
         held, margin = current, config.com_margin
         if inputs.com_margin is not None and current is not None and inputs.com_margin[t] < margin:
             # a seat about to land: the feet hold the CoM by a smaller margin (widened by the difference)
             held = SupportPolygon(current.A, current.b + (margin - inputs.com_margin[t]), current.vertices)
             margin = float(inputs.com_margin[t])
+        qs = self.quasi_static
         polygons: list[tuple[SupportPolygon, np.ndarray | None]] = []
         box = None
-        if t > 0:
+        if not fresh:
             kin.set_qpos(q)
             c = kin.com()[:2]
             hard = current is not None and qs[t]
             # the speed box must not conflict with a hard polygon the CoM has yet to enter
             if current is None or not hard or float(np.minimum.reduce(current.b - current.A @ c)) >= margin:
-                box = (c, config.com_speed * dt[t])
+                box = (c, config.com_speed * self.dt[t])
             if anticipated is not None and not (anticipated is current and qs[t]):
                 # a support yet to land cannot hold the CoM yet: towards its region, but no hard rows
-                landed = not np.any(inputs.support[t] & (landing[t] != t))
+                landed = not np.any(inputs.support[t] & (self.landing[t] != t))
                 polygons.append(
                     (anticipated, anticipated.A @ c if landed else np.full(len(anticipated.b), np.inf))
                 )
-        if held is not None and (qs[t] or t == 0):
+        if held is not None and (qs[t] or fresh):
             polygons.append((held, None))
-        ignore = grasped[t] if grasped else []
+        ignore = self.grasped[t] if self.grasped else []
         q_step = None
-        if t > 0 and velocity_limit is not None:
-            step, q_joints = velocity_limit * dt[t], q[kin.joint_qpos]
-            q_step = (q_joints - step, q_joints + step, base_step * dt[t])
-        iterations = config.first_frame_iterations if t == 0 else config.iterations
+        if not fresh and self.velocity_limit is not None:
+            step, q_joints = self.velocity_limit * self.dt[t], q[kin.joint_qpos]
+            q_step = (q_joints - step, q_joints + step, self.base_step * self.dt[t])
+        iterations = config.first_frame_iterations if fresh else config.iterations
         q = solver.solve(
             q,
             tasks,
@@ -365,20 +436,23 @@ def solve_sequence(
             iterations,
             ignore,
             q_step,
-            protected_of(t),
-            kinematics_current=t > 0,  # set just above for the CoM
-            adapt_step=t == 0,
+            self._protected_of(t),
+            kinematics_current=not fresh,  # set just above for the CoM
+            adapt_step=fresh,
         )
-        first_stances = held_tasks(tasks, inputs, exact) if t == 0 else []
+        first_stances = held_tasks(tasks, inputs, self.exact, t) if fresh else []
         if any(task.hard for task in first_stances):
-            # from the neutral pose the first frame is solved with its stances weighted (equality rows that
-            # far off conflict with the trust region), which left them a few mm off (op3/chair_stand's seat
-            # 2.3 mm, 5 mm with the toes out, and the dry-run starts there); then once more with them exact
-            q = solver.solve(q, first_stances, inputs.q_posture[0], inputs.posture_weights, polygons, box,
-                             config.iterations, ignore, q_step, protected_of(0))  # fmt: skip
-        out[t] = q
-        frame_iterations[t] = solver.iterations_used - used
-        if solver.qp_fallbacks > fallbacks:
-            fallback_frames.append(t)
-            fallbacks = solver.qp_fallbacks
-    return SolvedSequence(out, fallback_frames, frame_iterations)
+            # from afar a frame is solved with its stances weighted (equality rows that far off conflict with
+            # the trust region), which left them a few mm off (op3/chair_stand's seat 2.3 mm, 5 mm with the
+            # toes out, and the dry-run starts there); then once more with them exact
+            q = solver.solve(q, first_stances, inputs.q_posture[t], inputs.posture_weights, polygons, box,
+                             config.iterations, ignore, q_step, self._protected_of(t))  # fmt: skip
+        return q, solver.iterations_used - used, solver.qp_fallbacks > fallbacks
+
+
+def _same_contacts(a: SequenceInputs, b: SequenceInputs) -> bool:
+    """True when two inputs of one motion label the same contacts (frames, targets) on the same effectors."""
+    return len(a.effectors) == len(b.effectors) and all(
+        x.site == y.site and np.array_equal(x.contact, y.contact) and np.array_equal(x.target_index, y.target_index)
+        for x, y in zip(a.effectors, b.effectors, strict=True)
+    )

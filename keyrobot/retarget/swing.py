@@ -54,6 +54,18 @@ def _footprints(key: tuple) -> tuple[Footprint, ...]:
     return tuple(out)
 
 
+def _near(soles: np.ndarray, patch: tuple[float, ...], footprint: Footprint, reach: float, above: float) -> np.ndarray:
+    """Indices of the rows of ``soles`` (F, 18, 3) with a point that may be within ``reach`` [m] of the
+    footprint's edges (``normals @ x - offsets`` <= reach for every edge) and less than ``above`` [m] over its
+    top; no point of the other rows is, so each geom's exact test runs only on the frames near it. The bound
+    is exact: a sole point is at most the patch's half-diagonal from the sole's centre."""
+    centre = soles[:, :, :2].mean(axis=1)  # (F, 2): the points are symmetric about the patch centre
+    half_diagonal = float(np.hypot(patch[0], patch[1]))
+    close = np.max(centre @ footprint.normals.T - footprint.offsets, axis=1) <= reach + half_diagonal
+    low = soles[:, :, 2].min(axis=1) < footprint.top + above
+    return np.flatnonzero(close & low)
+
+
 def _sole_points(p: np.ndarray, R: np.ndarray, frames: np.ndarray, patch: tuple[float, ...]) -> np.ndarray:
     """(F, 18, 3) world points along both long edges of the sole patch at ``frames``."""
     hx, hy = patch[0], patch[1]
@@ -112,13 +124,18 @@ def swing_lift(
     soles = _sole_points(p, R, free, patch)
     c = clearance * (1.0 - near_contact[free])
     need_free = np.zeros(free.shape[0])
-    for normals, offsets, top in obstacles:
-        grown = c[:, None] if reach is None else reach
-        over = np.max(soles[:, :, :2] @ normals.T - offsets, axis=2) <= grown  # (F, 18)
+    for footprint in obstacles:
+        normals, offsets, top = footprint.normals, footprint.offsets, footprint.top
+        rows = _near(soles, patch, footprint, clearance if reach is None else reach, clearance)
         if step_top is not None:
-            over &= ~(top > step_top[free])[:, None]
-        lowest = np.min(np.where(over, soles[:, :, 2], np.inf), axis=1)
-        need_free = np.maximum(need_free, np.where(over.any(axis=1), top + c - lowest, -np.inf))
+            rows = rows[~(top > step_top[free[rows]])]
+        if rows.size == 0:
+            continue
+        grown = c[rows, None] if reach is None else reach
+        near_soles = soles[rows]
+        over = np.max(near_soles[:, :, :2] @ normals.T - offsets, axis=2) <= grown  # (F', 18)
+        lowest = np.min(np.where(over, near_soles[:, :, 2], np.inf), axis=1)
+        need_free[rows] = np.maximum(need_free[rows], np.where(over.any(axis=1), top + c[rows] - lowest, -np.inf))
     need = np.zeros(T)
     need[free] = need_free
     if not need.any():
@@ -165,19 +182,24 @@ def swing_retreat(
     # box's top edge 4 mm above it); a landing sole only below the top (it comes down onto the top)
     leaving = _leaving(contact)
     ceiling = np.where(leaving[free], standoff, 0.0)[:, None]
-    for normals, offsets, top in obstacles:
-        signed = soles[:, :, :2] @ normals.T - offsets  # (F, 18, K)
-        distance = signed.max(axis=2)  # > 0 outside the footprint
-        face = normals[signed.argmax(axis=2)]  # (F, 18, 2): the nearest face's outward normal
-        beside = (distance > 0) & (distance < standoff) & (soles[:, :, 2] < top + ceiling)
+    for footprint in obstacles:
+        normals, offsets, top = footprint.normals, footprint.offsets, footprint.top
+        rows = _near(soles, patch, footprint, standoff, standoff)
         if step_top is not None:
-            beside &= ~(top > step_top[free])[:, None]
-        need = np.where(beside, standoff - distance, 0.0)  # (F, 18)
+            rows = rows[~(top > step_top[free[rows]])]
+        if rows.size == 0:
+            continue
+        near_soles = soles[rows]
+        signed = near_soles[:, :, :2] @ normals.T - offsets  # (F', 18, K)
+        distance = signed.max(axis=2)  # > 0 outside the footprint
+        face = normals[signed.argmax(axis=2)]  # (F', 18, 2): the nearest face's outward normal
+        beside = (distance > 0) & (distance < standoff) & (near_soles[:, :, 2] < top + ceiling[rows])
+        need = np.where(beside, standoff - distance, 0.0)  # (F', 18)
         worst = need.argmax(axis=1)
         worst_need = need[np.arange(need.shape[0]), worst]
-        better = worst_need > need_free
-        need_free = np.where(better, worst_need, need_free)
-        direction[better] = face[np.flatnonzero(better), worst[better]]
+        better = worst_need > need_free[rows]
+        need_free[rows[better]] = worst_need[better]
+        direction[rows[better]] = face[np.flatnonzero(better), worst[better]]
     if not need_free.any():
         return shift
     need = np.zeros(T)

@@ -100,49 +100,77 @@ def test_the_seat_is_the_geom_named_like_its_target():
     assert sorted(model.geom(g).name for g in whole) == ["scene/chair/leg0", "scene/chair/seat"]
 
 
-def test_the_second_solve_after_the_seat_shift_starts_where_the_inputs_change_and_matches_a_full_one(monkeypatch):
-    """op3/chair_sit sits down late: the re-solve for the seat's measured depth resumes at the first frame the
-    shift changes (``first_shifted_frame``) and reproduces, bit for bit, a re-solve of every frame."""
-    import keyrobot.retarget.pipeline as pipeline
+def _counting_frames(monkeypatch) -> list[bool]:
+    """Record every frame the IK solves (True: solved afresh, as a look-ahead or the first frame)."""
+    from keyrobot.retarget.sequence import SequenceSolver
+
+    solved: list[bool] = []
+    solve_frame = SequenceSolver._solve_frame
+
+    def counted(self, t, q, fresh):
+        solved.append(fresh)
+        return solve_frame(self, t, q, fresh)
+
+    monkeypatch.setattr(SequenceSolver, "_solve_frame", counted)
+    return solved
+
+
+@pytest.mark.parametrize("name", ["op3/chair_sit", "op3/chair_stand"])
+def test_a_still_seat_is_seen_ahead_and_no_frame_is_solved_twice(monkeypatch, name):
+    """op3/chair_sit sits down at its end, op3/chair_stand is seated at its start; both seats are still (the
+    targets constant over the stance). The seat is measured on its first frame solved ahead, so each frame is
+    solved once, plus the look-ahead; solving the stance's frames first, measuring them and going back to
+    where the shift begins gives the same motion to 1e-6 rad and the same depth, for 50 frames solved twice."""
+    import keyrobot.retarget.seat_contact as seat_contact
     from keyrobot.planning.scenario import load_scenario
-    from keyrobot.retarget.seat_contact import first_shifted_frame
+
+    motion = synthesize(load_scenario(name)).motion
+    op3 = load_robot_config("op3")
+    solved = _counting_frames(monkeypatch)
+    ahead, ahead_report = retarget(motion, op3)
+    (stance,) = ahead_report["seat_contact"]
+    assert stance["measured_on"] == "its first frame, solved ahead"
+    assert len(solved) == motion.num_frames + 1  # every frame once, and the look-ahead
+    assert abs(-1e-3 * stance["solved_depth_mm"] + SEAT_PRESS) <= SEAT_TOLERANCE  # checked on the frames solved
+
+    solved.clear()
+    monkeypatch.setattr(seat_contact, "still", lambda inputs, start, end: False)
+    measured, measured_report = retarget(motion, op3)
+    (stance_measured,) = measured_report["seat_contact"]
+    assert stance_measured["measured_on"] == "its frames"
+    assert len(solved) > motion.num_frames + 20  # the stance's frames (and those leading to it) twice
+    assert stance["mean_depth_mm"] == pytest.approx(stance_measured["mean_depth_mm"], abs=1e-4)
+    np.testing.assert_allclose(ahead.joint_positions, measured.joint_positions, atol=1e-6)
+
+
+def test_a_look_ahead_that_misjudges_the_seat_is_corrected_by_the_frames_solved(monkeypatch):
+    """Should the look-ahead's configuration not be where the stance's frames settle (here it is made to sit 3 mm
+    lower than it does), the frames as solved show it, and the shift is corrected by what they show."""
+    from keyrobot.planning.scenario import load_scenario
+    from keyrobot.retarget.sequence import SequenceSolver
 
     motion = synthesize(load_scenario("op3/chair_sit")).motion
     op3 = load_robot_config("op3")
-    starts = []
+    _, report = retarget(motion, op3)
+    (right,) = report["seat_contact"]
+    ahead = SequenceSolver.ahead
 
-    def recorded(inputs, shift):
-        starts.append(first_shifted_frame(inputs, shift))
-        return starts[-1]
+    def misjudged(self, t, q_from=None):
+        q = ahead(self, t, q_from)
+        q[2] -= 0.003
+        return q
 
-    monkeypatch.setattr(pipeline, "first_shifted_frame", recorded)
-    resumed, _ = retarget(motion, op3)
-    assert starts and 0 < starts[0] < motion.num_frames  # the sit-down's shift starts partway
-    monkeypatch.setattr(pipeline, "first_shifted_frame", lambda inputs, shift: 0)  # every frame again
-    full, _ = retarget(motion, op3)
-    np.testing.assert_array_equal(resumed.joint_positions, full.joint_positions)
+    monkeypatch.setattr(SequenceSolver, "ahead", misjudged)
+    corrected, corrected_report = retarget(motion, op3)
+    (stance,) = corrected_report["seat_contact"]
+    assert stance["mean_depth_mm"] == pytest.approx(right["mean_depth_mm"] + 3.0, abs=0.05)  # what it saw
+    assert stance["shift_mm"] == pytest.approx(right["shift_mm"], abs=0.2)  # what the frames corrected it to
+    assert abs(-_last_frame_depth(corrected, op3) - SEAT_PRESS) <= SEAT_TOLERANCE
 
 
-def test_the_first_solve_stops_after_the_last_seated_stance_and_changes_nothing(monkeypatch):
-    """op3/chair_stand sits only at its start: the solve whose frames measure the seat's depth stops where its
-    seated stance ends (``seat_measure_end``), and the motion is, bit for bit, the one measured on a first
-    solve of every frame."""
-    import keyrobot.retarget.pipeline as pipeline
-    from keyrobot.planning.scenario import load_scenario
-    from keyrobot.retarget.seat_contact import seat_measure_end
-
-    motion = synthesize(load_scenario("op3/chair_stand")).motion
-    op3 = load_robot_config("op3")
-    ends = []
-
-    def recorded(inputs):
-        ends.append(seat_measure_end(inputs))
-        return ends[-1]
-
-    monkeypatch.setattr(pipeline, "seat_measure_end", recorded)
-    stopped, stopped_report = retarget(motion, op3)
-    assert ends and 0 < ends[0] < motion.num_frames // 2  # the seat is left early
-    monkeypatch.setattr(pipeline, "seat_measure_end", lambda inputs: motion.num_frames)  # measure on all
-    full, full_report = retarget(motion, op3)
-    np.testing.assert_array_equal(stopped.joint_positions, full.joint_positions)
-    assert stopped_report["seat_contact"] == full_report["seat_contact"]
+def test_a_seat_that_moves_is_measured_on_its_frames(shipped_pipeline):
+    """op3/bicycle_mount's feet go from the floor to the pedals while it sits: its seated stance is not still,
+    so its depth is the mean over the stance's frames as solved."""
+    _, _, report = shipped_pipeline("op3/bicycle_mount")
+    (stance,) = report["seat_contact"]
+    assert stance["measured_on"] == "its frames"
