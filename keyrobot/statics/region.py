@@ -6,7 +6,9 @@ moment balance ``sum p x f = c x F`` is linear in ``c``, so the region is the pr
 ``{(lambda, c): lambda >= 0, sum f = F, sum p x f = c x F}`` onto ``c``. Iterative projection: the
 support points in three directions make an inner triangle; each edge is pushed out by one LP in its
 outward normal until no edge moves by more than ``tolerance``. Each LP is daqp with proximal
-iterations. With all contacts on flat ground the region is the support polygon (the convex hull of
+iterations, on one workspace per contact set: only the cost changes from one LP to the next, and the next
+starts from the last one's active set (op3/bicycle_mount's six regions: 26 -> 11 ms, the same vertices to
+2e-9 m). With all contacts on flat ground the region is the support polygon (the convex hull of
 the contact points). With an ``Actuation`` the joint-torque rows are added (Orsolino et al.'s
 feasible region, at a fixed configuration).
 """
@@ -26,6 +28,7 @@ _INF = 1e30
 _EQUALITY, _OPTIMAL = 5, 1
 _BOX = 3.0  # m around the contacts: an unbounded region is cut here
 _MIN_AREA = 1e-8  # m^2: a region thinner than this is degenerate (None)
+_PROXIMAL = 1e-5  # daqp's eps_prox for the LPs
 
 
 class SupportRegion(NamedTuple):
@@ -78,13 +81,22 @@ class _Projector:
         self.sense = np.concatenate(sense)
         self.H = np.zeros((self.n, self.n))
         self.count = 0
+        self.workspace: daqp.Model | None = None
 
     def extreme(self, direction: np.ndarray) -> np.ndarray | None:
         """The region's point (2,) world [m] farthest along ``direction`` (2,); None when infeasible."""
         f = np.zeros(self.n)
         f[-2:] = -direction
         self.count += 1
-        x, _, flag, _ = daqp.solve(self.H, f, self.A, self.upper, self.lower, self.sense, eps_prox=1e-5)
+        if self.workspace is None:
+            self.workspace = daqp.Model()
+            self.workspace.setup(self.H, f, self.A, self.upper, self.lower, self.sense)
+            settings = self.workspace.settings
+            settings["eps_prox"] = _PROXIMAL  # an LP: H = 0, proximal iterations
+            self.workspace.settings = settings
+        else:
+            self.workspace.update(f=f)
+        x, _, flag, _ = self.workspace.solve()
         if flag != _OPTIMAL:
             return None
         return np.asarray(x)[-2:] + self.origin[:2]
