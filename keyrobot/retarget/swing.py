@@ -54,16 +54,28 @@ def _footprints(key: tuple) -> tuple[Footprint, ...]:
     return tuple(out)
 
 
-def _near(soles: np.ndarray, patch: tuple[float, ...], footprint: Footprint, reach: float, above: float) -> np.ndarray:
-    """Indices of the rows of ``soles`` (F, 18, 3) with a point that may be within ``reach`` [m] of the
-    footprint's edges (``normals @ x - offsets`` <= reach for every edge) and less than ``above`` [m] over its
-    top; no point of the other rows is, so each geom's exact test runs only on the frames near it. The bound
-    is exact: a sole point is at most the patch's half-diagonal from the sole's centre."""
-    centre = soles[:, :, :2].mean(axis=1)  # (F, 2): the points are symmetric about the patch centre
-    half_diagonal = float(np.hypot(patch[0], patch[1]))
-    close = np.max(centre @ footprint.normals.T - footprint.offsets, axis=1) <= reach + half_diagonal
-    low = soles[:, :, 2].min(axis=1) < footprint.top + above
-    return np.flatnonzero(close & low)
+class _SoleBounds(NamedTuple):
+    """Per free frame the sole's centre (F, 2) and its lowest point's height (F,) [m], and the patch's
+    half-diagonal [m]: what :func:`_near` bounds a sole by."""
+
+    centre: np.ndarray
+    lowest: np.ndarray
+    half_diagonal: float
+
+
+def _sole_bounds(p: np.ndarray, free: np.ndarray, soles: np.ndarray, patch: tuple[float, ...]) -> _SoleBounds:
+    """The :class:`_SoleBounds` of the sole points ``soles`` (F, 18, 3) at the ``free`` frames of ``p``."""
+    return _SoleBounds(p[free, :2], soles[:, :, 2].min(axis=1), float(np.hypot(patch[0], patch[1])))
+
+
+def _near(bounds: _SoleBounds, footprint: Footprint, reach: float, above: float) -> np.ndarray:
+    """Indices of the free frames whose sole may have a point within ``reach`` [m] of the footprint's edges
+    (``normals @ x - offsets`` <= reach for every edge) and less than ``above`` [m] over its top; no point of
+    the other frames' soles is, so each geom's exact test runs only on the frames near it. The bound is
+    exact: a sole point is at most the patch's half-diagonal from the sole's centre (the site)."""
+    signed = bounds.centre @ footprint.normals.T - footprint.offsets
+    close = signed.max(axis=1) <= reach + bounds.half_diagonal
+    return np.flatnonzero(close & (bounds.lowest < footprint.top + above))
 
 
 def _sole_points(p: np.ndarray, R: np.ndarray, frames: np.ndarray, patch: tuple[float, ...]) -> np.ndarray:
@@ -122,11 +134,12 @@ def swing_lift(
         return lift
     free = np.flatnonzero(~contact)
     soles = _sole_points(p, R, free, patch)
+    bounds = _sole_bounds(p, free, soles, patch)
     c = clearance * (1.0 - near_contact[free])
     need_free = np.zeros(free.shape[0])
     for footprint in obstacles:
         normals, offsets, top = footprint.normals, footprint.offsets, footprint.top
-        rows = _near(soles, patch, footprint, clearance if reach is None else reach, clearance)
+        rows = _near(bounds, footprint, clearance if reach is None else reach, clearance)
         if step_top is not None:
             rows = rows[~(top > step_top[free[rows]])]
         if rows.size == 0:
@@ -176,6 +189,7 @@ def swing_retreat(
         return shift
     free = np.flatnonzero(~contact)
     soles = _sole_points(p, R, free, patch)
+    bounds = _sole_bounds(p, free, soles, patch)
     need_free = np.zeros(free.shape[0])
     direction = np.zeros((free.shape[0], 2))
     # a sole leaving its stance is held back until it is the standoff above a top too (a trailing toe passed the
@@ -184,7 +198,7 @@ def swing_retreat(
     ceiling = np.where(leaving[free], standoff, 0.0)[:, None]
     for footprint in obstacles:
         normals, offsets, top = footprint.normals, footprint.offsets, footprint.top
-        rows = _near(soles, patch, footprint, standoff, standoff)
+        rows = _near(bounds, footprint, standoff, standoff)
         if step_top is not None:
             rows = rows[~(top > step_top[free[rows]])]
         if rows.size == 0:

@@ -45,15 +45,14 @@ class EffectorTargets:
 
 def contact_intervals(column: np.ndarray) -> list[tuple[int, int, int]]:
     """Maximal runs (start, end exclusive, target index) of a contact column with index >= 0."""
-    runs = []
-    start = 0
-    T = column.shape[0]
-    for t in range(1, T + 1):
-        if t == T or column[t] != column[start]:
-            if column[start] >= 0:
-                runs.append((start, t, int(column[start])))
-            start = t
-    return runs
+    column = np.asarray(column)
+    if column.shape[0] == 0:
+        return []
+    change = np.flatnonzero(column[1:] != column[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [column.shape[0]]])
+    keep = column[starts] >= 0
+    return [(int(a), int(b), int(column[a])) for a, b in zip(starts[keep], ends[keep], strict=True)]
 
 
 def contact_ramp(times: np.ndarray, contact: np.ndarray, ramp: float) -> np.ndarray:
@@ -70,18 +69,22 @@ def contact_ramp(times: np.ndarray, contact: np.ndarray, ramp: float) -> np.ndar
     return np.where(contact, 1.0, x * x * (3.0 - 2.0 * x))
 
 
-def rotation_blend(R_a: np.ndarray, R_b: np.ndarray, s: float) -> np.ndarray:
-    """The rotation a fraction ``s`` in [0, 1] of the way from R_a to R_b (geodesic)."""
-    E = R_a.T @ R_b
-    v = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-    sin = float(np.linalg.norm(v))
-    angle = float(np.arctan2(sin, 0.5 * (np.trace(E) - 1.0)))
-    if sin < 1e-12:
-        return R_b.copy() if s >= 0.5 else R_a.copy()
-    k = v / sin
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    a = s * angle
-    return R_a @ (np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K)
+def rotation_blend(R_a: np.ndarray, R_b: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) the rotations a fraction ``s`` (N,) in [0, 1] of the way from ``R_a`` to ``R_b`` (N, 3, 3),
+    along the geodesic; where the two are the same to 1e-12, the nearer one."""
+    E = np.matmul(R_a.transpose(0, 2, 1), R_b)
+    v = 0.5 * np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0], E[:, 1, 0] - E[:, 0, 1]], axis=1)
+    sin = np.linalg.norm(v, axis=1)
+    angle = np.arctan2(sin, 0.5 * (np.trace(E, axis1=1, axis2=2) - 1.0))
+    k = v / np.where(sin < 1e-12, 1.0, sin)[:, None]
+    K = np.zeros_like(E)
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    a = (s * angle)[:, None, None]
+    out = np.matmul(R_a, np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * np.matmul(K, K))
+    same = sin < 1e-12
+    out[same] = np.where((s[same] >= 0.5)[:, None, None], R_b[same], R_a[same])
+    return out
 
 
 def align_z(R: np.ndarray, normal: np.ndarray) -> np.ndarray:
@@ -260,9 +263,11 @@ def effector_targets(
         }
         edges = np.array(sorted(R_frozen))
         blend = contact_ramp(motion.times, contact, ramp)
-        for t in np.flatnonzero(~contact & (blend > 0)):
-            nearest = int(edges[np.argmin(np.abs(edges - t))])
-            R[t] = rotation_blend(R[t], R_frozen[nearest], float(blend[t]))
+        turning = np.flatnonzero(~contact & (blend > 0))
+        if turning.size:
+            nearest = edges[np.argmin(np.abs(edges[None, :] - turning[:, None]), axis=1)]
+            frozen = np.stack([R_frozen[int(e)] for e in nearest])
+            R[turning] = rotation_blend(R[turning], frozen, blend[turning])
     clears_swings = bool(mapping.orientation and mapping.support_patch and swing_clearance >= 0 and runs)
     if clears_swings:
         # only swings between plane stances (floor, box top): a foot climbing onto a bar (rung, pedal)

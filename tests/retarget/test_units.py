@@ -14,7 +14,7 @@ from keyrobot.retarget.balance import (
 )
 from keyrobot.retarget.config import parse_retarget_section
 from keyrobot.retarget.ik import rotation_error
-from keyrobot.retarget.targets import align_z, contact_intervals, contact_ramp
+from keyrobot.retarget.targets import align_z, contact_intervals, contact_ramp, rotation_blend
 from keyrobot.retarget.timescale import finite_differences, time_scale
 from keyrobot.statics.hull import convex_hull
 
@@ -77,6 +77,19 @@ def test_contact_runs_ramp_and_alignment() -> None:
     tilted = np.array([[1, 0, 0], [0, np.cos(0.3), -np.sin(0.3)], [0, np.sin(0.3), np.cos(0.3)]])
     flat = align_z(tilted, np.array([0, 0, 1.0]))
     assert np.allclose(flat[:, 2], [0, 0, 1]) and np.allclose(flat.T @ flat, np.eye(3))
+
+
+def test_rotation_blend_follows_the_geodesic_for_every_row() -> None:
+    from scipy.spatial.transform import Rotation, Slerp
+
+    a, b = Rotation.random(50, random_state=3), Rotation.random(50, random_state=4)
+    s = np.random.default_rng(5).random(50)
+    blended = rotation_blend(a.as_matrix(), b.as_matrix(), s)
+    for i in range(50):
+        expected = Slerp([0.0, 1.0], Rotation.concatenate([a[i], b[i]]))(s[i]).as_matrix()
+        np.testing.assert_allclose(blended[i], expected, atol=1e-12)
+    same = rotation_blend(a.as_matrix()[:2], a.as_matrix()[:2], np.array([0.2, 0.8]))
+    np.testing.assert_allclose(same, a.as_matrix()[:2], atol=1e-15)  # no axis: the rotation itself
 
 
 def test_rotation_error_is_the_rotation_vector() -> None:
