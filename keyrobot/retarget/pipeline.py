@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,12 +28,15 @@ from keyrobot.retarget.com_timing import com_acceleration_limit, com_path
 from keyrobot.retarget.config import SEAT_EFFECTOR, RetargetConfig, load_retarget_config
 from keyrobot.retarget.kinematics import RobotKinematics, load_model
 from keyrobot.retarget.report import build_report, joint_rows
-from keyrobot.retarget.scaling import leg_length_scale, scale_positions, scale_scene
+from keyrobot.retarget.scaling import leg_length_scale, rebuild_scene, scale_positions, scale_scene
 from keyrobot.retarget.seat_contact import solve_seated
 from keyrobot.retarget.sequence import SequenceInputs, SequenceSolver
 from keyrobot.retarget.targets import EffectorFrames, contact_intervals, effector_targets, posture_targets
 from keyrobot.retarget.timescale import TimeScaled, time_scale
 from keyrobot.robot_config import RobotConfig
+
+if TYPE_CHECKING:
+    from keyrobot.scene import Scene
 
 QUASI_STATIC_ACCELERATION_FRACTION = 0.5  # of the joints' acceleration limits, in quasi-static frames
 # [s] of character time over which a landed foot's sag compensation takes its share of the load (compliance.
@@ -221,6 +224,7 @@ def retarget(
         motion, names, options.root_orientation_segment
     )
     character_scene = motion.metadata.get("scene", {"objects": []})
+    rebuilt = rebuild_scene(character_scene)  # once: its geoms are computed from the objects' parameters
 
     def collision_kinematics(scene: dict) -> RobotKinematics:
         return RobotKinematics(
@@ -230,18 +234,18 @@ def retarget(
 
     if config.scale is not None:  # the scene is known before the robot is measured: one model
         scale = config.scale
-        scene = scale_scene(character_scene, scale)
+        scene = scale_scene(character_scene, scale, rebuilt)
         kin = collision_kinematics(scene)
     else:  # the scale is the robot's leg over the character's: measured on a model without the scene
         kin = RobotKinematics(robot_config, config, config.collision_activation)
         scale = leg_length_scale(kin.zero_pose_site_height(*config.leg_sites), character_leg)
-        scene = scale_scene(character_scene, scale)
+        scene = scale_scene(character_scene, scale, rebuilt)
         if config.scene_collisions or config.floor_collisions:
             kin = collision_kinematics(scene)
     frames = {n: (scale_positions(p, scale), R) for n, (p, R) in frames.items()}
     frames = match_widths(kin, config, frames, p_neutral, R_root, scale)
     p_root = scale_positions(motion.root_position, scale)
-    bars = bar_targets(character_scene, float(scene.get("scale", 1.0)))
+    bars = bar_targets(rebuilt, float(scene.get("scale", 1.0)))
     inputs = _sequence_inputs(kin, config, motion, frames, scene, p_root, R_root, bars)
     surfaces = support_surfaces(kin.model, inputs.effectors, motion.target_names, scene, robot_config, bars)
     inputs = replace(inputs, surfaces=surfaces, mass=float(kin.model.body_subtreemass[kin.base_body]))
@@ -393,19 +397,12 @@ def _sag_compensation(
     )  # fmt: skip
 
 
-def bar_targets(scene: dict, scale: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Bar-like targets (rungs, pedals, handlebars) of the character's scene: name -> (contact
-    point (3,) at robot scale [m], unit axis (3,))."""
-    from keyrobot.errors import InputError
-    from keyrobot.scene import scene_from_dict
-
-    try:
-        targets = scene_from_dict(scene).targets
-    except (InputError, KeyError, TypeError):
-        return {}
+def bar_targets(scene: Scene, scale: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Bar-like targets (rungs, pedals, handlebars) of the character's ``scene``: name -> (contact point (3,)
+    at robot scale [m], unit axis (3,))."""
     return {
         name: (scale * np.asarray(t.pos, float), np.asarray(t.axis, float) / np.linalg.norm(t.axis))
-        for name, t in targets.items()
+        for name, t in scene.targets.items()
         if t.kind == "bar"
     }
 

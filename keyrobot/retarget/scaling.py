@@ -8,11 +8,14 @@ Positions scale about the world origin, so the ground stays at z = 0.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from keyrobot.errors import RetargetError
+
+if TYPE_CHECKING:
+    from keyrobot.scene import Scene
 
 
 def leg_length_scale(robot_leg_length: float, character_leg_length: float) -> float:
@@ -25,17 +28,28 @@ def leg_length_scale(robot_leg_length: float, character_leg_length: float) -> fl
     return robot_leg_length / character_leg_length
 
 
-def scale_scene(scene: dict[str, Any], scale: float) -> dict[str, Any]:
-    """The scene dict (docs/interfaces.md) rebuilt and scaled by ``scale`` about the world origin.
-
-    Uses ``keyrobot.scene``: object positions, length parameters, geoms and targets all
-    scale; yaw and normals do not.
-    """
+def rebuild_scene(scene: dict[str, Any]) -> Scene:
+    """The :class:`~keyrobot.scene.Scene` of a motion's ``metadata["scene"]`` (geoms and targets recomputed)."""
     from keyrobot.errors import InputError
     from keyrobot.scene import scene_from_dict
 
     try:
-        scaled = scene_from_dict(scene).scale(scale).to_dict()
+        return scene_from_dict(scene)
+    except (InputError, KeyError, TypeError) as error:
+        raise RetargetError(f"the motion's metadata 'scene' cannot be rebuilt for scaling: {error}") from None
+
+
+def scale_scene(scene: dict[str, Any], scale: float, rebuilt: Scene | None = None) -> dict[str, Any]:
+    """The scene dict (docs/interfaces.md) rebuilt and scaled by ``scale`` about the world origin.
+
+    Uses ``keyrobot.scene``: object positions, length parameters, geoms and targets all
+    scale; yaw and normals do not. ``rebuilt``: :func:`rebuild_scene` of ``scene``, when the caller has it.
+    """
+    from keyrobot.errors import InputError
+
+    rebuilt = rebuild_scene(scene) if rebuilt is None else rebuilt
+    try:
+        scaled = (rebuilt if scale == 1.0 else rebuilt.scale(scale)).to_dict()
     except (InputError, KeyError, TypeError) as error:
         raise RetargetError(f"the motion's metadata 'scene' cannot be rebuilt for scaling: {error}") from None
     scaled["scale"] = float(scene.get("scale", 1.0)) * scale

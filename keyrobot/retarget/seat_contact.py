@@ -60,14 +60,14 @@ def seat_depths(model: mujoco.MjModel, qpos: np.ndarray, robot: list[int], scene
     (negative: inside); +SEARCH where nothing is within SEARCH."""
     data = mujoco.MjData(model)
     fromto = np.zeros(6)
-    out = np.full(len(qpos), SEARCH)
-    for i, q in enumerate(qpos):
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        for g in robot:
-            for s in scene:
-                out[i] = min(out[i], mujoco.mj_geomDistance(model, data, g, s, SEARCH, fromto))
-    return out
+    pairs = [(g, s) for g in robot for s in scene]
+    kinematics, distance, qpos_buffer = mujoco.mj_kinematics, mujoco.mj_geomDistance, data.qpos
+    out = []
+    for q in qpos:  # a long seated stance measures every frame: the loop is kept lean
+        qpos_buffer[:] = q
+        kinematics(model, data)
+        out.append(min([SEARCH] + [distance(model, data, g, s, SEARCH, fromto) for g, s in pairs]))
+    return np.array(out, dtype=float).reshape(len(qpos))
 
 
 def solve_seated(

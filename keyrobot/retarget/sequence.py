@@ -316,7 +316,10 @@ class SequenceSolver:
             self.landing = landing_frames(inputs)
             self.grasped = grasp_exclusions(self.kin, inputs, self.target_names)
             self.exact = [held_exactly(e, config) for e in inputs.effectors]
-            self.protected_cache: dict[tuple[int, ...], tuple[set[int], np.ndarray]] = {}
+            self._protected_frames(inputs)
+        T = inputs.support.shape[0]
+        # per frame: every anticipated support has landed (its region may hold the CoM where it is)
+        self.landed = ~np.any(inputs.support & (self.landing != np.arange(T)[:, None]), axis=1)
         self.anticipated_regions, self.current_regions = frame_regions(
             inputs, max(0.0, config.single_support_margin - config.com_margin), self.landing, self.region_cache
         )
@@ -354,15 +357,20 @@ class SequenceSolver:
         """The neutral configuration at the first frame's root target (where frame 0 is solved from)."""
         return initial_qpos(self.kin, self.config, self.inputs.p_root_world[0])
 
-    def _protected_of(self, t: int) -> tuple[set[int], np.ndarray]:
-        """(bodies, dofs) of the limbs whose contacts are held exactly at frame ``t``."""
-        key = tuple(k for k, e in enumerate(self.inputs.effectors) if e.contact[t] and self.exact[k])
-        if key not in self.protected_cache:
-            limbs = self.limbs
-            bodies = set().union(*[limbs[k][0] for k in key]) if key else set()
-            dofs = np.unique(np.concatenate([limbs[k][1] for k in key])) if key else np.zeros(0, dtype=int)
-            self.protected_cache[key] = (bodies, dofs)
-        return self.protected_cache[key]
+    def _protected_frames(self, inputs: SequenceInputs) -> None:
+        """Per frame the (bodies, dofs) of the limbs whose contacts are held exactly, one object per distinct
+        set of such limbs (collision rows do not push them)."""
+        held = np.stack([e.contact for e in inputs.effectors], axis=1) & np.array(self.exact, dtype=bool)
+        cache: dict[tuple[int, ...], tuple[set[int], np.ndarray]] = {}
+        self.protected: list[tuple[set[int], np.ndarray]] = []
+        for row in held.tolist():
+            key = tuple(k for k, is_held in enumerate(row) if is_held)
+            if key not in cache:
+                limbs = self.limbs
+                bodies = set().union(*[limbs[k][0] for k in key]) if key else set()
+                dofs = np.unique(np.concatenate([limbs[k][1] for k in key])) if key else np.zeros(0, dtype=int)
+                cache[key] = (bodies, dofs)
+            self.protected.append(cache[key])
 
     def _solve_frame(self, t: int, q: np.ndarray, fresh: bool) -> tuple[np.ndarray, int, bool]:
         """(configuration, Gauss-Newton steps, whether a step fell back to the limits) of frame ``t`` from
@@ -414,9 +422,8 @@ class SequenceSolver:
                 box = (c, config.com_speed * self.dt[t])
             if anticipated is not None and not (anticipated is current and qs[t]):
                 # a support yet to land cannot hold the CoM yet: towards its region, but no hard rows
-                landed = not np.any(inputs.support[t] & (self.landing[t] != t))
                 polygons.append(
-                    (anticipated, anticipated.A @ c if landed else np.full(len(anticipated.b), np.inf))
+                    (anticipated, anticipated.A @ c if self.landed[t] else np.full(len(anticipated.b), np.inf))
                 )
         if held is not None and (qs[t] or fresh):
             polygons.append((held, None))
@@ -436,7 +443,7 @@ class SequenceSolver:
             iterations,
             ignore,
             q_step,
-            self._protected_of(t),
+            self.protected[t],
             kinematics_current=not fresh,  # set just above for the CoM
             adapt_step=fresh,
         )
@@ -446,7 +453,7 @@ class SequenceSolver:
             # the trust region), which left them a few mm off (op3/chair_stand's seat 2.3 mm, 5 mm with the
             # toes out, and the dry-run starts there); then once more with them exact
             q = solver.solve(q, first_stances, inputs.q_posture[t], inputs.posture_weights, polygons, box,
-                             config.iterations, ignore, q_step, self._protected_of(t))  # fmt: skip
+                             config.iterations, ignore, q_step, self.protected[t])  # fmt: skip
         return q, solver.iterations_used - used, solver.qp_fallbacks > fallbacks
 
 
