@@ -150,6 +150,7 @@ class FrameSolver:
         self.collision_rows = 0
         self.iterations_used = 0
         self.qp_fallbacks = 0
+        self._stances_dropped = False  # the last step had to let its stances go (see _staged_qp)
         self.last_scene_rows = np.zeros(0, dtype=bool)
         self._jacobians: dict[int, tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]] = {}
         self._last_posture: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -184,6 +185,14 @@ class FrameSolver:
         result = None
         tried = set()
         upper, lower = plain
+        if equality is not None and self._stances_dropped:
+            # the step before could not hold its stances inside the joint ranges: if these cannot either,
+            # every stage below and the soft step with exact stances would fail too (each adds rows or tighter
+            # bounds to that QP), so go to the last resort at once; one QP instead of five or six
+            held = self._solve_with(H, g, equality, [], plain[1], plain[0])
+            if not held.converged:
+                stages = []
+                equality = None
         for names, (upper, lower) in stages:
             present = tuple(n for n in names if n in groups)
             signature = (present, upper is plain[0])
@@ -193,6 +202,7 @@ class FrameSolver:
             if upper is plain[0] and present:
                 absorbed = self._absorb_small_conflict(H, g, [groups[n] for n in present], equality, bounds)
                 if absorbed is not None:
+                    self._stances_dropped = False
                     return absorbed, bounds[1], bounds[0]
             result = self._solve_with(H, g, equality, [groups[n] for n in present], lower, upper)
             if result.converged:
@@ -210,9 +220,13 @@ class FrameSolver:
                     lower, upper,
                 )  # fmt: skip
                 if result.converged:
+                    self._stances_dropped = False
                     return result, lower, upper
             no_rows = np.zeros((0, H.shape[0]))
             result = solve_soft_qp(H, g, no_rows, np.zeros(0), A_soft, b_soft, _SLACK_WEIGHT, 0, lower, upper)
+            self._stances_dropped = True
+            return result, lower, upper
+        self._stances_dropped = False
         return result, lower, upper
 
     def _absorb_small_conflict(
@@ -513,7 +527,9 @@ class FrameSolver:
             equality = (jac_rows[hard_rows], error_rows[hard_rows]) if any_hard else None
             # every row group at once first (most steps end here); on a conflict the staged relaxation
             dq = self._first_stage(H, g, equality, blocks_A, blocks_b, lower, upper)
-            if dq is None:
+            if dq is not None:
+                self._stances_dropped = False
+            else:
                 result, lower, upper = self._staged_qp(H, g, groups, (upper, lower), plain, equality)
                 dq = result.x
             # Joint limits are linear in q: clip the round-off so they hold exactly.

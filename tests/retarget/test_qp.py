@@ -108,6 +108,40 @@ def test_ik_falls_back_when_the_stance_equalities_contradict(op3: RobotConfig) -
     assert result.converged and np.all(np.isfinite(result.x))
 
 
+def test_after_a_step_that_let_its_stances_go_the_next_one_goes_to_the_last_resort_at_once(
+    op3: RobotConfig, monkeypatch
+) -> None:
+    """Stances that cannot be held inside the bounds make every stage fail; after one such step the next
+    checks that alone (one QP) and, when it holds, takes the same last-resort step as the full staged path."""
+    import keyrobot.retarget.ik as ik
+
+    config = load_retarget_config(op3)
+    solver = FrameSolver(RobotKinematics(op3, config, config.collision_activation), config)
+    nv = solver.kin.nv
+    rng = np.random.default_rng(1)
+    M = rng.normal(size=(nv, nv))
+    H, g = M @ M.T + np.eye(nv), rng.normal(size=nv)
+    row = np.zeros((1, nv))
+    row[0, 8] = 1.0
+    equality = (row, np.array([0.3]))  # dq8 = 0.3, past the bound of 0.1
+    groups = {"balance": (rng.normal(size=(3, nv)), np.full(3, 0.01)), "box": (rng.normal(size=(2, nv)), np.ones(2))}
+    bounds, plain = (np.full(nv, 0.05), np.full(nv, -0.05)), (np.full(nv, 0.1), np.full(nv, -0.1))
+    calls = []
+    for name in ("solve_qp", "solve_soft_qp"):
+        original = getattr(ik, name)
+        monkeypatch.setattr(ik, name, lambda *a, _f=original, _n=name, **k: calls.append(_n) or _f(*a, **k))
+    full, _, _ = solver._staged_qp(H, g, groups, bounds, plain, equality)
+    full_calls, calls[:] = len(calls), []
+    assert solver.qp_fallbacks == 1 and solver._stances_dropped
+    again, _, _ = solver._staged_qp(H, g, groups, bounds, plain, equality)
+    assert solver.qp_fallbacks == 2  # still counted as a fallback
+    assert calls == ["solve_qp", "solve_soft_qp"] and full_calls >= 5
+    np.testing.assert_array_equal(again.x, full.x)
+    feasible = (row, np.array([0.02]))  # a stance that holds: the staged path as usual
+    result, _, _ = solver._staged_qp(H, g, groups, bounds, plain, feasible)
+    assert not solver._stances_dropped and abs(result.x[8] - 0.02) < 1e-9
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_the_ik_step_path_solves_the_same_qp_as_solve_qp(seed: int) -> None:
     """solve_assembled (the IK's per-step call, bounds and rows already stacked) gives solve_qp's x."""
