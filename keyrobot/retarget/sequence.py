@@ -248,20 +248,6 @@ def grasp_exclusions(
     return out
 
 
-def solve_sequence(
-    kin: RobotKinematics,
-    config: RetargetConfig,
-    inputs: SequenceInputs,
-    times: np.ndarray,
-    target_names: tuple[str, ...] = (),
-    velocity_limit: np.ndarray | None = None,
-) -> SolvedSequence:
-    """Solve every frame in order (:class:`SequenceSolver`); returns the configurations and the iterations."""
-    solver = SequenceSolver(kin, config, inputs, times, target_names, velocity_limit)
-    solver.run(0)
-    return solver.result()
-
-
 class SequenceSolver:
     """The per-frame IK of one motion, its setup (CoM regions, exclusions, limbs) built once.
 
@@ -301,12 +287,13 @@ class SequenceSolver:
         self.ahead_iterations = 0
         self.fallback_frames: list[int] = []
         self.region_cache: dict[bytes, SupportPolygon | None] = {}
+        self._labelled: SequenceInputs | None = None  # the inputs the label-only tables were built from
         self.set_inputs(inputs)
 
     def set_inputs(self, inputs: SequenceInputs) -> None:
         """Solve the frames from now on with ``inputs`` (the same effectors and contact labels; targets may
         move): the CoM regions and the exclusions are rebuilt."""
-        config, earlier = self.config, getattr(self, "inputs", None)
+        config, earlier = self.config, self._labelled
         self.inputs = inputs
         qs = inputs.quasi_static.copy()
         qs[1:] |= inputs.quasi_static[:-1]
@@ -317,6 +304,7 @@ class SequenceSolver:
             self.grasped = grasp_exclusions(self.kin, inputs, self.target_names)
             self.exact = [held_exactly(e, config) for e in inputs.effectors]
             self._protected_frames(inputs)
+            self._labelled = inputs
         T = inputs.support.shape[0]
         # per frame: every anticipated support has landed (its region may hold the CoM where it is)
         self.landed = ~np.any(inputs.support & (self.landing != np.arange(T)[:, None]), axis=1)
