@@ -294,4 +294,8 @@ if __name__ == "__main__":
     parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}, best of {QUICK_REPEATS}")
     parser.add_argument("--only", default="", help="comma-separated scenario names (default: all shipped)")
     args = parser.parse_args()
-    print(_table(run(quick=args.quick, only=tuple(n for n in args.only.split(",") if n))))
+    only = tuple(n for n in args.only.split(",") if n)
+    unknown = [n for n in only if n not in SCENARIOS]
+    if unknown:
+        parser.error(f"--only: unknown scenario(s) {', '.join(unknown)}; shipped: {', '.join(SCENARIOS)}")
+    print(_table(run(quick=args.quick, only=only)))
