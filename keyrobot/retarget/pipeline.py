@@ -226,22 +226,18 @@ def retarget(
     character_scene = motion.metadata.get("scene", {"objects": []})
     rebuilt = rebuild_scene(character_scene)  # once: its geoms are computed from the objects' parameters
 
-    def collision_kinematics(scene: dict) -> RobotKinematics:
-        return RobotKinematics(
-            robot_config, config, config.collision_activation, scene if config.scene_collisions else None,
-            floor=config.floor_collisions,
-        )  # fmt: skip
-
+    kin: RobotKinematics | None = None
     if config.scale is not None:  # the scene is known before the robot is measured: one model
         scale = config.scale
-        scene = scale_scene(character_scene, scale, rebuilt)
-        kin = collision_kinematics(scene)
     else:  # the scale is the robot's leg over the character's: measured on a model without the scene
         kin = RobotKinematics(robot_config, config, config.collision_activation)
         scale = leg_length_scale(kin.zero_pose_site_height(*config.leg_sites), character_leg)
-        scene = scale_scene(character_scene, scale, rebuilt)
-        if config.scene_collisions or config.floor_collisions:
-            kin = collision_kinematics(scene)
+    scene = scale_scene(character_scene, scale, rebuilt)
+    if kin is None or config.scene_collisions or config.floor_collisions:
+        kin = RobotKinematics(
+            robot_config, config, config.collision_activation, scene if config.scene_collisions else None,
+            floor=config.floor_collisions,
+        )  # fmt: skip
     frames = {n: (scale_positions(p, scale), R) for n, (p, R) in frames.items()}
     frames = match_widths(kin, config, frames, p_neutral, R_root, scale)
     p_root = scale_positions(motion.root_position, scale)

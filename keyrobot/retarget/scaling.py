@@ -39,15 +39,15 @@ def rebuild_scene(scene: dict[str, Any]) -> Scene:
         raise RetargetError(f"the motion's metadata 'scene' cannot be rebuilt for scaling: {error}") from None
 
 
-def scale_scene(scene: dict[str, Any], scale: float, rebuilt: Scene | None = None) -> dict[str, Any]:
+def scale_scene(scene: dict[str, Any], scale: float, rebuilt: Scene) -> dict[str, Any]:
     """The scene dict (docs/interfaces.md) rebuilt and scaled by ``scale`` about the world origin.
 
     Uses ``keyrobot.scene``: object positions, length parameters, geoms and targets all
-    scale; yaw and normals do not. ``rebuilt``: :func:`rebuild_scene` of ``scene``, when the caller has it.
+    scale; yaw and normals do not. ``rebuilt``: :func:`rebuild_scene` of ``scene`` (the caller keeps it for
+    the scene's targets).
     """
     from keyrobot.errors import InputError
 
-    rebuilt = rebuild_scene(scene) if rebuilt is None else rebuilt
     try:
         scaled = (rebuilt if scale == 1.0 else rebuilt.scale(scale)).to_dict()
     except (InputError, KeyError, TypeError) as error:

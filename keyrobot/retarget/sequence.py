@@ -158,7 +158,7 @@ def frame_regions(
     On a single support (one foot) a region is shrunk by ``single_extra`` [m]: the servos' compliance
     (ankle and hip roll) lets the robot lean off a lone foot towards its swing side, and more
     so the further its CoM is from the foot's centre. ``landing``: :func:`landing_frames`, when the caller has it.
-    ``cache``: regions by key from an earlier call with the same ``single_extra`` (filled in here): inputs
+    ``cache``: regions by key from an earlier call with the same ``single_extra`` and mass (filled in here): inputs
     whose targets moved in a few frames (an own-body seat's shift) rebuild only the regions those change."""
     features = polygon_features(inputs)
     landing = landing_frames(inputs) if landing is None else landing

@@ -84,8 +84,8 @@ def margins_from_support(support: np.ndarray, supported: np.ndarray, query: np.n
 
 class BalanceSeries(NamedTuple):
     """Margins at the sampled steps: ``rows`` (R,) step indices, ``com`` and ``cop`` (R,) [m] (cop inf unloaded),
-    ``phase`` (R,) phase names, ``planned_share`` (R,) share of the vertical contact force the planned contacts carry (0 when less than
-    ``LOAD_FRACTION`` of the weight rests on anything)."""
+    ``phase`` (R,) phase names, ``planned_share`` (R,) share of the vertical contact force the planned contacts
+    carry (0 when less than ``LOAD_FRACTION`` of the weight rests on anything)."""
 
     rows: np.ndarray
     com: np.ndarray
@@ -155,9 +155,9 @@ def _balance_series(ctx: Context) -> BalanceSeries:
     cop = np.einsum("rbk,rbkd->rd", fz, points)[:, :2] / np.maximum(total, 1e-12)[:, None]
     h, supported = support_function(support, valid), np.asarray(valid.any(axis=1))
     margin_com = margins_from_support(h, supported, ctx.sensor("com")[rows, :2])
-    margin_cop = np.where(total > LOAD_FRACTION * ctx.weight, margins_from_support(h, supported, cop), np.inf)
+    resting = total > LOAD_FRACTION * ctx.weight  # something carries the robot: a CoP and a share exist
+    margin_cop = np.where(resting, margins_from_support(h, supported, cop), np.inf)
     planned_fz = (fz * ctx.planned[rows]).sum(axis=(1, 2))
-    resting = total > LOAD_FRACTION * ctx.weight
     planned_share = np.where(resting, planned_fz / np.maximum(total, 1e-12), 0.0)
     return BalanceSeries(rows, margin_com, margin_cop, classify_phases(ctx, rows), planned_share)
 
